@@ -1,0 +1,1 @@
+"""Subcommands of the ``bodycorr`` command line, one module each (see ``bodycorr.cli``)."""

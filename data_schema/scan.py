@@ -1,0 +1,271 @@
+"""Scans: loading, validation and repair of triangle meshes of human bodies.
+
+:func:`load_scan` reads PLY, OBJ, OFF and STL files and returns a :class:`Scan` in **meters**, in
+the file's own frame, with what was repaired listed in ``Scan.report``. Anything it cannot repair
+raises an :class:`~data_schema.errors.InputError` subclass with a one-line message.
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import (CorruptFileError, EmptyMeshError, InputError, MissingFileError, NonFiniteError,
+                     PointCloudError, UnsupportedFormatError)
+from .units import UNIT_SCALE, detect_units, normalize_units
+
+log = logging.getLogger(__name__)
+
+SCAN_SUFFIXES = (".ply", ".obj", ".off", ".stl")
+
+
+@dataclass(frozen=True, eq=False)
+class Scan:
+    """A validated triangle mesh of one body.
+
+    Attributes
+    ----------
+    vertices : float64 (n, 3), meters, in the file's frame.
+    faces : int64 (m, 3), outward-facing triangles.
+    normals : float64 (n, 3), unit outward vertex normals.
+    units : the file's units ('m', 'cm', 'mm', 'in'); outputs are written back in them.
+    source_ids : int64 (n,), index of each vertex in the file as read (before debris and
+        unreferenced vertices were removed), so results can be mapped back to the user's vertices.
+    path : the file it came from ('' for arrays).
+    report : what was repaired or noticed, one sentence each.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    normals: np.ndarray
+    units: str = "m"
+    source_ids: np.ndarray | None = None
+    path: str = ""
+    report: tuple[str, ...] = ()
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def scale(self) -> float:
+        """Meters per file unit."""
+        return UNIT_SCALE[self.units]
+
+    @property
+    def n_vertices(self) -> int:
+        return len(self.vertices)
+
+    def to_file_units(self, points: np.ndarray) -> np.ndarray:
+        """Points in meters expressed in the scan's own units."""
+        return np.asarray(points, dtype=float) / self.scale
+
+    def to_trimesh(self):
+        import trimesh
+        return trimesh.Trimesh(self.vertices, self.faces, vertex_normals=self.normals, process=False)
+
+    @property
+    def area(self) -> float:
+        v, f = self.vertices, self.faces
+        return float(0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1).sum())
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted unit vertex normals (zero-area neighbourhoods get +y)."""
+    v = np.asarray(vertices, dtype=float)
+    f = np.asarray(faces, dtype=np.int64)
+    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    n = np.zeros_like(v)
+    for k in range(3):
+        np.add.at(n, f[:, k], fn)
+    length = np.linalg.norm(n, axis=1)
+    bad = length <= 1e-20
+    n[bad] = (0.0, 1.0, 0.0)
+    length[bad] = 1.0
+    return n / length[:, None]
+
+
+def _read_mesh(path: Path):
+    import trimesh
+
+    try:
+        loaded = trimesh.load(str(path), process=False, maintain_order=True)
+    except (MemoryError, KeyboardInterrupt):
+        raise
+    except Exception as e:  # trimesh raises many types for corrupt files; report them all the same way
+        raise CorruptFileError(f"cannot be read as {path.suffix[1:].upper()} ({type(e).__name__}: {e})".strip(),
+                               path=path, hint="check that the file is complete and a valid mesh") from None
+    if isinstance(loaded, trimesh.Scene):
+        geoms = [g for g in loaded.geometry.values()]
+        meshes = [g for g in geoms if isinstance(g, trimesh.Trimesh)]
+        if not meshes:
+            if any(isinstance(g, trimesh.PointCloud) for g in geoms):
+                raise PointCloudError("holds a point cloud with no faces", path=path,
+                                      hint="bodycorr needs a triangle mesh; reconstruct a surface first (e.g. screened Poisson)")
+            raise EmptyMeshError("holds no mesh", path=path)
+        loaded = trimesh.util.concatenate(meshes) if len(meshes) > 1 else meshes[0]
+    if isinstance(loaded, trimesh.PointCloud):
+        raise PointCloudError("holds a point cloud with no faces", path=path,
+                              hint="bodycorr needs a triangle mesh; reconstruct a surface first (e.g. screened Poisson)")
+    if not isinstance(loaded, trimesh.Trimesh):
+        raise UnsupportedFormatError(f"holds a {type(loaded).__name__}, not a triangle mesh", path=path)
+    return loaded
+
+
+def load_scan(path: str | Path, units: str = "auto") -> Scan:
+    """Load, validate and repair a scan of a human body.
+
+    Parameters
+    ----------
+    path : a .ply, .obj, .off or .stl triangle mesh.
+    units : 'auto' (detected from the body's extent), or 'm', 'cm', 'mm', 'in'.
+
+    Returns
+    -------
+    Scan, in meters, with ``report`` listing every repair (triangulation, removed duplicate or
+    degenerate faces, unreferenced vertices, debris components, flipped orientation).
+
+    Raises
+    ------
+    InputError subclasses, naming the file and what to do.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise MissingFileError("file not found", path=path)
+    if not path.is_file():
+        raise MissingFileError("is not a file", path=path)
+    if path.suffix.lower() not in SCAN_SUFFIXES:
+        raise UnsupportedFormatError(f"unsupported format '{path.suffix}'", path=path,
+                                     hint="give a PLY, OBJ, OFF or STL triangle mesh")
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(1)
+    except OSError as e:
+        raise MissingFileError(f"cannot be read ({e.strerror})", path=path) from None
+    if not head:
+        raise EmptyMeshError("is empty (0 bytes)", path=path)
+    mesh = _read_mesh(path)
+    vertices = np.asarray(mesh.vertices, dtype=np.float64)
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    report = []
+    if mesh.metadata.get("triangulated") or getattr(mesh, "_bodycorr_triangulated", False):
+        report.append("non-triangle faces were triangulated")
+    return scan_from_arrays(vertices, faces, units=units, path=str(path), report=report)
+
+
+def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", report=None) -> Scan:
+    """Validate and repair arrays as :func:`load_scan` does (vertices in ``units``)."""
+    name = path or "<arrays>"
+    report = list(report or [])
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces)
+    if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0:
+        raise EmptyMeshError("has no vertices", path=name)
+    if f.size == 0:
+        raise PointCloudError(f"has {len(v)} points but no faces", path=name,
+                              hint="bodycorr needs a triangle mesh; reconstruct a surface first (e.g. screened Poisson)")
+    if f.ndim != 2 or f.shape[1] < 3:
+        raise CorruptFileError(f"faces have shape {f.shape}, expected (m, 3)", path=name)
+    if f.shape[1] > 3:  # fan-triangulate polygons given as arrays
+        f = np.concatenate([f[:, [0, k, k + 1]] for k in range(1, f.shape[1] - 1)])
+        report.append("non-triangle faces were triangulated")
+    f = f.astype(np.int64)
+    if f.min() < 0 or f.max() >= len(v):
+        raise CorruptFileError("faces refer to vertices that do not exist", path=name)
+    finite = np.all(np.isfinite(v), axis=1)
+    if not finite.all():
+        used = np.zeros(len(v), bool)
+        used[f.ravel()] = True
+        if np.any(~finite & used):
+            raise NonFiniteError(f"{int((~finite).sum())} vertices have NaN or infinite coordinates", path=name,
+                                 hint="repair or re-export the scan")
+    # Degenerate faces (repeated index or zero area) and duplicates.
+    rep = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
+    vf = np.where(finite[:, None], v, 0.0)
+    cross = np.cross(vf[f[:, 1]] - vf[f[:, 0]], vf[f[:, 2]] - vf[f[:, 0]])
+    area2 = np.linalg.norm(cross, axis=1)
+    scale_ref = float(np.max(np.ptp(vf[np.unique(f)], axis=0))) if len(f) else 0.0
+    degenerate = rep | (area2 <= (1e-12 * scale_ref) ** 2)
+    if degenerate.any():
+        report.append(f"{int(degenerate.sum())} degenerate (zero-area) faces were removed")
+        f = f[~degenerate]
+    if len(f):
+        key = np.sort(f, axis=1)
+        _, first = np.unique(key, axis=0, return_index=True)
+        if len(first) < len(f):
+            report.append(f"{len(f) - len(first)} duplicate faces were removed")
+            f = f[np.sort(first)]
+    if len(f) == 0:
+        raise EmptyMeshError("has no faces of non-zero area", path=name,
+                             hint="the mesh is degenerate; re-export the scan")
+    # Connected components (through shared vertices): keep the largest by area, report debris.
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    n = len(v)
+    rows = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
+    cols = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
+    adj = sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+    ncomp, label = connected_components(adj, directed=False)
+    face_label = label[f[:, 0]]
+    area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+    used_labels = np.unique(face_label)
+    if len(used_labels) > 1:
+        comp_area = np.bincount(face_label, weights=area, minlength=ncomp)
+        keep = int(np.argmax(comp_area))
+        debris = comp_area[used_labels]
+        share = 1.0 - comp_area[keep] / comp_area.sum()
+        second = np.sort(debris)[-2] / comp_area[keep]
+        report.append(f"{len(used_labels) - 1} debris components ({100 * share:.2g}% of the area) were removed")
+        if second > 0.25:
+            report.append(f"warning: a second large component ({100 * second:.0f}% of the body's area) was removed; "
+                          "the file may hold more than one body")
+        f = f[face_label == keep]
+    # Unreferenced vertices.
+    used = np.zeros(n, bool)
+    used[f.ravel()] = True
+    source_ids = np.flatnonzero(used)
+    n_unref = n - len(source_ids)
+    if n_unref:
+        remap = -np.ones(n, np.int64)
+        remap[source_ids] = np.arange(len(source_ids))
+        f = remap[f]
+        v = v[source_ids]
+        report.append(f"{n_unref} unreferenced or debris vertices were dropped")
+    # Units.
+    if units == "auto" or units is None:
+        u = detect_units(v, path=name)
+        report.append(f"units detected as {u} (height {np.max(np.ptp(v, axis=0)) * UNIT_SCALE[u]:.2f} m)")
+    else:
+        u = normalize_units(units)
+    v = v * UNIT_SCALE[u]
+    # Orientation: make the winding consistent and outward.
+    f, flipped = _orient_outward(v, f)
+    if flipped:
+        report.append(flipped)
+    normals = vertex_normals(v, f)
+    for line in report:
+        log.info("%s: %s", name, line)
+    return Scan(vertices=np.ascontiguousarray(v), faces=np.ascontiguousarray(f), normals=normals, units=u,
+                source_ids=source_ids, path=path, report=tuple(report))
+
+
+def _orient_outward(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, str]:
+    """Consistent, outward winding. Returns the faces and a note if they were changed."""
+    import trimesh
+
+    mesh = trimesh.Trimesh(v, f, process=False)
+    note = ""
+    if not mesh.is_winding_consistent:
+        trimesh.repair.fix_winding(mesh)
+        note = "face winding was made consistent"
+    # Signed volume (valid for closed meshes, a good indicator for scans with small holes).
+    tri = v[mesh.faces]
+    vol = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    if vol < 0:
+        faces = faces[:, ::-1].copy()
+        note = (note + "; " if note else "") + "faces were flipped to point outward"
+    return faces, note
+
+
+__all__ = ["Scan", "load_scan", "scan_from_arrays", "vertex_normals", "SCAN_SUFFIXES", "InputError"]

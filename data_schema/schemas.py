@@ -1,0 +1,27 @@
+"""JSON Schemas of bodycorr's file formats (``data_schema/schemas/*.schema.json``) and validation."""
+from __future__ import annotations
+
+import json
+from functools import lru_cache
+from importlib import resources
+
+import jsonschema
+
+from .errors import SchemaError
+
+
+@lru_cache(maxsize=None)
+def load_schema(name: str) -> dict:
+    """The JSON Schema named ``name`` (e.g. ``"landmarks"``)."""
+    text = resources.files("data_schema").joinpath("schemas", f"{name}.schema.json").read_text()
+    return json.loads(text)
+
+
+def validate(document: object, name: str, path: object | None = None) -> None:
+    """Raise :class:`SchemaError` naming the first problem if ``document`` breaks schema ``name``."""
+    validator = jsonschema.Draft202012Validator(load_schema(name))
+    errors = sorted(validator.iter_errors(document), key=lambda e: list(e.path))
+    if errors:
+        e = errors[0]
+        where = "/".join(str(p) for p in e.path) or "top level"
+        raise SchemaError(f"does not follow the {name} format at {where}: {e.message}", path=path)
