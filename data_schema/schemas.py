@@ -17,9 +17,21 @@ def load_schema(name: str) -> dict:
     return json.loads(text)
 
 
+@lru_cache(maxsize=None)
+def _registry():
+    from referencing import Registry, Resource
+
+    resources_ = []
+    for entry in resources.files("data_schema").joinpath("schemas").iterdir():
+        if entry.name.endswith(".schema.json"):
+            schema = json.loads(entry.read_text())
+            resources_.append((schema["$id"], Resource.from_contents(schema)))
+    return Registry().with_resources(resources_)
+
+
 def validate(document: object, name: str, path: object | None = None) -> None:
     """Raise :class:`SchemaError` naming the first problem if ``document`` breaks schema ``name``."""
-    validator = jsonschema.Draft202012Validator(load_schema(name))
+    validator = jsonschema.Draft202012Validator(load_schema(name), registry=_registry())
     errors = sorted(validator.iter_errors(document), key=lambda e: list(e.path))
     if errors:
         e = errors[0]
