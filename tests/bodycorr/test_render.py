@@ -1,0 +1,84 @@
+"""The shared headless renderer writes real, non-blank pictures of the right size."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+from matplotlib.image import imread
+
+from bodycorr.render import (LineLayer, MeshLayer, Panel, PointLayer, bone_colors, camera_basis,
+                             decimate_for_drawing, render_panels, views)
+
+
+def _sphere():
+    m = trimesh.creation.icosphere(subdivisions=3, radius=0.5)
+    return np.asarray(m.vertices), np.asarray(m.faces, dtype=np.int64)
+
+
+def test_render_writes_png_of_the_right_size(tmp_path):
+    v, f = _sphere()
+    col = np.where(v[:, :1] > 0, [[1.0, 0.0, 0.0]], [[0.0, 0.0, 1.0]])
+    panels = [
+        Panel((MeshLayer(v, f, color=col), PointLayer(v[:3], labels=["a", "b", "c"]),
+               LineLayer(np.stack([v[:2], v[2:4]], axis=1))), title="front", view="front"),
+        Panel((MeshLayer(v, f),), title="side", view=(30, 45)),
+    ]
+    out = render_panels(panels, tmp_path / "x.png", panel_size=(3, 4), dpi=50, title="t")
+    img = imread(out)
+    assert img.shape[:2] == (4 * 50, 2 * 3 * 50)
+    assert img[..., :3].var() > 1e-3  # not blank
+    # the left panel shows red and blue halves (left of subject = +x = screen right in front view)
+    left = img[:, : 3 * 50, :3]
+    red = (left[..., 0] > 0.5) & (left[..., 2] < 0.3)
+    blue = (left[..., 2] > 0.5) & (left[..., 0] < 0.3)
+    cols = np.arange(left.shape[1])[None, :].repeat(left.shape[0], 0)
+    assert red.sum() > 100 and blue.sum() > 100
+    assert cols[red].mean() > cols[blue].mean()
+
+
+def test_points_are_drawn_on_top_of_the_mesh(tmp_path):
+    v, f = _sphere()
+    # a point at the centre of the sphere: hidden by the surface in a real renderer, shown here
+    out = render_panels([Panel((MeshLayer(v, f), PointLayer(np.zeros((1, 3)), color=(0, 1, 0), size=200)))],
+                        tmp_path / "p.png", panel_size=(2, 2), dpi=50)
+    img = imread(out)[..., :3]
+    green = (img[..., 1] > 0.6) & (img[..., 0] < 0.3) & (img[..., 2] < 0.3)
+    assert green.sum() > 20
+
+
+def test_camera_views_follow_the_subject_frame():
+    # front view of a +y-up, +z-facing subject: screen right = subject's left (+x)
+    b = camera_basis("front")
+    assert np.allclose(b, np.eye(3))
+    # a subject lying along x (up = +x) facing +y: screen up must be +x
+    b = camera_basis("front", up=(1, 0, 0), front=(0, 1, 0))
+    assert np.allclose(b[1], [1, 0, 0]) and np.allclose(b[2], [0, 1, 0])
+    for view in ("back", "left", "right", "top", "bottom", (10, 20)):
+        b = camera_basis(view)
+        assert np.allclose(b @ b.T, np.eye(3), atol=1e-9) and np.linalg.det(b) > 0
+    with pytest.raises(ValueError):
+        camera_basis("sideways")
+
+
+def test_large_meshes_are_decimated_and_keep_colours():
+    m = trimesh.creation.icosphere(subdivisions=5)  # 20480 faces
+    v, f = np.asarray(m.vertices), np.asarray(m.faces)
+    c = np.where(v[:, :1] > 0, [[1.0, 0, 0]], [[0, 0, 1.0]])
+    v2, f2, c2 = decimate_for_drawing(v, f, 4000, c)
+    assert 3000 < len(f2) <= 4000
+    assert np.all(np.isin(c2, [0.0, 1.0]))
+    assert np.array_equal(c2[:, 0] > 0.5, v2[:, 0] > 0) or np.mean((c2[:, 0] > 0.5) == (v2[:, 0] > 0)) > 0.98
+
+
+def test_bone_colors_are_distinct():
+    c = bone_colors(17)
+    assert c.shape == (17, 3) and c.min() >= 0 and c.max() <= 1
+    d = np.linalg.norm(c[:, None] - c[None], axis=2) + np.eye(17)
+    assert d.min() > 0.1
+    assert bone_colors(30).shape == (30, 3)
+
+
+def test_views_helper_makes_one_panel_per_view():
+    v, f = _sphere()
+    ps = views([MeshLayer(v, f)], ("front", "left", (10, 10)))
+    assert [p.view for p in ps] == ["front", "left", (10, 10)]
