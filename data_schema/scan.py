@@ -111,6 +111,38 @@ def _read_mesh(path: Path):
     return loaded
 
 
+def _declared_face_count(path: Path) -> int | None:
+    """Number of faces (polygons) the file declares, to tell whether trimesh split polygons."""
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".ply":
+            with open(path, "rb") as fh:
+                for _ in range(200):
+                    line = fh.readline()
+                    if not line or line.startswith(b"end_header"):
+                        break
+                    parts = line.split()
+                    if len(parts) == 3 and parts[0] == b"element" and parts[1] == b"face":
+                        return int(parts[2])
+        elif suffix == ".off":
+            with open(path, "rb") as fh:
+                tokens = []
+                for line in fh:
+                    line = line.split(b"#")[0].strip()
+                    if line:
+                        tokens += line.split()
+                    if len(tokens) >= 3 and tokens[0].upper().endswith(b"OFF") and len(tokens) >= 4:
+                        return int(tokens[2])
+                    if len(tokens) >= 3 and not tokens[0].upper().endswith(b"OFF"):
+                        return int(tokens[1])
+        elif suffix == ".obj":
+            with open(path, "rb") as fh:
+                return sum(1 for line in fh if line.startswith(b"f "))
+    except (OSError, ValueError):
+        return None
+    return None
+
+
 def load_scan(path: str | Path, units: str = "auto") -> Scan:
     """Load, validate and repair a scan of a human body.
 
@@ -144,11 +176,16 @@ def load_scan(path: str | Path, units: str = "auto") -> Scan:
     if not head:
         raise EmptyMeshError("is empty (0 bytes)", path=path)
     mesh = _read_mesh(path)
+    report = []
+    if len(mesh.faces) and len(mesh.vertices) >= 3 * len(mesh.faces):
+        # A triangle soup (STL always is): weld coincident corners so the surface is connected.
+        mesh.merge_vertices(merge_tex=True, merge_norm=True)
+        report.append("coincident vertices of a triangle soup were welded (vertex ids are not the file's)")
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64)
-    report = []
-    if mesh.metadata.get("triangulated") or getattr(mesh, "_bodycorr_triangulated", False):
-        report.append("non-triangle faces were triangulated")
+    declared = _declared_face_count(path)
+    if declared is not None and declared < len(faces):
+        report.append(f"{len(faces) - declared} extra triangles came from splitting non-triangle faces")
     return scan_from_arrays(vertices, faces, units=units, path=str(path), report=report)
 
 
