@@ -99,3 +99,390 @@ def evaluation_pairs(items: list) -> dict[str, list[tuple[int, int]]]:
         elif same_subject and not same_pose:
             intra.append((a, b))
     return {"inter": inter, "intra": intra}
+
+
+# ---------------------------------------------------------------------------------------------
+# Evaluation of pipeline results over a database (``bodycorr evaluate``).
+
+SUCCESS_DEFINITION = (
+    "A scan is a success when its chosen landmark option is not mirrored (its predicted landmarks are "
+    "closer to the ground-truth landmarks than to their left/right-swapped counterparts, by mean distance) "
+    "AND its correspondence error is under 5 cm: the mean over its ground-truth vertices of the error "
+    "against a known dense map, or, for sets with vertex-index ground truth, the mean of its inter-subject "
+    "pair errors (intra-subject when the set has one subject). Without any ground-truth correspondence, "
+    "the second condition is a shape distance under 1 cm."
+)
+
+
+def landmark_errors(predicted_m: np.ndarray, truth_m: np.ndarray) -> np.ndarray:
+    """Per-landmark Euclidean errors (meters) of (14, 3) predictions."""
+    return np.linalg.norm(np.asarray(predicted_m, float) - np.asarray(truth_m, float), axis=1)
+
+
+def is_mirrored(predicted_m: np.ndarray, truth_m: np.ndarray) -> bool:
+    """True when the prediction is closer to the left/right-swapped ground truth than to the truth."""
+    from data_schema.landmarks import MIRROR_PERMUTATION
+
+    direct = landmark_errors(predicted_m, truth_m).mean()
+    swapped = landmark_errors(predicted_m, np.asarray(truth_m)[MIRROR_PERMUTATION]).mean()
+    return bool(swapped < direct)
+
+
+def read_result(out_dir: str | Path):
+    """(report dict, fitted vertices in meters, chosen landmarks (14,3) m, option landmarks list) of a result."""
+    import json
+
+    import trimesh
+
+    from data_schema.landmark_io import read_landmarks
+    from data_schema.landmarks import as_array
+    from data_schema.units import UNIT_SCALE
+
+    out_dir = Path(out_dir)
+    report = json.loads((out_dir / "report.json").read_text())
+    points, units, doc = read_landmarks(out_dir / "landmarks.json")
+    s = UNIT_SCALE[units]
+    options = [as_array(o["landmarks"]) * s for o in doc.get("options", [])] or [points * s]
+    scan_units = report.get("scan_units", units)
+    fitted = np.asarray(trimesh.load(out_dir / "fitted.ply", process=False).vertices, float) * UNIT_SCALE[scan_units]
+    return report, fitted, points * s, options
+
+
+def evaluate_results(db, results: dict, faces: np.ndarray, gt_stride: int = 1, progress: bool = False) -> dict:
+    """Metrics of finished pipeline results.
+
+    Parameters
+    ----------
+    db : a :class:`~data_schema.database.LandmarkDatabase`.
+    results : item id -> output folder (items without a result count as failures).
+    faces : the template's faces (the fitted meshes' topology).
+    gt_stride : use every ``gt_stride``-th ground-truth vertex for pair errors (speed; 1 = all).
+
+    Returns a JSON-ready dict: per item, per landmark (Table 1 for the automatic choice and the best of 8),
+    success rate, shape distance mean/std, inter/intra-subject correspondence errors.
+    """
+    from data_schema.landmarks import LANDMARK_NAMES
+
+    items = list(db)
+    per_item, fits, auto_err, best_err = [], {}, [], []
+    iterator = items
+    if progress:
+        from tqdm import tqdm
+        iterator = tqdm(items, desc="metrics", unit="scan", leave=False)
+    for it in iterator:
+        out = results.get(it.id)
+        row = {"id": it.id, "subject": it.meta.get("subject"), "pose": it.meta.get("pose")}
+        if out is None or not (Path(out) / "report.json").is_file():
+            row.update(status="failed", reason="no result")
+            per_item.append(row)
+            continue
+        report, fitted, chosen_lm, options = read_result(out)
+        truth = it.landmarks_m
+        e_auto = landmark_errors(chosen_lm, truth)
+        e_opts = [landmark_errors(o, truth) for o in options]
+        e_best = min(e_opts, key=lambda e: e.mean())
+        auto_err.append(e_auto)
+        best_err.append(e_best)
+        row.update(status=report.get("status"), flagged=bool(report.get("flagged")), flags=report.get("flags", []),
+                   shape_distance_mm=1000 * float(report["shape_distance_m"]),
+                   landmark_error_mm=float(1000 * e_auto.mean()), best_landmark_error_mm=float(1000 * e_best.mean()),
+                   auto_is_best=bool(e_auto.mean() <= e_best.mean() + 1e-9), mirrored=is_mirrored(chosen_lm, truth),
+                   seconds=report.get("timings", {}).get("total"))
+        tmap = it.meta.get("template_map")
+        if tmap:
+            z = np.load(Path(db.root) / tmap)
+            scan = it.load_scan()
+            src = scan.source_ids if scan.source_ids is not None else np.arange(scan.n_vertices)
+            e = map_correspondence_error(fitted, faces, scan.vertices, z["face"][src], z["bary"][src])
+            row["correspondence"] = ErrorSummary.of(e).as_dict()
+        fits[it.id] = fitted
+        per_item.append(row)
+
+    # Pairwise ground truth (vertex index).
+    pairs = evaluation_pairs(items)
+    pair_rows = {"inter": [], "intra": []}
+    gt_cache: dict[str, np.ndarray] = {}
+
+    def gt(it):
+        if it.id not in gt_cache:
+            from data_schema.units import UNIT_SCALE
+            gt_cache[it.id] = ground_truth_vertices(it.mesh, it.meta.get("gt_count"), UNIT_SCALE[it.units])[::gt_stride]
+        return gt_cache[it.id]
+
+    all_pair_errors = {"inter": [], "intra": []}
+    per_scan_pair = {}
+    for kind in ("inter", "intra"):
+        todo = [(a, b) for a, b in pairs[kind] if items[a].id in fits and items[b].id in fits]
+        if progress:
+            from tqdm import tqdm
+            todo = tqdm(todo, desc=f"{kind}-subject pairs", unit="pair", leave=False)
+        for a, b in todo:
+            A, B = items[a], items[b]
+            e = pair_correspondence_error(fits[A.id], fits[B.id], faces, gt(A), gt(B))
+            all_pair_errors[kind].append(e)
+            s = ErrorSummary.of(e)
+            pair_rows[kind].append({"a": A.id, "b": B.id, **s.as_dict()})
+            for k in (A.id, B.id):
+                per_scan_pair.setdefault((kind, k), []).append(s.mean_cm)
+    for row in per_item:
+        for kind in ("inter", "intra"):
+            v = per_scan_pair.get((kind, row["id"]))
+            if v:
+                row[f"{kind}_pair_error_cm"] = float(np.mean(v))
+
+    # Success.
+    n_done = 0
+    for row in per_item:
+        if row.get("status") in (None, "failed"):
+            row["success"] = False
+            continue
+        n_done += 1
+        if "correspondence" in row:
+            err_cm = row["correspondence"]["mean_cm"]
+        else:
+            err_cm = row.get("inter_pair_error_cm", row.get("intra_pair_error_cm"))
+        ok_corr = (err_cm < 5.0) if err_cm is not None else (row["shape_distance_mm"] < 10.0)
+        row["success"] = bool(ok_corr and not row["mirrored"])
+
+    def table(errs):
+        if not errs:
+            return {}
+        E = 1000 * np.array(errs)
+        return {n: {"mean_mm": float(E[:, i].mean()), "std_mm": float(E[:, i].std()), "max_mm": float(E[:, i].max())}
+                for i, n in enumerate(LANDMARK_NAMES)}
+
+    done = [r for r in per_item if r.get("status") not in (None, "failed")]
+    sd = np.array([r["shape_distance_mm"] for r in done]) if done else np.zeros(0)
+    succ = [r for r in done if r["success"]]
+    sd_succ = np.array([r["shape_distance_mm"] for r in succ]) if succ else np.zeros(0)
+    summary = {
+        "database": db.name,
+        "n_items": len(items),
+        "n_results": n_done,
+        "success_definition": SUCCESS_DEFINITION,
+        "success_rate": float(len(succ) / len(items)) if items else float("nan"),
+        "mirrored_rate": float(np.mean([r["mirrored"] for r in done])) if done else float("nan"),
+        "flagged_rate": float(np.mean([r["flagged"] for r in done])) if done else float("nan"),
+        "flag_precision": _flag_quality(done),
+        "shape_distance_mm": {"mean": float(sd.mean()) if sd.size else None, "std": float(sd.std()) if sd.size else None,
+                              "median": float(np.median(sd)) if sd.size else None},
+        "shape_distance_mm_successes": {"mean": float(sd_succ.mean()) if sd_succ.size else None,
+                                        "std": float(sd_succ.std()) if sd_succ.size else None},
+        "landmarks_auto": table(auto_err),
+        "landmarks_best_of_8": table(best_err),
+        "landmarks_auto_mean_mm": float(1000 * np.mean(auto_err)) if auto_err else None,
+        "landmarks_best_mean_mm": float(1000 * np.mean(best_err)) if best_err else None,
+        "auto_is_best_rate": float(np.mean([r["auto_is_best"] for r in done])) if done else None,
+        "gt_stride": gt_stride,
+    }
+    for kind in ("inter", "intra"):
+        if all_pair_errors[kind]:
+            summary[f"{kind}_subject"] = {**ErrorSummary.of(np.concatenate(all_pair_errors[kind])).as_dict(),
+                                          "pairs": len(all_pair_errors[kind])}
+    maps = [r["correspondence"]["mean_cm"] for r in done if "correspondence" in r]
+    if maps:
+        summary["map_error_mean_cm"] = float(np.mean(maps))
+    return {"summary": summary, "items": per_item, "pairs": pair_rows}
+
+
+def _flag_quality(done: list) -> dict:
+    """How well the failure flag predicts failure: precision and recall of 'flagged' for 'not success'."""
+    if not done:
+        return {}
+    flagged = np.array([r["flagged"] for r in done])
+    failed = np.array([not r["success"] for r in done])
+    tp = int(np.sum(flagged & failed))
+    return {"flagged": int(flagged.sum()), "failed": int(failed.sum()), "flagged_and_failed": tp,
+            "precision": float(tp / flagged.sum()) if flagged.sum() else None,
+            "recall": float(tp / failed.sum()) if failed.sum() else None}
+
+
+def markdown_report(metrics: dict, title: str = "bodycorr evaluation") -> str:
+    """The evaluation as Markdown: summary, Table 1 (auto and best of 8), correspondence errors."""
+    s = metrics["summary"]
+    lines = [f"# {title}: {s['database']}", "",
+             f"- scans: {s['n_items']} ({s['n_results']} with a result)",
+             f"- success rate: {100 * s['success_rate']:.1f}%  (definition below)",
+             f"- mirrored choices: {100 * s['mirrored_rate']:.1f}%; flagged: {100 * s['flagged_rate']:.1f}%",
+             ]
+    sd = s["shape_distance_mm"]
+    if sd["mean"] is not None:
+        lines.append(f"- shape distance: mean {sd['mean']:.2f} mm, std {sd['std']:.2f} mm, median {sd['median']:.2f} mm")
+        ss = s["shape_distance_mm_successes"]
+        if ss["mean"] is not None:
+            lines.append(f"- shape distance over successes: mean {ss['mean']:.2f} mm, std {ss['std']:.2f} mm")
+    for kind in ("inter", "intra"):
+        k = s.get(f"{kind}_subject")
+        if k:
+            lines.append(f"- {kind}-subject correspondence error: {k['mean_cm']:.2f} cm mean, "
+                         f"{100 * k['under_5cm']:.1f}% under 5 cm, {100 * k['under_10cm']:.1f}% under 10 cm "
+                         f"({k['pairs']} pairs)")
+    if "map_error_mean_cm" in s:
+        lines.append(f"- correspondence error against the known dense map: {s['map_error_mean_cm']:.2f} cm mean")
+    if s.get("landmarks_auto_mean_mm") is not None:
+        lines.append(f"- landmark error: automatic choice {s['landmarks_auto_mean_mm']:.1f} mm, best of 8 "
+                     f"{s['landmarks_best_mean_mm']:.1f} mm; automatic choice is the best in "
+                     f"{100 * s['auto_is_best_rate']:.0f}% of scans")
+    fq = s.get("flag_precision") or {}
+    if fq:
+        lines.append(f"- failure flag: {fq['flagged']} flagged, {fq['failed']} failed, {fq['flagged_and_failed']} both")
+    lines += ["", "## Landmark error (mm), the paper's Table 1", "",
+              "| landmark | auto mean | auto std | auto max | best-of-8 mean | best-of-8 std | best-of-8 max |",
+              "|---|---|---|---|---|---|---|"]
+    for name, a in s.get("landmarks_auto", {}).items():
+        b = s["landmarks_best_of_8"][name]
+        lines.append(f"| {name} | {a['mean_mm']:.1f} | {a['std_mm']:.1f} | {a['max_mm']:.1f} | "
+                     f"{b['mean_mm']:.1f} | {b['std_mm']:.1f} | {b['max_mm']:.1f} |")
+    lines += ["", "## Success", "", s["success_definition"], ""]
+    worst = sorted([r for r in metrics["items"] if "shape_distance_mm" in r], key=lambda r: -r["shape_distance_mm"])[:5]
+    if worst:
+        lines += ["## Worst scans by shape distance", "", "| scan | shape distance (mm) | landmark error (mm) | mirrored | flagged | success |",
+                  "|---|---|---|---|---|---|"]
+        for r in worst:
+            lines.append(f"| {r['id']} | {r['shape_distance_mm']:.2f} | {r['landmark_error_mm']:.1f} | {r['mirrored']} | "
+                         f"{r['flagged']} | {r['success']} |")
+    return "\n".join(lines) + "\n"
+
+
+def evaluate_database(db, out_root: Path, *, template=None, model=None, units: str = "auto", options=None,
+                      workers: int = 1, gt_stride: int = 1, progress: bool = False, picture: bool = True) -> dict:
+    """Run the pipeline on every item of ``db`` (resuming finished ones) and write the evaluation.
+
+    Writes ``out_root/results/<id>/`` per scan, ``evaluation.json``, ``evaluation.md`` and plots.
+    """
+    import json
+
+    from data_schema.template import load_template
+
+    from .assets import default_template
+
+    out_root = Path(out_root)
+    results_dir = out_root / "results"
+    results_dir.mkdir(parents=True, exist_ok=True)
+    tpl = load_template(template) if isinstance(template, (str, Path)) else (template or default_template())
+    done = {}
+    todo = []
+    for it in db:
+        out = results_dir / it.id
+        if (out / "report.json").is_file() and (out / "fitted.ply").is_file():
+            done[it.id] = out
+        else:
+            todo.append(it)
+    failures = run_items(todo, results_dir, template=tpl, model=model, units=units or "auto", options=options,
+                         workers=workers, progress=progress, picture=picture)
+    for it in todo:
+        if it.id not in failures:
+            done[it.id] = results_dir / it.id
+    metrics = evaluate_results(db, done, tpl.faces, gt_stride=gt_stride, progress=progress)
+    for it_id, reason in failures.items():
+        for row in metrics["items"]:
+            if row["id"] == it_id:
+                row["reason"] = reason
+    tmp = out_root / "evaluation.json.tmp"
+    tmp.write_text(json.dumps(metrics, indent=1))
+    tmp.replace(out_root / "evaluation.json")
+    plots = write_plots(metrics, out_root, results_dir)
+    md = markdown_report(metrics)
+    if plots:
+        md += "\n## Plots\n\n" + "\n".join(f"![{p.stem}]({p.name})" for p in plots) + "\n"
+    (out_root / "evaluation.md").write_text(md)
+    return metrics
+
+
+def _run_one(args):
+    item_mesh, item_units, out, template, model, options, picture = args
+    from data_schema.errors import InputError
+
+    from .pipeline import correspond_file
+    try:
+        correspond_file(item_mesh, out, template=template, model=model, units=item_units, options=options,
+                        picture=picture)
+        return None
+    except InputError as e:
+        return str(e)
+    except Exception as e:  # one scan's failure must not stop the evaluation; the reason is recorded
+        import logging
+        logging.getLogger(__name__).exception("scan %s failed", item_mesh)
+        return f"{type(e).__name__}: {e}"
+
+
+def run_items(items, results_dir: Path, *, template, model, units, options, workers, progress, picture) -> dict:
+    """Correspond each item into ``results_dir/<id>``; returns {id: failure reason}."""
+    jobs = [(str(it.mesh), it.units if units == "auto" else units, results_dir / it.id, template, model, options, picture)
+            for it in items]
+    failures = {}
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=len(jobs), desc="correspond", unit="scan")
+    if workers > 1 and len(jobs) > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
+            for it, reason in zip(items, ex.map(_run_one, jobs)):
+                if reason:
+                    failures[it.id] = reason
+                if bar:
+                    bar.update()
+    else:
+        for it, job in zip(items, jobs):
+            reason = _run_one(job)
+            if reason:
+                failures[it.id] = reason
+            if bar:
+                bar.update()
+    if bar:
+        bar.close()
+    return failures
+
+
+def write_plots(metrics: dict, out_root: Path, results_dir: Path) -> list[Path]:
+    """Histograms of errors, per-landmark bars and the worst cases; returns the PNG paths."""
+    import shutil
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from data_schema.landmarks import LANDMARK_NAMES
+
+    s = metrics["summary"]
+    paths = []
+    if s.get("landmarks_auto"):
+        fig, ax = plt.subplots(figsize=(9, 3.5))
+        x = np.arange(len(LANDMARK_NAMES))
+        ax.bar(x - 0.2, [s["landmarks_auto"][n]["mean_mm"] for n in LANDMARK_NAMES], 0.4, label="automatic choice")
+        ax.bar(x + 0.2, [s["landmarks_best_of_8"][n]["mean_mm"] for n in LANDMARK_NAMES], 0.4, label="best of 8")
+        ax.set_xticks(x, LANDMARK_NAMES, rotation=45, ha="right")
+        ax.set_ylabel("mean error (mm)")
+        ax.legend()
+        fig.tight_layout()
+        p = out_root / "landmark_errors.png"
+        fig.savefig(p, dpi=100)
+        plt.close(fig)
+        paths.append(p)
+    rows = [r for r in metrics["items"] if "shape_distance_mm" in r]
+    if rows:
+        fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
+        axes[0].hist([r["shape_distance_mm"] for r in rows], bins=20)
+        axes[0].set_xlabel("shape distance (mm)")
+        corr = [r.get("inter_pair_error_cm", r.get("intra_pair_error_cm", (r.get("correspondence") or {}).get("mean_cm")))
+                for r in rows]
+        corr = [c for c in corr if c is not None]
+        if corr:
+            axes[1].hist(corr, bins=20)
+            axes[1].set_xlabel("correspondence error per scan (cm)")
+        for ax in axes:
+            ax.set_ylabel("scans")
+        fig.tight_layout()
+        p = out_root / "error_histograms.png"
+        fig.savefig(p, dpi=100)
+        plt.close(fig)
+        paths.append(p)
+        for k, r in enumerate(sorted(rows, key=lambda r: -r["shape_distance_mm"])[:3]):
+            src = results_dir / r["id"] / "fit.png"
+            if src.is_file():
+                dst = out_root / f"worst_{k + 1}_{r['id']}.png"
+                shutil.copyfile(src, dst)
+                paths.append(dst)
+    return paths

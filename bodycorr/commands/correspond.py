@@ -1,0 +1,64 @@
+"""bodycorr correspond: the whole landmark-free pipeline on one scan."""
+from __future__ import annotations
+
+from pathlib import Path
+
+NAME = "correspond"
+ORDER = 10
+HELP = "landmark-free correspondence of one scan: landmarks, 8 options, posture + shape fit, best kept"
+DESCRIPTION = """\
+Predict the 14 landmarks of SCAN (8 symmetric options), fit the template's posture and shape for each
+option worth fitting (hopeless options are pruned after posture fitting), and keep the option with the
+least shape distance. Writes to OUT: fitted.ply, posture.ply, correspondence.npz, report.json (every
+option, the choice, a confidence and failure flags), landmarks.json and fit.png.
+
+Exit code 0 when the result looks right, 1 when it is flagged as likely wrong (see report.json), 2 on
+bad input.
+
+example:
+  bodycorr correspond scan.ply --out result
+"""
+
+
+def add_common_arguments(p) -> None:
+    """Options shared by correspond, batch, demo and evaluate."""
+    p.add_argument("--template", metavar="PATH", help="a *.template.npz (default: the bundled MakeHuman template)")
+    p.add_argument("--model", metavar="MODEL", help="a landmark model file (default: the bundled model)")
+    p.add_argument("--units", default="auto", help="units of the scan: auto (default, from its extent), m, cm, mm, in")
+    p.add_argument("--max-options", type=int, default=8, metavar="K",
+                   help="fit at most the K best-ranked of the 8 landmark options (default 8)")
+    p.add_argument("--no-picture", action="store_true", help="do not render fit.png")
+
+
+def pipeline_options(args):
+    from bodycorr.pipeline import PipelineOptions
+    if not 1 <= args.max_options <= 8:
+        from data_schema.errors import InputError
+        raise InputError(f"--max-options must be 1-8, got {args.max_options}")
+    return PipelineOptions(max_options=args.max_options)
+
+
+def add_arguments(p) -> None:
+    p.add_argument("scan", help="a PLY, OBJ, OFF or STL triangle mesh of one person")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (created; replaced if it exists)")
+    add_common_arguments(p)
+
+
+def print_summary(report: dict, out: Path) -> None:
+    flags = report.get("flags", [])
+    print(f"{report['status']}: shape distance {report['shape_distance_mm']:.2f} mm, option "
+          f"{report['chosen_option']} of {len(report['options'])}, confidence {report['confidence']:.2f}, "
+          f"{report['timings'].get('total', 0):.1f} s -> {out}")
+    for f in flags:
+        print(f"  flag: {f}")
+
+
+def run(args) -> int:
+    from bodycorr.pipeline import correspond_file
+
+    out = Path(args.out)
+    report = correspond_file(args.scan, out, template=args.template, model=args.model, units=args.units,
+                             progress=not args.quiet, options=pipeline_options(args), picture=not args.no_picture)
+    if not args.quiet:
+        print_summary(report, out)
+    return 1 if report["flagged"] else 0

@@ -1,0 +1,281 @@
+"""The whole landmark-free pipeline: 8 landmark options, posture and shape fitting, the best one kept.
+
+:func:`correspond` is the Python entry point; :func:`correspond_file` loads a scan, runs it and writes
+the outputs of ``bodycorr correspond`` into a folder (atomically: a temporary folder renamed at the end).
+
+Beyond the paper:
+
+* options whose posture fit is far worse than the best one are **pruned** before the (costlier) shape
+  fit, and the report says so;
+* the result carries a **confidence** (how clearly the chosen option beats the runner-up that differs in
+  orientation) and **flags** for likely failures (large shape distance, a limit hit, an ambiguous mirror
+  choice, landmarks that disagree with the fit) instead of returning a bad result silently.
+"""
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+import fitting
+from data_schema.errors import InputError, NotHumanError
+from data_schema.landmarks import LANDMARK_NAMES, front_direction
+from data_schema.scan import Scan, load_scan
+from data_schema.template import Template
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class PipelineOptions:
+    """Settings of :func:`correspond`.
+
+    Attributes
+    ----------
+    max_options : how many of the model's landmark options (best-ranked first) to fit (1-8).
+    prune_ratio, prune_margin : an option is pruned after posture fitting when its posture distance
+        exceeds ``prune_ratio * best + prune_margin`` (meters).
+    min_shape_fits : the best this many options (by posture distance) are always shape-fitted.
+    flag_distance : a chosen shape distance above this (meters) flags the result.
+    mirror_margin : the chosen option must beat the best differently-oriented option by this
+        relative margin of shape distance, else the result is flagged as an ambiguous mirror choice.
+    posture, shape : extra keyword arguments for ``fitting.fit_posture`` / ``fitting.fit_shape``.
+    """
+
+    max_options: int = 8
+    prune_ratio: float = 1.5
+    prune_margin: float = 0.005
+    min_shape_fits: int = 2
+    flag_distance: float = 0.01
+    mirror_margin: float = 0.05
+    posture: dict = field(default_factory=dict)
+    shape: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True, eq=False)
+class OptionOutcome:
+    """What became of one landmark option."""
+
+    index: int
+    flip: tuple
+    landmark_score: float
+    landmarks: np.ndarray
+    posture: object | None = None
+    shape: object | None = None
+    posture_distance: float = float("inf")
+    shape_distance: float = float("inf")
+    pruned: bool = False
+    note: str = ""
+    seconds: float = 0.0
+
+    @property
+    def facing(self) -> np.ndarray:
+        """Unit front direction of the posed template (from its fitted landmarks)."""
+        return front_direction(self.landmarks)
+
+    def summary(self) -> dict:
+        return {
+            "index": self.index,
+            "flip": [int(s) for s in self.flip],
+            "landmark_score": float(self.landmark_score),
+            "posture_distance_m": _finite(self.posture_distance),
+            "shape_distance_m": _finite(self.shape_distance),
+            "pruned": bool(self.pruned),
+            "note": self.note,
+            "seconds": round(float(self.seconds), 3),
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class Correspondence:
+    """The result of :func:`correspond` (everything in meters, in the scan's frame)."""
+
+    scan: Scan
+    template: Template
+    options: tuple
+    chosen: int
+    confidence: float
+    flags: tuple
+    timings: dict
+
+    @property
+    def best(self) -> OptionOutcome:
+        return self.options[self.chosen]
+
+    @property
+    def fitted_vertices(self) -> np.ndarray:
+        return self.best.shape.vertices
+
+    @property
+    def posture_vertices(self) -> np.ndarray:
+        return self.best.posture.vertices
+
+    @property
+    def landmarks(self) -> np.ndarray:
+        return self.best.landmarks
+
+    @property
+    def shape_distance(self) -> float:
+        return float(self.best.shape_distance)
+
+    @property
+    def flagged(self) -> bool:
+        return bool(self.flags)
+
+    def report(self) -> dict:
+        b = self.best
+        return {
+            "status": "flagged" if self.flagged else "ok",
+            "scan": self.scan.path,
+            "scan_units": self.scan.units,
+            "scan_vertices": int(self.scan.n_vertices),
+            "scan_repairs": list(self.scan.report),
+            "template": self.template.name,
+            "chosen_option": int(self.chosen),
+            "shape_distance_m": float(b.shape_distance),
+            "shape_distance_mm": float(1000 * b.shape_distance),
+            "posture_distance_m": float(b.posture_distance),
+            "confidence": float(self.confidence),
+            "flagged": self.flagged,
+            "flags": list(self.flags),
+            "options": [o.summary() for o in self.options],
+            "timings": {k: round(float(v), 3) for k, v in self.timings.items()},
+        }
+
+
+def _finite(x: float):
+    return None if x is None or not np.isfinite(x) else float(x)
+
+
+def default_model():
+    """The shipped landmark model (trained on bodycorr's synthetic population)."""
+    from lmnet import LandmarkModel
+
+    from .model_assets import default_model_path
+    return LandmarkModel.load(default_model_path())
+
+
+def _progress(iterable, enabled: bool, **kw):
+    if not enabled:
+        return iterable
+    from tqdm import tqdm
+    return tqdm(iterable, **kw)
+
+
+def correspond(scan: Scan, template: Template | None = None, model=None,
+               options: PipelineOptions | None = None, progress: bool = False) -> Correspondence:
+    """Landmark-free correspondence of a scan and a rigged template.
+
+    Parameters
+    ----------
+    scan : a loaded :class:`~data_schema.scan.Scan` (meters).
+    template : the rigged template (default: the shipped MakeHuman template).
+    model : a fitted ``lmnet.LandmarkModel`` (default: the shipped model).
+    options : :class:`PipelineOptions`.
+    progress : show progress bars.
+
+    Returns
+    -------
+    Correspondence with every option's outcome, the chosen one, a confidence and failure flags.
+    """
+    from .assets import default_template
+
+    opts = options or PipelineOptions()
+    template = template or default_template()
+    model = model or default_model()
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    predicted = list(model.predict(scan))[: max(1, min(8, opts.max_options))]
+    timings["landmarks"] = time.perf_counter() - t0
+    if not predicted:
+        raise NotHumanError("no landmark option could be predicted", path=scan.path,
+                            hint="is this a scan of one whole human body?")
+
+    outcomes: list[OptionOutcome] = []
+    t1 = time.perf_counter()
+    for k, opt in enumerate(_progress(predicted, progress, desc="posture", unit="option", leave=False)):
+        ts = time.perf_counter()
+        posture = fitting.fit_posture(template, scan, opt.points, **opts.posture)
+        d = fitting.shape_distance(posture.vertices, scan.vertices)
+        outcomes.append(OptionOutcome(index=k, flip=tuple(getattr(opt, "flip", (1, 1, 1))),
+                                      landmark_score=float(getattr(opt, "score", 0.0)),
+                                      landmarks=np.asarray(posture.vertices)[template.landmark_ids],
+                                      posture=posture, posture_distance=float(d),
+                                      seconds=time.perf_counter() - ts))
+    timings["posture"] = time.perf_counter() - t1
+
+    # Prune hopeless options before shape fitting.
+    order = np.argsort([o.posture_distance for o in outcomes])
+    best_posture = outcomes[order[0]].posture_distance
+    limit = opts.prune_ratio * best_posture + opts.prune_margin
+    keep = {int(i) for i in order[: max(1, opts.min_shape_fits)]}
+    keep |= {o.index for o in outcomes if o.posture_distance <= limit}
+    t2 = time.perf_counter()
+    for o in _progress([o for o in outcomes if o.index in keep], progress, desc="shape", unit="option", leave=False):
+        ts = time.perf_counter()
+        shape = fitting.fit_shape(o.posture.vertices, template.faces, scan, **opts.shape)
+        d = fitting.shape_distance(shape.vertices, scan.vertices)
+        outcomes[o.index] = replace(o, shape=shape, shape_distance=float(d),
+                                    seconds=o.seconds + time.perf_counter() - ts)
+    for o in outcomes:
+        if o.index not in keep:
+            outcomes[o.index] = replace(o, pruned=True, note=(
+                f"pruned after posture fitting: distance {1000 * o.posture_distance:.1f} mm > "
+                f"{1000 * limit:.1f} mm ({opts.prune_ratio:g} x best + {1000 * opts.prune_margin:g} mm)"))
+    timings["shape"] = time.perf_counter() - t2
+
+    chosen = int(np.argmin([o.shape_distance for o in outcomes]))
+    confidence, flags = assess(outcomes, chosen, opts)
+    timings["total"] = time.perf_counter() - t0
+    return Correspondence(scan=scan, template=template, options=tuple(outcomes), chosen=chosen,
+                          confidence=confidence, flags=tuple(flags), timings=timings)
+
+
+def assess(outcomes: list[OptionOutcome], chosen: int, opts: PipelineOptions) -> tuple[float, list[str]]:
+    """Confidence in [0, 1] and failure flags of the chosen option."""
+    best = outcomes[chosen]
+    flags = []
+    if not np.isfinite(best.shape_distance) or best.shape_distance > opts.flag_distance:
+        flags.append(f"large shape distance ({1000 * best.shape_distance:.1f} mm > {1000 * opts.flag_distance:.0f} mm): "
+                     "the fit is likely wrong or the scan is not a whole human body")
+    active = getattr(best.posture, "active_constraints", ()) or ()
+    for name in active:
+        flags.append(f"posture limit active: {name}")
+    # The runner-up that faces another way (a front/back or left/right confusion).
+    others = [o for o in outcomes if o.index != chosen and np.isfinite(o.shape_distance)
+              and np.dot(o.facing, best.facing) < 0.0]
+    if others:
+        rival = min(others, key=lambda o: o.shape_distance)
+        margin = (rival.shape_distance - best.shape_distance) / max(best.shape_distance, 1e-9)
+        confidence = float(np.clip(margin / (4 * opts.mirror_margin), 0.0, 1.0))
+        if margin < opts.mirror_margin:
+            flags.append(f"ambiguous orientation: option {rival.index} facing the other way fits almost as well "
+                         f"({1000 * rival.shape_distance:.1f} vs {1000 * best.shape_distance:.1f} mm)")
+    else:
+        pruned_rivals = [o for o in outcomes if o.index != chosen and np.dot(o.facing, best.facing) < 0.0]
+        confidence = 1.0 if pruned_rivals else 0.5
+    if best.shape_distance > opts.flag_distance:
+        confidence = min(confidence, 0.1)
+    return confidence, flags
+
+
+def correspond_file(scan_path, out_dir, *, template=None, model=None, units: str = "auto", progress: bool = False,
+                    options: PipelineOptions | None = None, picture: bool = True) -> dict:
+    """Load a scan, run :func:`correspond` and write the outputs into ``out_dir``; returns the report."""
+    from .outputs import write_correspondence
+
+    scan = load_scan(scan_path, units=units)
+    if isinstance(template, (str, Path)):
+        from data_schema.template import load_template
+        template = load_template(template)
+    if isinstance(model, (str, Path)):
+        from lmnet import LandmarkModel
+        model = LandmarkModel.load(model)
+    result = correspond(scan, template=template, model=model, options=options, progress=progress)
+    return write_correspondence(result, out_dir, picture=picture)
+
+
+__all__ = ["Correspondence", "OptionOutcome", "PipelineOptions", "correspond", "correspond_file", "default_model"]
