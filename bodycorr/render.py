@@ -280,9 +280,13 @@ def _draw_panel(ax, panel: Panel, box_aspect: float = 1.5, cache: dict | None = 
         col = _rgb_array(layer.color, len(p2), "point")
         ax.scatter(p2[:, 0], p2[:, 1], s=layer.size, c=col, edgecolors="black", linewidths=0.6, zorder=3)
         if layer.labels is not None:
+            # labels point away from the middle of the picture, so pairs of points keep them apart
+            cx = float(np.median(np.concatenate(extents)[:, 0])) if extents else 0.0
             for (x, y), lab in zip(p2, layer.labels):
-                ax.annotate(str(lab), (x, y), xytext=(4, 3), textcoords="offset points", fontsize=6.5,
-                            zorder=4, bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.75))
+                right = x >= cx
+                ax.annotate(str(lab), (x, y), xytext=(4 if right else -4, 3), textcoords="offset points",
+                            ha="left" if right else "right", fontsize=6.5, zorder=4,
+                            bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.75))
     if extents:
         E = np.concatenate(extents)
         lo, hi = E.min(axis=0), E.max(axis=0)
@@ -319,13 +323,13 @@ def render_panels(panels: Sequence[Panel], path, *, panel_size=(4, 6), dpi: int 
     w, h = panel_size
     fig = Figure(figsize=(w * len(panels), h), dpi=dpi)
     FigureCanvasAgg(fig)
-    top = 0.93 if title else 0.97
+    top = 0.91 if title else 0.96
     cache: dict = {}  # decimated meshes, shared by the panels of this call only
     for i, panel in enumerate(panels):
         ax = fig.add_axes((i / len(panels), 0.01, 1.0 / len(panels), top - 0.01))
         _draw_panel(ax, panel, box_aspect=(top - 0.01) * h / w, cache=cache)
     if title:
-        fig.suptitle(title, fontsize=11)
+        fig.suptitle(title, fontsize=11, y=0.99, va="top")
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp.png")
     fig.savefig(tmp, dpi=dpi, format="png", facecolor="white")
@@ -338,3 +342,38 @@ def views(layers: Sequence, views: Sequence = ("front", "left"), *, titles: Sequ
     """The same layers seen from several views, one :class:`Panel` each."""
     titles = titles or [v if isinstance(v, str) else f"elev {v[0]:g} azim {v[1]:g}" for v in views]
     return [Panel(tuple(layers), title=t, view=v, up=up, front=front) for v, t in zip(views, titles)]
+
+
+# ----------------------------------------------------------------------------------------------
+# rigged bodies (template, posed template): mesh coloured by dominant bone, skeleton, landmarks
+
+def skeleton_segments(joints: np.ndarray) -> np.ndarray:
+    """(17, 2, 3) head -> tail segments of the 17 bones from (18, 3) joint positions."""
+    from data_schema.skeleton import BONE_JOINTS
+
+    j = np.asarray(joints, dtype=float)
+    return np.stack([j[[h for h, _ in BONE_JOINTS]], j[[t for _, t in BONE_JOINTS]]], axis=1)
+
+
+def rig_layers(vertices: np.ndarray, faces: np.ndarray, weights: np.ndarray | None = None,
+               joints: np.ndarray | None = None, landmarks: np.ndarray | None = None,
+               labels: Sequence[str] | None = None, *, alpha: float = 1.0) -> tuple:
+    """Layers showing a rigged body: the mesh coloured by each vertex's dominant bone (grey when
+    ``weights`` is None), the skeleton as black lines with joints as small dots, and the landmarks
+    as labelled red points (labels default to the 14 landmark names when 14 points are given)."""
+    from data_schema.landmarks import LANDMARK_NAMES
+
+    if weights is not None:
+        color = bone_colors(np.shape(weights)[1])[np.argmax(weights, axis=1)]
+    else:
+        color = (0.8, 0.8, 0.8)
+    layers = [MeshLayer(vertices, faces, color=color, alpha=alpha)]
+    if joints is not None:
+        layers.append(LineLayer(skeleton_segments(joints), color=(0.05, 0.05, 0.05), width=2.0))
+        layers.append(PointLayer(np.asarray(joints), color=(1.0, 1.0, 1.0), size=12))
+    if landmarks is not None:
+        lm = np.asarray(landmarks, dtype=float)
+        if labels is None and len(lm) == len(LANDMARK_NAMES):
+            labels = LANDMARK_NAMES
+        layers.append(PointLayer(lm, color=(0.9, 0.05, 0.05), size=28, labels=labels))
+    return tuple(layers)

@@ -13,6 +13,9 @@ array                     dtype, shape     meaning
 ``landmark_ids``          int64 (14,)      vertex id of each landmark, canonical order
 ``joints``                float64 (18, 3)  rest joint positions (see ``skeleton``)
 ``weights``               float64 (n, 17)  skinning weights, rows sum to 1
+``source_vertex_ids``     int64 (n,)       optional: vertex id in the source mesh the
+                                           template was built from (MakeHuman base.obj
+                                           for the default template), to apply its targets
 ========================  ===============  ==========================================
 """
 from __future__ import annotations
@@ -43,6 +46,7 @@ class Template:
     weights: np.ndarray
     name: str = "template"
     meta: dict = field(default_factory=dict)
+    source_vertex_ids: np.ndarray | None = None
 
     def __post_init__(self):
         v = np.ascontiguousarray(self.vertices, dtype=np.float64)
@@ -74,8 +78,18 @@ class Template:
             if not np.all(np.isfinite(a)):
                 problems.append("arrays must be finite")
                 break
+        src = None
+        if self.source_vertex_ids is not None:
+            src = np.ascontiguousarray(self.source_vertex_ids, dtype=np.int64)
+            if src.shape != (len(v),):
+                problems.append(f"source_vertex_ids must be ({len(v)},), got {src.shape}")
+            elif len(src) and src.min() < 0:
+                problems.append("source_vertex_ids must be non-negative")
         if problems:
             raise SchemaError("invalid template: " + "; ".join(problems), path=self.meta.get("path"))
+        if src is not None:
+            src.setflags(write=False)
+            object.__setattr__(self, "source_vertex_ids", src)
         for name, a in (("vertices", v), ("faces", f), ("landmark_ids", lm), ("joints", j), ("weights", w)):
             a.setflags(write=False)
             object.__setattr__(self, name, a)
@@ -114,11 +128,12 @@ def save_template(template: Template, path: str | Path) -> Path:
     """Write a template to one compressed NPZ file (atomically)."""
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp.npz")
+    optional = {} if template.source_vertex_ids is None else {"source_vertex_ids": template.source_vertex_ids}
     np.savez_compressed(
         tmp,
         header=np.array(json.dumps(template.header())),
         vertices=template.vertices, faces=template.faces, landmark_ids=template.landmark_ids,
-        joints=template.joints, weights=template.weights,
+        joints=template.joints, weights=template.weights, **optional,
     )
     tmp.replace(path)
     return path
@@ -134,6 +149,8 @@ def load_template(path: str | Path) -> Template:
         with np.load(path, allow_pickle=False) as z:
             header = json.loads(str(z["header"]))
             arrays = {k: z[k] for k in ("vertices", "faces", "landmark_ids", "joints", "weights")}
+            if "source_vertex_ids" in z.files:
+                arrays["source_vertex_ids"] = z["source_vertex_ids"]
     except (KeyError, ValueError, OSError, json.JSONDecodeError) as e:
         raise SchemaError(f"not a bodycorr template file ({type(e).__name__}: {e})", path=path) from None
     validate(header, "template_header", path=path)

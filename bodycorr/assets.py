@@ -1,0 +1,25 @@
+"""The assets that ship with bodycorr (the default rigged template).
+
+The default template is built from MakeHuman's CC0 base mesh and standard rig by
+``tools/build_template.py`` and committed as ``bodycorr/assets/default.template.npz``.
+"""
+from __future__ import annotations
+
+import functools
+from importlib import resources
+from pathlib import Path
+
+from data_schema.template import Template, load_template
+
+DEFAULT_TEMPLATE_FILE = "default.template.npz"
+
+
+def default_template_path() -> Path:
+    """Path of the default template file inside the installed package."""
+    return Path(str(resources.files("bodycorr") / "assets" / DEFAULT_TEMPLATE_FILE))
+
+
+@functools.lru_cache(maxsize=1)
+def default_template() -> Template:
+    """The default rigged template (MakeHuman CC0 body, 14 landmarks, 17 bones); read once, immutable."""
+    return load_template(default_template_path())

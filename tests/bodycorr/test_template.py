@@ -1,0 +1,205 @@
+"""The default rigged template: mesh, frame, landmarks, skeleton and skinning weights."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+from matplotlib.image import imread
+
+from bodycorr.assets import default_template_path
+from bodycorr.cli import main
+from data_schema import skeleton as sk
+from data_schema.errors import SchemaError
+from data_schema.landmarks import LANDMARK_INDEX, LANDMARK_NAMES, MIRROR_PERMUTATION, front_direction
+from data_schema.template import Template, load_template, save_template
+
+B = {n: i for i, n in enumerate(sk.BONE_NAMES)}
+J = sk.JOINT_INDEX
+
+
+def winding_numbers(vertices, faces, points):
+    """Generalised winding number of each point w.r.t. a closed triangle mesh (1 inside, 0 outside).
+
+    Written out here (van Oosterom-Strackee solid angles) so that the test does not rely on the
+    ray-casting backends trimesh may or may not have.
+    """
+    tri = vertices[faces]
+    out = []
+    for p in points:
+        a, b, c = (tri[:, k] - p for k in range(3))
+        la, lb, lc = (np.linalg.norm(x, axis=1) for x in (a, b, c))
+        num = np.einsum("ij,ij->i", a, np.cross(b, c))
+        den = la * lb * lc + np.einsum("ij,ij->i", a, b) * lc + np.einsum("ij,ij->i", b, c) * la \
+            + np.einsum("ij,ij->i", c, a) * lb
+        out.append(2.0 * np.arctan2(num, den).sum() / (4 * np.pi))
+    return np.array(out)
+
+
+def lbs_identity(t: Template) -> np.ndarray:
+    """Linear blend skinning with every bone at the identity transform: sum_b w_ib * (R_b x_i + t_b)."""
+    R = np.repeat(np.eye(3)[None], sk.N_BONES, axis=0)
+    T = np.zeros((sk.N_BONES, 3))
+    per_bone = np.einsum("bij,nj->nbi", R, t.vertices) + T[None]
+    return np.einsum("nb,nbi->ni", t.weights, per_bone)
+
+
+def test_mesh_is_one_closed_surface(default_template):
+    t = default_template
+    m = trimesh.Trimesh(t.vertices, t.faces, process=False)
+    assert m.is_watertight and m.is_winding_consistent
+    assert m.volume > 0.03  # outward-facing, a body's volume in m^3
+    assert len(trimesh.graph.connected_components(m.face_adjacency, nodes=np.arange(len(t.faces)))) == 1
+    assert len(np.unique(t.faces)) == len(t.vertices)  # no unreferenced vertices
+    assert t.vertices.dtype == np.float64 and t.faces.dtype == np.int64
+    # a resolution fit for a scan template: 13380 MakeHuman body vertices, centimetre-scale edges
+    assert 5000 < len(t.vertices) < 20000
+    assert 1 < len(t.faces) / len(t.vertices) < 2.1
+
+
+def test_frame_and_height(default_template):
+    t = default_template
+    lm = {n: t.landmarks[i] for i, n in enumerate(LANDMARK_NAMES)}
+    assert 1.6 <= t.height <= 1.9
+    assert lm["head"][1] > lm["crotch"][1] > lm["l_knee"][1] > lm["l_heel"][1]
+    assert lm["head"][1] - max(lm["l_heel"][1], lm["r_heel"][1]) > 1.5
+    for s in ("l_", "r_"):
+        assert lm[s + "toe"][2] > lm[s + "heel"][2] + 0.15  # facing +z
+    for name in ("shoulder", "elbow", "hand", "knee", "heel", "toe"):
+        assert lm["l_" + name][0] > 0.03 and lm["r_" + name][0] < -0.03  # subject's left at +x
+    assert np.allclose(front_direction(t.landmarks), [0, 0, 1], atol=0.15)
+    assert t.meta["closed_surface"]["watertight"]
+
+
+def test_landmarks_are_surface_vertices_at_their_anatomical_places(default_template):
+    t = default_template
+    ids = t.landmark_ids
+    assert ids.shape == (14,) and len(set(ids.tolist())) == 14
+    assert np.all(np.isin(ids, t.faces))  # on the surface: used by faces
+    v, L = t.vertices, t.landmarks
+    lm = {n: L[i] for i, n in enumerate(LANDMARK_NAMES)}
+    jt = {n: t.joints[i] for i, n in enumerate(sk.JOINT_NAMES)}
+    assert lm["head"][1] == pytest.approx(v[:, 1].max(), abs=0.005)  # top of the head
+    for s in ("l_", "r_"):
+        side = 1.0 if s == "l_" else -1.0
+        # hand = middle fingertip: the arm's far end, next to the hand joint
+        assert np.linalg.norm(lm[s + "hand"] - jt[s + "hand"]) < 0.02
+        assert np.linalg.norm(lm[s + "hand"] - jt[s + "shoulder"]) > 0.55
+        # toe = tip of the 2nd toe: near the front of the foot; heel = back of the heel
+        foot = v[(np.sign(v[:, 0]) == side) & (v[:, 1] < jt[s + "ankle"][1])]
+        assert lm[s + "toe"][2] > foot[:, 2].max() - 0.02
+        assert lm[s + "heel"][2] < foot[:, 2].min() + 0.005
+        # shoulder above its joint, elbow and knee lateral of theirs
+        assert lm[s + "shoulder"][1] > jt[s + "shoulder"][1] + 0.03
+        assert side * (lm[s + "elbow"][0] - jt[s + "elbow"][0]) > 0.02
+        assert side * (lm[s + "knee"][0] - jt[s + "knee"][0]) > 0.03
+        assert abs(lm[s + "knee"][1] - jt[s + "knee"][1]) < 0.03
+    # crotch between the legs: on the midline, between hips and knees
+    assert abs(lm["crotch"][0]) < 1e-6
+    assert jt["l_knee"][1] < lm["crotch"][1] < jt["l_hip"][1]
+
+
+def test_mirrored_landmarks_agree_within_1cm(default_template):
+    L = default_template.landmarks
+    reflected = L * np.array([-1.0, 1.0, 1.0])
+    err = np.linalg.norm(reflected[MIRROR_PERMUTATION] - L, axis=1)
+    assert err.max() < 0.01
+
+
+def test_weights_are_a_partition_of_unity(default_template):
+    w = default_template.weights
+    assert w.shape == (len(default_template.vertices), 17)
+    assert w.min() >= 0.0
+    assert np.allclose(w.sum(axis=1), 1.0, atol=1e-9)
+    # every bone that moves a body part carries weight; the hip bones carry a little
+    mass = w.sum(axis=0)
+    for name in sk.BONE_NAMES:
+        assert mass[B[name]] > 10, name
+    assert mass[B["l_hip"]] < mass[B["l_thigh"]] and mass[B["r_hip"]] < mass[B["r_thigh"]]
+    assert np.allclose(mass[sk.mirror_bone_permutation()], mass, rtol=1e-6)
+
+
+def test_skinning_with_identity_pose_reproduces_rest_mesh(default_template):
+    assert np.allclose(lbs_identity(default_template), default_template.vertices, atol=1e-12, rtol=0)
+
+
+def test_dominant_bones_are_plausible(default_template):
+    t = default_template
+    dom = t.dominant_bone
+    expect = {
+        "head": {"head"}, "crotch": {"lower_back", "l_hip", "r_hip", "l_thigh", "r_thigh"},
+        "r_shoulder": {"r_clavicle", "r_upper_arm"}, "l_shoulder": {"l_clavicle", "l_upper_arm"},
+        "r_elbow": {"r_upper_arm", "r_forearm"}, "l_elbow": {"l_upper_arm", "l_forearm"},
+        "r_hand": {"r_forearm"}, "l_hand": {"l_forearm"},
+        "r_knee": {"r_thigh", "r_shin"}, "l_knee": {"l_thigh", "l_shin"},
+        "r_heel": {"r_foot"}, "l_heel": {"l_foot"}, "r_toe": {"r_foot"}, "l_toe": {"l_foot"},
+    }
+    for name, bones in expect.items():
+        got = sk.BONE_NAMES[dom[t.landmark_ids[LANDMARK_INDEX[name]]]]
+        assert got in bones, (name, got)
+    # no vertex is dominated by a bone far from it (an arm vertex coloured as torso, a foot as a hand)
+    seg = np.stack([t.joints[[h for h, _ in sk.BONE_JOINTS]], t.joints[[e for _, e in sk.BONE_JOINTS]]], 1)
+    a, b = seg[dom, 0], seg[dom, 1]
+    tt = np.clip(np.einsum("ij,ij->i", t.vertices - a, b - a) / np.einsum("ij,ij->i", b - a, b - a), 0, 1)
+    d = np.linalg.norm(t.vertices - (a + tt[:, None] * (b - a)), axis=1)
+    assert d.max() < 0.2
+    # left bones dominate only at +x, right bones only at -x
+    left = np.isin(dom, [i for i, n in enumerate(sk.BONE_NAMES) if n.startswith("l_")])
+    right = np.isin(dom, [i for i, n in enumerate(sk.BONE_NAMES) if n.startswith("r_")])
+    assert t.vertices[left, 0].min() > -0.01 and t.vertices[right, 0].max() < 0.01
+
+
+def test_skeleton_is_inside_the_body_and_symmetric(default_template):
+    t = default_template
+    wn = winding_numbers(t.vertices, t.faces, t.joints)
+    assert np.all(wn > 0.5), dict(zip(sk.JOINT_NAMES, wn.round(2)))
+    mirrored = t.joints[sk.mirror_joint_permutation()] * np.array([-1.0, 1.0, 1.0])
+    assert np.abs(mirrored - t.joints).max() < 1e-6
+    j = {n: t.joints[i] for i, n in enumerate(sk.JOINT_NAMES)}
+    assert j["head"][1] > j["neck"][1] > j["spine"][1] > j["pelvis"][1] > j["l_knee"][1] > j["l_ankle"][1]
+    assert j["l_toe"][2] > j["l_ankle"][2] + 0.1
+
+
+def test_source_vertex_ids_map_to_makehuman(default_template):
+    t = default_template
+    src = t.source_vertex_ids
+    assert src is not None and src.shape == (len(t.vertices),) and src.dtype == np.int64
+    assert len(np.unique(src)) == len(src)
+    assert t.meta["source_scale"] == pytest.approx(0.1)
+
+
+def test_save_load_round_trip(default_template, tmp_path):
+    t = default_template
+    p = save_template(t, tmp_path / "x.template.npz")
+    u = load_template(p)
+    for name in ("vertices", "faces", "landmark_ids", "joints", "weights", "source_vertex_ids"):
+        assert np.array_equal(getattr(u, name), getattr(t, name)), name
+    assert u.name == t.name and u.meta["bone_map"] == t.meta["bone_map"]
+    # without the optional array
+    bare = Template(t.vertices, t.faces, t.landmark_ids, t.joints, t.weights, name="bare")
+    v = load_template(save_template(bare, tmp_path / "bare.template.npz"))
+    assert v.source_vertex_ids is None and np.array_equal(v.vertices, t.vertices)
+    with pytest.raises(SchemaError):
+        Template(t.vertices, t.faces, t.landmark_ids, t.joints, t.weights, source_vertex_ids=np.arange(3))
+
+
+def test_asset_is_small():
+    assert default_template_path().stat().st_size < 3_000_000
+
+
+def test_template_command_writes_mesh_landmarks_and_picture(tmp_path):
+    out = tmp_path / "t"
+    assert main(["template", "--out", str(out), "-q"]) == 0
+    m = trimesh.load(out / "template.ply", process=False)
+    t = load_template(default_template_path())
+    assert np.allclose(m.vertices, t.vertices) and len(m.faces) == len(t.faces)
+    doc = json.loads((out / "landmarks.json").read_text())
+    assert doc["units"] == "m" and list(doc["landmarks"]) == list(LANDMARK_NAMES)
+    assert np.allclose([doc["landmarks"][n] for n in LANDMARK_NAMES], t.landmarks)
+    img = imread(out / "template.png")
+    assert img.shape[1] > 2 * img.shape[0]  # several panels side by side
+    assert img[..., :3].var() > 1e-3
+    # a template given with --template is used; a missing one is a one-line error (exit 2)
+    assert main(["template", "--out", str(tmp_path / "u"), "--template", str(default_template_path()), "-q"]) == 0
+    assert main(["template", "--out", str(tmp_path / "v"), "--template", str(tmp_path / "nope.npz"), "-q"]) == 2
