@@ -1,0 +1,132 @@
+"""``bodycorr batch``: the correspondence pipeline over many scans, resumable, local or on Dask."""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from pathlib import Path
+
+from data_schema.errors import InputError
+
+NAME = "batch"
+HELP = "run correspond on many scans (folders, globs), resumable, in parallel or on a Dask cluster"
+ORDER = 30
+DESCRIPTION = """\
+Run the whole correspondence pipeline on every scan given (files, folders searched recursively for
+.ply/.obj/.off/.stl, or glob patterns) and write, per scan, OUT/<id>/ with the outputs of
+'bodycorr correspond' (ids are the file stems, made unique with their folder names). Failed scans get
+OUT/<id>/error.log instead, with the reason (and the traceback of unexpected errors); a crash, an
+out-of-memory kill or a timeout in one scan never stops the others. OUT/manifest.json lists every
+scan (status done/failed/skipped/pending, reason, timings, shape distance, confidence, flag) and is
+rewritten atomically after every result; results are renamed into place only when complete, so a
+killed run can be continued with --resume, which skips validated results and redoes the rest.
+
+By default the scans run in local worker processes (min(2, cpus), fewer if memory is short, one
+BLAS thread each); --dask-local N starts a Dask LocalCluster, --scheduler tcp://host:8786 uses a
+running Dask cluster (OUT must be on a file system the workers share).
+
+Exit code: 0 every scan has a result, 1 some failed, 2 bad arguments.
+
+Example:
+  bodycorr batch scans/ more/*.ply --out results/ --workers 2
+  bodycorr batch scans/ --out results/ --resume
+"""
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("inputs", nargs="+", metavar="INPUT", help="scan files, folders or glob patterns")
+    parser.add_argument("--out", "-o", required=True, metavar="DIR", help="output folder (created)")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", "-j", type=int, default=None, metavar="N",
+                       help="local worker processes (default: min(2, cpus), capped by available memory)")
+    where.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster (tcp://host:8786)")
+    where.add_argument("--dask-local", type=int, metavar="N", help="start a Dask LocalCluster with N worker processes")
+    again = parser.add_mutually_exclusive_group()
+    again.add_argument("--resume", action="store_true", help="skip scans whose results validate, redo the others")
+    again.add_argument("--overwrite", action="store_true", help="redo every scan of a folder that holds a batch")
+    parser.add_argument("--timeout", type=float, default=1800.0, metavar="S",
+                        help="seconds one scan may take before it is stopped (default 1800; 0: no limit)")
+    parser.add_argument("--no-recursive", action="store_true", help="do not search sub-folders of input folders")
+    parser.add_argument("--max-tasks-per-worker", type=int, default=25, metavar="N",
+                        help="replace a local worker after N scans (default 25)")
+    parser.add_argument("--memory-per-worker", type=float, default=1.5, metavar="GB",
+                        help="memory estimate per local worker used to cap --workers (default 1.5; 0: no cap)")
+    from bodycorr.commands.correspond import add_common_arguments
+
+    corr = parser.add_argument_group("correspond options (applied to every scan)")
+    add_common_arguments(corr)
+    corr.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                      help="any other setting: a field of bodycorr.pipeline.PipelineOptions (e.g. "
+                           "prune_ratio=2) or a keyword of correspond_file; VALUE is parsed as JSON if it can "
+                           "be, else taken as a string; repeatable")
+    # --job module:function swaps the per-scan job (to exercise the engine in tests); hidden from --help.
+    parser.add_argument("--job", default=None, help=argparse.SUPPRESS)
+
+
+def parse_options(pairs) -> dict:
+    """``["a=1", "b=x"]`` -> ``{"a": 1, "b": "x"}`` (values parsed as JSON when they can be)."""
+    out = {}
+    for pair in pairs:
+        key, sep, value = str(pair).partition("=")
+        key = key.strip().replace("-", "_")
+        if not sep or not key.isidentifier():
+            raise InputError(f"--option {pair!r} is not KEY=VALUE")
+        try:
+            out[key] = json.loads(value)
+        except ValueError:
+            out[key] = value
+    return out
+
+
+def job_options(args, extra: dict) -> dict:
+    """Keyword arguments of ``correspond_file`` from the correspond options and ``--option`` pairs."""
+    import dataclasses
+
+    from bodycorr.commands.correspond import pipeline_options
+
+    opts = pipeline_options(args)
+    fields = {f.name for f in dataclasses.fields(opts)}
+    mine = {k: v for k, v in extra.items() if k in fields}
+    rest = {k: v for k, v in extra.items() if k not in fields}
+    try:
+        opts = dataclasses.replace(opts, **mine)
+    except TypeError as e:
+        raise InputError(f"--option: {e}") from None
+    for k in ("template", "model", "scan_path", "out_dir", "progress"):
+        if k in rest:
+            raise InputError(f"--option {k}=... is not allowed here" + (f" (use --{k})" if k in ("template", "model") else ""))
+    return {"units": args.units, "options": opts, "picture": not args.no_picture, **rest}
+
+
+def run(args) -> int:
+    from bodycorr import batch
+
+    if args.workers is not None and args.workers < 1:
+        raise InputError("--workers must be at least 1")
+    if args.dask_local is not None and args.dask_local < 1:
+        raise InputError("--dask-local must be at least 1")
+    if args.template and not Path(args.template).is_file():
+        raise InputError("template file not found", path=args.template)
+    if args.model and not Path(args.model).exists():
+        raise InputError("landmark model not found", path=args.model)
+    if args.timeout is not None and args.timeout < 0:
+        raise InputError("--timeout must be >= 0")
+    if args.units != "auto":
+        from data_schema.units import normalize_units
+        normalize_units(args.units)
+    out = Path(args.out)
+    items = batch.collect_inputs(args.inputs, recursive=not args.no_recursive, exclude=[out])
+    extra = parse_options(args.option)
+    level = logging.WARNING if not args.verbose else logging.INFO
+    if args.job:
+        spec = batch.JobSpec(function=args.job, options={"units": args.units, **extra}, setup=None, log_level=level)
+    else:
+        spec = batch.JobSpec(options=job_options(args, extra), log_level=level,
+                             setup_options={"template": args.template, "model": args.model})
+    summary = batch.run_batch(items, out, spec, workers=args.workers, scheduler=args.scheduler,
+                              dask_local=args.dask_local, resume=args.resume, overwrite=args.overwrite,
+                              timeout=args.timeout or None, max_tasks_per_worker=args.max_tasks_per_worker,
+                              memory_per_worker_gb=args.memory_per_worker or None, progress=not args.quiet)
+    if not args.quiet:
+        print(batch.format_summary(summary))
+    return summary.exit_code

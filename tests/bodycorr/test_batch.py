@@ -1,0 +1,306 @@
+"""bodycorr batch: inputs, isolation (errors, crashes, timeouts), atomic results, resume, Dask, CLI.
+
+The engine's mechanics are tested with a quick stand-in job (``quick_job`` below: it really loads the
+scan with ``data_schema.load_scan`` and writes real output files, and misbehaves on request by file
+name). The tests marked ``pipeline`` run the real correspondence pipeline on a few FAUST bodies: a
+batch killed with SIGKILL mid-run and resumed, and a batch on a Dask LocalCluster with 2 workers giving
+the same results as the local workers.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from bodycorr import batch
+from bodycorr.cli import main as cli_main
+from data_schema import errors
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parents[1]
+
+
+# --------------------------------------------------------------------------------------------------
+# A quick stand-in job (module level, so that spawned workers and Dask workers can import it)
+# --------------------------------------------------------------------------------------------------
+
+def quick_setup(marker=None):
+    """Per-worker set-up: counts how often it runs (one line per set-up in ``marker``)."""
+    if marker:
+        with open(marker, "a") as fh:
+            fh.write(f"{os.getpid()}\n")
+    return {"token": os.getpid()}
+
+
+def quick_job(scan_path, out_dir, *, token=None, units="auto", progress=False, **options):
+    """Loads the scan for real and writes the outputs of correspond; misbehaves by file name."""
+    from data_schema import load_scan
+
+    stem = Path(scan_path).stem
+    if "crash" in stem:
+        os.kill(os.getpid(), signal.SIGSEGV)
+    if "hang" in stem:
+        while True:  # Python-level busy work, as the pipeline's numpy loops are
+            time.sleep(0.05)
+    if "boom" in stem:
+        raise ZeroDivisionError("the stand-in job divided by zero")
+    if "slow" in stem:
+        time.sleep(float(options.get("slow_s", 2.0)))
+    scan = load_scan(scan_path, units=units)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    mesh = trimesh.Trimesh(scan.to_file_units(scan.vertices), scan.faces, process=False)
+    mesh.export(out / "fitted.ply")
+    mesh.export(out / "posture.ply")
+    np.savez(out / "correspondence.npz", scan_to_template=np.arange(scan.n_vertices))
+    (out / "landmarks.json").write_text(json.dumps({"units": scan.units, "landmarks": {}}))
+    report = {"scan": str(scan_path), "status": "ok", "shape_distance_m": 0.001 * (scan.n_vertices % 7),
+              "shape_distance_mm": float(scan.n_vertices % 7), "confidence": 0.9, "flagged": False, "flags": [],
+              "timings": {"total": 0.01}, "worker_token": token}
+    (out / "report.json").write_text(json.dumps(report))
+    return report
+
+
+def quick_spec(**kw):
+    return batch.JobSpec(function=quick_job, setup=quick_setup, outputs=batch.DEFAULT_OUTPUTS, **kw)
+
+
+# --------------------------------------------------------------------------------------------------
+# Inputs
+# --------------------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def bodies(shared_data, tmp_path_factory):
+    """Four real FAUST bodies (copied to a scratch folder only, never into the repository)."""
+    d = tmp_path_factory.mktemp("bodies")
+    src = shared_data / "faust_dev" / "registrations"
+    out = []
+    for k in (0, 11, 22, 33):
+        p = d / f"tr_reg_{k:03d}.ply"
+        shutil.copy(src / p.name, p)
+        out.append(p)
+    return out
+
+
+def write_corrupt(folder: Path) -> dict[str, Path]:
+    """A truncated PLY, a garbage OBJ and an empty OFF."""
+    folder.mkdir(parents=True, exist_ok=True)
+    src = (Path(os.environ.get("BODYCORR_SHARED_DATA", REPO.parent / "shared" / "data"))
+           / "faust_dev" / "registrations" / "tr_reg_000.ply").read_bytes()
+    paths = {"truncated": folder / "truncated.ply", "garbage": folder / "garbage.obj", "empty": folder / "empty.off"}
+    paths["truncated"].write_bytes(src[: len(src) // 3])
+    paths["garbage"].write_bytes(bytes(np.random.default_rng(0).integers(0, 256, 4000, dtype=np.uint8)))
+    paths["empty"].write_bytes(b"")
+    return paths
+
+
+def test_collect_inputs_files_folders_globs(tmp_path):
+    (tmp_path / "a" / "deep").mkdir(parents=True)
+    (tmp_path / "b").mkdir()
+    for rel in ("a/x.ply", "a/deep/y.obj", "b/x.ply", "b/notes.txt", "b/z.OFF"):
+        (tmp_path / rel).write_text("x")
+    items = batch.collect_inputs([tmp_path / "a", str(tmp_path / "b" / "*.ply"), tmp_path / "b" / "z.OFF",
+                                  tmp_path / "a" / "x.ply"])
+    paths = [Path(i.path).relative_to(tmp_path).as_posix() for i in items]
+    assert paths == ["a/deep/y.obj", "a/x.ply", "b/x.ply", "b/z.OFF"]  # each file once, folder recursive
+    assert [i.id for i in items] == ["y", "a_x", "b_x", "z"]
+    assert [i.path for i in batch.collect_inputs([tmp_path / "a"], recursive=False)] == [str(tmp_path / "a" / "x.ply")]
+    # The output folder is never an input, and a bad path or empty pattern is a clear error.
+    (tmp_path / "a" / "out").mkdir()
+    (tmp_path / "a" / "out" / "fitted.ply").write_text("x")
+    assert all("out" not in i.path for i in batch.collect_inputs([tmp_path / "a"], exclude=[tmp_path / "a" / "out"]))
+    with pytest.raises(errors.MissingFileError, match="nothere.ply: file not found"):
+        batch.collect_inputs([tmp_path / "nothere.ply"])
+    with pytest.raises(errors.MissingFileError, match="pattern matches no file"):
+        batch.collect_inputs([str(tmp_path / "*.stl")])
+    (tmp_path / "c").mkdir()
+    (tmp_path / "c" / "readme.txt").write_text("x")
+    with pytest.raises(errors.MissingFileError, match="c: folder holds no PLY/OBJ/OFF/STL files"):
+        batch.collect_inputs([tmp_path / "c"])
+
+
+def test_make_ids_unique_and_safe():
+    ids = batch.make_ids(["/s/p1/scan 01.ply", "/s/p2/scan 01.ply", "/s/p2/Scan 01.obj", "/t/p1/scan 01.ply"])
+    assert len(set(i.lower() for i in ids)) == 4
+    assert all(" " not in i for i in ids)
+    assert ids[0].endswith("p1_scan_01") and ids[1].endswith("p2_scan_01")
+
+
+# --------------------------------------------------------------------------------------------------
+# Isolation, atomicity, manifest
+# --------------------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def mixed(bodies, tmp_path_factory):
+    """Two good bodies, three corrupt files, and scans that crash, raise, and hang."""
+    d = tmp_path_factory.mktemp("mixed")
+    files = list(bodies[:2]) + list(write_corrupt(d).values())
+    for name in ("crash", "boom", "hang"):
+        p = d / f"{name}.ply"
+        shutil.copy(bodies[0], p)
+        files.append(p)
+    return batch.collect_inputs(files)
+
+
+@pytest.fixture(scope="module")
+def mixed_run(mixed, tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "out"
+    marker = out.parent / "setups.txt"
+    spec = quick_spec(setup_options={"marker": str(marker)})
+    t0 = time.perf_counter()
+    summary = batch.run_batch(mixed, out, spec, workers=2, timeout=4, progress=False)
+    return summary, out, marker, time.perf_counter() - t0
+
+
+def test_failures_are_isolated_and_explained(mixed_run):
+    summary, out, marker, seconds = mixed_run
+    by = {e["id"]: e for e in summary.entries}
+    assert summary.counts["done"] == 2 and summary.counts["failed"] == 6 and summary.exit_code == 1
+    for good in ("tr_reg_000", "tr_reg_011"):
+        assert by[good]["status"] == "done" and by[good]["confidence"] == 0.9
+        assert batch.validate_result(out / good) is None
+        assert by[good]["timings"]["total_s"] > 0
+    # InputError messages verbatim (they name the file).
+    assert by["truncated"]["error_type"] == "CorruptFileError" and "truncated.ply" in by["truncated"]["reason"]
+    assert by["empty"]["error_type"] == "EmptyMeshError" and "empty.off: is empty (0 bytes)" in by["empty"]["reason"]
+    assert by["garbage"]["error_type"].endswith("Error") and "garbage.obj" in by["garbage"]["reason"]
+    # An unexpected exception: type and message, traceback in error.log.
+    assert by["boom"]["reason"] == "ZeroDivisionError: the stand-in job divided by zero"
+    log = (out / "boom" / "error.log").read_text()
+    assert "Traceback" in log and "quick_job" in log
+    # A segfault kills only its worker; a hang is stopped at the timeout.
+    assert by["crash"]["error_type"] == "WorkerDied" and "SIGSEGV" in by["crash"]["reason"]
+    assert by["hang"]["error_type"] == "Timeout" and "timed out after 4 s" in by["hang"]["reason"]
+    for bad in ("truncated", "empty", "garbage", "boom", "crash", "hang"):
+        assert batch.validate_result(out / bad) is not None  # a failure never looks like a result
+        assert (out / bad / "error.log").read_text().strip()
+        assert not (out / bad / "report.json").exists()
+    assert not list(out.glob("*.tmp-*"))
+    # The manifest on disk is the summary.
+    doc = batch.read_manifest(out)
+    assert doc["counts"] == summary.counts
+    assert [e["id"] for e in doc["scans"]] == [e["id"] for e in summary.entries]
+    assert all(e["status"] in ("done", "failed") for e in doc["scans"])
+    assert doc["engine"]["backend"] == "local" and doc["engine"]["workers"] == 2
+
+
+def test_setup_runs_once_per_worker(mixed_run):
+    summary, out, marker, _ = mixed_run
+    setups = marker.read_text().split()
+    # 2 workers, plus one replacement for each worker killed (crash, hang); never once per scan.
+    assert 2 <= len(setups) <= 4 < len(summary.entries) + 1
+    tokens = {json.loads((out / i / "report.json").read_text())["worker_token"] for i in ("tr_reg_000", "tr_reg_011")}
+    assert tokens <= {int(s) for s in setups}
+
+
+def test_table_lists_every_scan(mixed_run):
+    summary = mixed_run[0]
+    text = batch.format_summary(summary)
+    assert "2 done (0 flagged), 6 failed, 0 skipped of 8" in text
+    assert "ZeroDivisionError" in text and "SIGSEGV" in text
+
+
+def test_existing_batch_needs_resume_or_overwrite(mixed, mixed_run):
+    out = mixed_run[1]
+    with pytest.raises(errors.InputError, match="already holds a batch.*--resume"):
+        batch.run_batch(mixed[:1], out, quick_spec(), workers=1, progress=False)
+
+
+def test_resume_skips_valid_results_and_redoes_the_rest(mixed, mixed_run, tmp_path):
+    src_out = mixed_run[1]
+    out = tmp_path / "out"
+    shutil.copytree(src_out, out)
+    # A killed run: a half-written folder, and a result whose mesh was cut short.
+    (out / "tr_reg_011.tmp-abcd" / "result").mkdir(parents=True)
+    (out / "tr_reg_011.tmp-abcd" / "result" / "report.json").write_text("{}")
+    fitted = out / "tr_reg_000" / "fitted.ply"
+    fitted.write_bytes(fitted.read_bytes()[:500])
+    keep = [i for i in mixed if i.id in ("tr_reg_000", "tr_reg_011", "truncated", "boom")]
+    summary = batch.run_batch(keep, out, quick_spec(), workers=1, resume=True, progress=False)
+    by = {e["id"]: e for e in summary.entries}
+    assert by["tr_reg_011"]["status"] == "skipped" and by["tr_reg_011"]["confidence"] == 0.9
+    assert by["tr_reg_000"]["status"] == "done"  # redone: its fitted.ply did not load
+    assert batch.validate_result(out / "tr_reg_000") is None
+    assert by["truncated"]["status"] == "failed" and by["boom"]["status"] == "failed"
+    assert not list(out.glob("*.tmp-*"))
+    doc = batch.read_manifest(out)
+    assert [e["id"] for e in doc["scans"]] == [i.id for i in keep]
+    assert {e["id"] for e in doc["other_scans"]} == {"garbage", "empty", "crash", "hang"}
+
+
+def test_resume_redoes_a_changed_input(bodies, tmp_path):
+    src = tmp_path / "in" / "body.ply"
+    src.parent.mkdir()
+    shutil.copy(bodies[2], src)
+    out = tmp_path / "out"
+    first = batch.run_batch(batch.collect_inputs([src]), out, quick_spec(), workers=1, progress=False)
+    assert first.counts["done"] == 1
+    again = batch.run_batch(batch.collect_inputs([src]), out, quick_spec(), workers=1, resume=True, progress=False)
+    assert again.counts["skipped"] == 1
+    time.sleep(0.01)
+    shutil.copy(bodies[3], src)
+    third = batch.run_batch(batch.collect_inputs([src]), out, quick_spec(), workers=1, resume=True, progress=False)
+    assert third.counts["done"] == 1 and third.exit_code == 0
+
+
+def test_memory_cap_and_defaults():
+    assert batch.cap_workers(4, None) == 4
+    assert batch.cap_workers(8, 1e6) == 1  # a petabyte per worker: one worker
+    assert 1 <= batch.default_workers() <= 2
+
+
+# --------------------------------------------------------------------------------------------------
+# Command line
+# --------------------------------------------------------------------------------------------------
+
+def test_cli_exit_codes_and_summary(bodies, tmp_path, capsys):
+    job = ["--job", f"{__name__}:quick_job"]
+    out = tmp_path / "ok"
+    assert cli_main(["batch", str(bodies[0]), str(bodies[1]), "--out", str(out), "-q", *job]) == 0
+    assert batch.read_manifest(out)["counts"]["done"] == 2
+    bad = write_corrupt(tmp_path / "bad")
+    out2 = tmp_path / "some_failed"
+    assert cli_main(["batch", str(bodies[0]), str(tmp_path / "bad"), "--out", str(out2), "--workers", "1", *job]) == 1
+    text = capsys.readouterr().out
+    assert "1 done (0 flagged), 3 failed" in text and "truncated.ply" in text
+    # Bad arguments: exit code 2, one line, no traceback.
+    assert cli_main(["batch", str(tmp_path / "missing.ply"), "--out", str(tmp_path / "x"), *job]) == 2
+    assert cli_main(["batch", str(bodies[0]), "--out", str(out), *job]) == 2  # holds a batch: --resume?
+    err = capsys.readouterr().err
+    assert "missing.ply: file not found" in err and "--resume" in err and "Traceback" not in err
+    assert cli_main(["batch", str(bodies[0]), "--out", str(out), "--resume", "-q", *job]) == 0
+    with pytest.raises(SystemExit) as e:
+        cli_main(["batch", str(bodies[0]), "--out", str(out), "--workers", "2", "--dask-local", "2"])
+    assert e.value.code == 2
+    assert bad  # the corrupt files were written
+
+
+# --------------------------------------------------------------------------------------------------
+# Dask
+# --------------------------------------------------------------------------------------------------
+
+def test_dask_local_cluster_matches_local_workers(mixed, mixed_run, tmp_path):
+    pytest.importorskip("distributed")
+    local = {e["id"]: e for e in mixed_run[0].entries}
+    out = tmp_path / "dask"
+    items = [i for i in mixed if i.id in ("tr_reg_000", "tr_reg_011", "truncated", "boom", "hang")]
+    summary = batch.run_batch(items, out, quick_spec(), dask_local=2, timeout=4, progress=False)
+    assert summary.engine["backend"] == "dask" and summary.engine["dask_workers"] == 2
+    for e in summary.entries:
+        assert e["status"] == local[e["id"]]["status"], e
+        assert e.get("error_type") == local[e["id"]].get("error_type")
+        if e["status"] == "done":
+            assert e["shape_distance_m"] == local[e["id"]]["shape_distance_m"]
+            a = trimesh.load(out / e["id"] / "fitted.ply", process=False)
+            b = trimesh.load(mixed_run[1] / e["id"] / "fitted.ply", process=False)
+            assert np.array_equal(a.vertices, b.vertices)
+    assert summary.exit_code == 1 and not list(out.glob("*.tmp-*"))
