@@ -21,8 +21,8 @@ whole against the others (points end up hidden behind or in front of the mesh at
 exact equal aspect for orthographic views and re-projects on every draw, which is slower. The
 projection here is one matrix product; sorting and shading are a few numpy lines.
 
-Meshes with more faces than ``max_faces`` (default 40 000) are decimated for drawing with
-pymeshlab's quadric edge collapse (per-vertex colours carried over by nearest vertex).
+Meshes with more faces than ``max_faces`` (default 40 000) are simplified for drawing with
+pymeshlab's vertex clustering (per-vertex colours carried over by nearest vertex).
 """
 from __future__ import annotations
 
@@ -175,27 +175,38 @@ def camera_basis(view: str | tuple, up=(0.0, 1.0, 0.0), front=(0.0, 0.0, 1.0)) -
 
 def decimate_for_drawing(vertices: np.ndarray, faces: np.ndarray, max_faces: int,
                          colors: np.ndarray | None = None):
-    """Quadric-decimate a mesh to about ``max_faces`` faces (pymeshlab); per-vertex colours follow.
+    """Simplify a mesh to at most about ``max_faces`` faces for drawing; per-vertex colours follow.
 
-    Returns ``(vertices, faces, colors)``; the input is returned unchanged when it is small enough.
+    Uses pymeshlab's vertex-clustering decimation (0.1 s on 100k faces; quadric edge collapse gives
+    nicer meshes but took 2-7 s there, more than drawing them). Colours are carried to the new
+    vertices from the nearest original vertex. Returns ``(vertices, faces, colors)``; the input is
+    returned unchanged when it is small enough.
     """
     if len(faces) <= max_faces:
         return vertices, faces, colors
     import pymeshlab
     from scipy.spatial import cKDTree
 
-    ms = pymeshlab.MeshSet()
-    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=np.asarray(vertices, float), face_matrix=np.asarray(faces, np.int32)))
-    ms.meshing_decimation_quadric_edge_collapse(targetfacenum=int(max_faces), preservenormal=True,
-                                                optimalplacement=False)
-    m = ms.current_mesh()
+    v = np.asarray(vertices, float)
+    f = np.asarray(faces, np.int64)
+    diag = float(np.linalg.norm(np.ptp(v, axis=0)))
+    edge = float(np.mean(np.linalg.norm(v[f[:, 0]] - v[f[:, 1]], axis=1)))
+    cell = edge * np.sqrt(len(f) / max_faces)  # faces scale with 1 / cell^2
+    for _ in range(4):
+        ms = pymeshlab.MeshSet()
+        ms.add_mesh(pymeshlab.Mesh(vertex_matrix=v, face_matrix=f.astype(np.int32)))
+        ms.meshing_decimation_clustering(threshold=pymeshlab.PercentageValue(100.0 * cell / diag))
+        m = ms.current_mesh()
+        if m.face_number() <= 1.1 * max_faces:
+            break
+        cell *= np.sqrt(m.face_number() / max_faces) * 1.05
     v2 = np.asarray(m.vertex_matrix(), dtype=float)
     f2 = np.asarray(m.face_matrix(), dtype=np.int64)
     c2 = None
-    if colors is not None:  # optimalplacement=False keeps vertices at original positions
-        _, nn = cKDTree(vertices).query(v2)
-        c2 = colors[nn]
-    log.debug("decimated %d -> %d faces for drawing", len(faces), len(f2))
+    if colors is not None:
+        _, nn = cKDTree(v).query(v2)
+        c2 = np.asarray(colors)[nn]
+    log.debug("decimated %d -> %d faces for drawing", len(f), len(f2))
     return v2, f2, c2
 
 
