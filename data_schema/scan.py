@@ -193,8 +193,11 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
     """Validate and repair arrays as :func:`load_scan` does (vertices in ``units``)."""
     name = path or "<arrays>"
     report = list(report or [])
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces)
+    try:
+        v = np.asarray(vertices, dtype=np.float64)
+        f = np.asarray(faces)
+    except (ValueError, TypeError) as e:  # ragged lists, non-numbers
+        raise CorruptFileError(f"vertices or faces are not a numeric array ({e})", path=name) from None
     if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0:
         raise EmptyMeshError("has no vertices", path=name)
     if f.size == 0:
@@ -205,6 +208,10 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
     if f.shape[1] > 3:  # fan-triangulate polygons given as arrays
         f = np.concatenate([f[:, [0, k, k + 1]] for k in range(1, f.shape[1] - 1)])
         report.append("non-triangle faces were triangulated")
+    if not np.issubdtype(f.dtype, np.integer):
+        if (not np.issubdtype(f.dtype, np.number) or not np.all(np.isfinite(f)) or np.any(f != np.round(f))
+                or np.abs(f).max() >= 2**62):
+            raise CorruptFileError("faces are not integer vertex indices", path=name)
     f = f.astype(np.int64)
     if f.min() < 0 or f.max() >= len(v):
         raise CorruptFileError("faces refer to vertices that do not exist", path=name)
