@@ -1,0 +1,47 @@
+"""``bodycorr landmarks``: predict the 14 landmarks on a scan."""
+from __future__ import annotations
+
+import time
+
+NAME = "landmarks"
+HELP = "predict the 14 anthropometric landmarks on a scan (all 8 options, best first)"
+ORDER = 20
+DESCRIPTION = """\
+Predict the 14 landmarks on a scan of a person in any posture. Writes a landmark JSON file in the
+scan's own units and frame: the chosen option under "landmarks" and all 8 options under
+"options", each with its score (higher is better), axis flip, handedness and vertex ids.
+Without --model the default model shipped with bodycorr is used.
+
+Example:
+  bodycorr landmarks scan.ply --out scan.landmarks.json
+"""
+
+
+def add_arguments(p):
+    p.add_argument("scan", metavar="SCAN", help="triangle mesh (.ply, .obj, .off, .stl)")
+    p.add_argument("--out", required=True, metavar="FILE.json", help="landmark file to write")
+    p.add_argument("--model", metavar="MODEL", help="landmark model (default: the shipped model)")
+    p.add_argument("--units", default="auto", help="units of the scan: auto, m, cm, mm, in (default auto)")
+
+
+def run(args) -> int:
+    from data_schema.landmark_io import write_landmarks
+    from data_schema.scan import load_scan
+
+    from ..model_assets import load_model
+
+    model = load_model(args.model)
+    t = time.perf_counter()
+    scan = load_scan(args.scan, units=args.units)
+    options = model.predict(scan)
+    best = options[0]
+    write_landmarks(args.out, scan.to_file_units(best.points), scan.units,
+                    options=[o.to_json(scan.scale) for o in options],
+                    meta={"scan": str(args.scan), "model": str(args.model or "default"),
+                          "vertex_ids": [int(scan.source_ids[i]) if scan.source_ids is not None else int(i)
+                                         for i in best.vertex_ids]})
+    if not args.quiet:
+        note = " (looks mirrored: check left/right)" if best.chirality < 0 else ""
+        print(f"{args.scan}: 8 options in {time.perf_counter() - t:.1f} s; best score {best.score:.1f}, "
+              f"flip {[int(s) for s in best.flip]}{note}; wrote {args.out}")
+    return 0

@@ -1,0 +1,53 @@
+"""Rigid alignment helpers: orthogonal Procrustes (with or without reflection) and trimmed ICP."""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+
+def procrustes(src: np.ndarray, dst: np.ndarray, allow_reflection: bool = False,
+               weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation ``R`` (3, 3) and translation ``t`` minimising ``sum w |src @ R + t - dst|^2``.
+
+    With ``allow_reflection`` the best orthogonal matrix (det +-1) is returned.
+    """
+    src = np.asarray(src, float)
+    dst = np.asarray(dst, float)
+    w = np.ones(len(src)) if weights is None else np.asarray(weights, float)
+    w = w / w.sum()
+    cs = w @ src
+    cd = w @ dst
+    h = (src - cs).T @ ((dst - cd) * w[:, None])
+    u, _, vt = np.linalg.svd(h)
+    r = u @ vt
+    if not allow_reflection and np.linalg.det(r) < 0:
+        u[:, -1] *= -1
+        r = u @ vt
+    return r, cd - cs @ r
+
+
+def icp(points: np.ndarray, tree: cKDTree, reference: np.ndarray, iterations: int = 20,
+        keep: float = 0.9, tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray, float]:
+    """Trimmed rigid ICP (proper rotations only) of ``points`` onto a reference cloud.
+
+    Returns ``(R, t, rms)`` with ``points @ R + t`` aligned; ``keep`` is the fraction of closest
+    pairs used each round (robust to missing or extra parts).
+    """
+    r_tot = np.eye(3)
+    t_tot = np.zeros(3)
+    x = np.asarray(points, float).copy()
+    prev = np.inf
+    rms = np.inf
+    for _ in range(iterations):
+        d, idx = tree.query(x)
+        cut = np.quantile(d, keep)
+        m = d <= cut
+        rms = float(np.sqrt(np.mean(d[m] ** 2)))
+        r, t = procrustes(x[m], reference[idx[m]])
+        x = x @ r + t
+        r_tot = r_tot @ r
+        t_tot = t_tot @ r + t
+        if prev - rms < tol:
+            break
+        prev = rms
+    return r_tot, t_tot, rms

@@ -1,0 +1,192 @@
+"""Per-scan features: the sample, its canonical form, geodesic-area descriptors; and a cache.
+
+Everything isometry-invariant the landmark model needs from one mesh is computed once by
+:func:`compute_features`: a farthest-point sample of the working mesh, heat-method distances from
+every sample point to every vertex, the classical-MDS canonical form of the sample, and for every
+sample point the area of its geodesic discs at several radii. Optionally the same quantities at
+extra query points (the known landmarks of a training mesh): their canonical coordinates by
+Nystrom extension and their descriptors from one more heat solve each.
+
+Descriptor: for radius ``r = c * sqrt(A)`` (A the surface area), the disc area divided by
+``pi r^2``; dimensionless, so bodies of different sizes compare.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .canonical import CanonicalForm, classical_mds
+from .geodesics import GeodesicSolver, farthest_point_sample, sample_distance_matrix, working_mesh
+
+log = logging.getLogger(__name__)
+
+#: Default disc radii as fractions of sqrt(surface area) (about 3 to 33 cm on an adult).
+DEFAULT_RADII = (0.02, 0.04, 0.07, 0.11, 0.17, 0.25)
+
+
+@dataclass(frozen=True)
+class FeatureParams:
+    """Parameters of :func:`compute_features` (part of a saved model)."""
+
+    n_samples: int = 800
+    radii: tuple[float, ...] = DEFAULT_RADII
+    max_vertices: int = 15000
+
+    def key(self) -> str:
+        return f"n{self.n_samples}_r{'-'.join(f'{r:g}' for r in self.radii)}_v{self.max_vertices}"
+
+
+@dataclass(frozen=True, eq=False)
+class ScanFeatures:
+    """Isometry-invariant features of one mesh.
+
+    Attributes
+    ----------
+    sample_points : (N, 3) positions of the sample points on the input mesh, meters (input frame).
+    sample_vertex : (N,) index of each sample point's vertex in the input mesh.
+    canonical : :class:`CanonicalForm` of the sample (principal axes, normalised by ``scale``).
+    descriptors : (N, R) geodesic-area descriptors of the sample points.
+    normals : (N, 3) outward unit normals at the sample points (from the input mesh).
+    scale : sqrt(surface area), meters.
+    query_coords, query_descriptors, query_points : canonical coordinates (Q, 3), descriptors
+        (Q, R) and snapped positions (Q, 3) of the query points (empty if none were given).
+    """
+
+    sample_points: np.ndarray
+    sample_vertex: np.ndarray
+    canonical: CanonicalForm
+    descriptors: np.ndarray
+    normals: np.ndarray
+    scale: float
+    query_coords: np.ndarray
+    query_descriptors: np.ndarray
+    query_points: np.ndarray
+
+
+def disc_descriptors(dist_rows: np.ndarray, vertex_area: np.ndarray, radii_m: np.ndarray) -> np.ndarray:
+    """Area of the geodesic discs of radius ``radii_m`` around each source, over ``pi r^2``.
+
+    ``dist_rows``: (S, n) distances from each source to every vertex.
+    """
+    out = np.empty((len(dist_rows), len(radii_m)))
+    for k, r in enumerate(radii_m):
+        out[:, k] = ((dist_rows < r) @ vertex_area) / (np.pi * r * r)
+    return out
+
+
+def compute_features(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None = None,
+                     params: FeatureParams = FeatureParams(), query_points: np.ndarray | None = None,
+                     progress=None) -> ScanFeatures:
+    """Features of a mesh (meters); see the module docstring.
+
+    Parameters
+    ----------
+    vertices, faces : the mesh (one connected component is expected; the largest is used).
+    normals : (n, 3) outward vertex normals of the input mesh (computed if None).
+    params : sample size, radii and working-mesh size.
+    query_points : (Q, 3) extra points (e.g. known landmarks) to describe too.
+    progress : optional tqdm-like object, updated once per heat solve.
+    """
+    from data_schema.scan import vertex_normals
+
+    v = np.asarray(vertices, float)
+    f = np.asarray(faces, np.int64)
+    if normals is None:
+        normals = vertex_normals(v, f)
+    wm = working_mesh(v, f, params.max_vertices)
+    scale = float(np.sqrt(wm.area))
+    sample = farthest_point_sample(wm.vertices, params.n_samples)
+    solver = GeodesicSolver(wm.vertices, wm.faces)
+    rows = solver.distances_from(sample, progress=progress)
+    canon = classical_mds(sample_distance_matrix(rows, sample), scale=scale)
+    radii_m = np.asarray(params.radii) * scale
+    desc = disc_descriptors(rows, wm.vertex_area, radii_m)
+    if query_points is not None and len(query_points):
+        q = np.asarray(query_points, float)
+        _, qv = cKDTree(wm.vertices).query(q)
+        qrows = solver.distances_from(qv)
+        qcoords = canon.extend(qrows[:, sample].T)
+        qdesc = disc_descriptors(qrows, wm.vertex_area, radii_m)
+        qpts = wm.vertices[qv]
+    else:
+        qcoords = np.zeros((0, 3))
+        qdesc = np.zeros((0, len(params.radii)))
+        qpts = np.zeros((0, 3))
+    sv = wm.to_scan[sample]
+    return ScanFeatures(sample_points=v[sv], sample_vertex=sv, canonical=canon, descriptors=desc,
+                        normals=np.asarray(normals, float)[sv], scale=scale, query_coords=qcoords,
+                        query_descriptors=qdesc, query_points=qpts)
+
+
+# ------------------------------------------------------------------------------------------------
+# Cache
+
+_FIELDS = ("sample_points", "sample_vertex", "descriptors", "normals", "query_coords", "query_descriptors",
+           "query_points")
+
+
+def features_to_arrays(ft: ScanFeatures) -> dict[str, np.ndarray]:
+    c = ft.canonical
+    out = {k: getattr(ft, k) for k in _FIELDS}
+    out.update(c_coords=c.coords, c_eigvals=c.eigvals, c_eigvecs=c.eigvecs, c_sq_mean=c.sq_mean,
+               scale=np.array(ft.scale))
+    return out
+
+
+def features_from_arrays(a) -> ScanFeatures:
+    scale = float(a["scale"])
+    canon = CanonicalForm(coords=a["c_coords"], eigvals=a["c_eigvals"], eigvecs=a["c_eigvecs"],
+                          sq_mean=a["c_sq_mean"], scale=scale)
+    return ScanFeatures(canonical=canon, scale=scale, **{k: np.asarray(a[k]) for k in _FIELDS})
+
+
+class FeatureCache:
+    """Memoises :func:`compute_features` per (mesh file, its size and mtime, parameters, queries).
+
+    Kept in memory, and on disk under ``directory`` if one is given (one small NPZ per mesh:
+    the distance rows are not stored), so training and evaluation runs reuse each other's work.
+    """
+
+    def __init__(self, directory: str | Path | None = None):
+        self.directory = Path(directory) if directory else None
+        self._mem: dict[str, ScanFeatures] = {}
+        if self.directory:
+            self.directory.mkdir(parents=True, exist_ok=True)
+
+    @staticmethod
+    def key(mesh_path: str | Path, params: FeatureParams, query_points=None) -> str:
+        p = Path(mesh_path)
+        st = p.stat()
+        h = hashlib.sha1()
+        h.update(json.dumps([str(p.resolve()), st.st_size, int(st.st_mtime), params.key()]).encode())
+        if query_points is not None:
+            h.update(np.round(np.asarray(query_points, float), 6).tobytes())
+        return h.hexdigest()[:20]
+
+    def get(self, mesh_path, params: FeatureParams, compute, query_points=None) -> ScanFeatures:
+        """Cached features of ``mesh_path``; ``compute()`` makes them when missing."""
+        k = self.key(mesh_path, params, query_points)
+        if k in self._mem:
+            return self._mem[k]
+        file = self.directory / f"{k}.npz" if self.directory else None
+        if file is not None and file.is_file():
+            try:
+                with np.load(file) as a:
+                    ft = features_from_arrays(a)
+                self._mem[k] = ft
+                return ft
+            except (OSError, KeyError, ValueError):
+                log.warning("ignoring unreadable cache file %s", file)
+        ft = compute()
+        self._mem[k] = ft
+        if file is not None:
+            tmp = file.with_name(file.stem + ".tmp.npz")
+            np.savez(tmp, **features_to_arrays(ft))
+            tmp.replace(file)
+        return ft

@@ -1,0 +1,354 @@
+"""The landmark model: a Markov network on canonical forms, trained from a landmark database.
+
+``LandmarkModel(graph="paper").fit(database)`` learns, in a common canonical frame (training
+canonical forms aligned to each other through their known landmarks, generalised Procrustes with
+reflections allowed):
+
+* each landmark's mean location and spread (restricts the candidates, weak location term);
+* for each graph edge a Gaussian on the offset between its two landmarks (edge potential);
+* for each landmark a Gaussian on its geodesic-area descriptor (node potential);
+* a reference cloud (the pooled aligned canonical samples) to align a new canonical form to.
+
+``predict(scan)`` computes the scan's canonical form, and for each of the 8 axis flips aligns it
+to the reference cloud (trimmed ICP, proper rotations only), takes the K sample points nearest to
+each mean location as candidates, solves the exact MAP, re-aligns by Procrustes on the predicted
+landmarks and solves again while that improves the MAP value. The 8 options are ranked by
+``score = map_score + chirality_weight * chirality`` where ``chirality`` (see
+:mod:`lmnet.chirality`) tells the body from its mirror image using the surface's orientation.
+"""
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from data_schema.errors import CorruptFileError, InputError, MissingFileError, SchemaError
+from data_schema.landmarks import LANDMARK_NAMES, MIRROR_PERMUTATION, N_LANDMARKS
+
+from .alignment import icp, procrustes
+from .canonical import FLIPS
+from .chirality import chirality
+from .features import FeatureCache, FeatureParams, ScanFeatures, compute_features
+from .graph import LandmarkGraph, graph_from_edges, load_graph
+from .inference import elimination_width, map_max_sum, map_pgmpy, min_fill_order
+
+log = logging.getLogger(__name__)
+
+MODEL_FORMAT = "lmnet-model"
+MODEL_VERSION = 1
+#: Largest clique table the MAP solver may build (entries); K is lowered for wide graphs.
+MAX_TABLE = 2_000_000
+
+
+@dataclass(frozen=True, eq=False)
+class LandmarkOption:
+    """One of the 8 predictions for a scan.
+
+    Attributes
+    ----------
+    points : (14, 3) landmark positions, meters, in the scan's frame (vertices of the scan).
+    score : ranking score, higher is better (``map_score + chirality_weight * chirality``).
+    flip : (3,) the signs applied to the scan's principal canonical axes.
+    vertex_ids : (14,) indices of the landmark vertices in the scan.
+    map_score : total log-potential of the MAP assignment.
+    chirality : handedness in [-1, 1]; negative means this option looks like the mirror image.
+    """
+
+    points: np.ndarray
+    score: float
+    flip: np.ndarray
+    vertex_ids: np.ndarray
+    map_score: float = 0.0
+    chirality: float = 0.0
+
+    @property
+    def mirrored_likelihood(self) -> float:
+        """A rough probability (0-1) that this option is the mirror image of the body."""
+        return float(1.0 / (1.0 + np.exp(8.0 * self.chirality)))
+
+    def to_json(self, scale: float = 1.0) -> dict:
+        """Dict for landmark files: points divided by ``scale`` (meters per output unit)."""
+        from data_schema.landmarks import as_dict
+        return {"landmarks": as_dict(self.points / scale), "score": float(self.score),
+                "flip": [int(s) for s in self.flip], "map_score": float(self.map_score),
+                "chirality": float(self.chirality), "vertex_ids": [int(i) for i in self.vertex_ids]}
+
+
+@dataclass(frozen=True, eq=False)
+class _Gauss:
+    """A multivariate Gaussian, evaluated as a log-density on the last axis."""
+
+    mean: np.ndarray
+    cov: np.ndarray
+
+    def __post_init__(self):
+        c = np.linalg.cholesky(self.cov)
+        object.__setattr__(self, "_prec", np.linalg.inv(self.cov))
+        object.__setattr__(self, "_norm", -np.sum(np.log(np.diag(c))) - 0.5 * len(self.mean) * np.log(2 * np.pi))
+
+    def logpdf(self, x: np.ndarray) -> np.ndarray:
+        d = np.asarray(x, float) - self.mean
+        return self._norm - 0.5 * np.einsum("...i,ij,...j->...", d, self._prec, d)
+
+
+def _fit_gauss(x: np.ndarray, floor: float, shrink: float = 0.1) -> _Gauss:
+    x = np.asarray(x, float)
+    mean = x.mean(axis=0)
+    if len(x) > 1:
+        cov = np.cov(x, rowvar=False)
+    else:
+        cov = np.zeros((x.shape[1], x.shape[1]))
+    cov = (1 - shrink) * cov + shrink * np.diag(np.diag(cov)) + floor * np.eye(x.shape[1])
+    return _Gauss(mean, cov)
+
+
+@dataclass
+class LandmarkModel:
+    """Landmark Markov network on canonical forms (scikit-learn style: learned attributes end in ``_``).
+
+    Parameters
+    ----------
+    graph : preset name (``paper``, ``tree``, ``dense``), path of a JSON edge list, or a LandmarkGraph.
+    n_candidates : candidates per landmark (K); lowered automatically so the largest clique table
+        of the graph stays under ``MAX_TABLE`` entries.
+    features : :class:`FeatureParams` (sample size, descriptor radii, working-mesh size).
+    chirality_weight : weight of the handedness term in the ranking score.
+    loc_weight, desc_weight, edge_weight : weights of the location, descriptor and edge terms.
+    refine : maximum Procrustes re-alignment rounds per option.
+    refine_options : how many of the 8 options (the best after the first pass) are refined.
+    mirror_augment : also train on the mirror image of every training body.
+    inference : ``numpy`` (max-sum, fast) or ``pgmpy`` (reference junction tree).
+    seed : for the reference-cloud subsample.
+    """
+
+    graph: object = "paper"
+    n_candidates: int = 60
+    features: FeatureParams = field(default_factory=FeatureParams)
+    chirality_weight: float = 30.0
+    loc_weight: float = 1.0
+    desc_weight: float = 1.0
+    edge_weight: float = 1.0
+    refine: int = 2
+    refine_options: int = 4
+    mirror_augment: bool = True
+    inference: str = "numpy"
+    seed: int = 0
+
+    def __post_init__(self):
+        self.graph = load_graph(self.graph)
+        self.info_: dict = {}
+
+    # ------------------------------------------------------------------ training
+    def item_features(self, item, cache: FeatureCache | None = None, landmarks: bool = True) -> ScanFeatures:
+        """Features of a database item (with its landmarks as query points), cached if a cache is given."""
+        q = item.landmarks_m if landmarks else None
+
+        def compute():
+            scan = item.load_scan()
+            return compute_features(scan.vertices, scan.faces, scan.normals, self.features, query_points=q)
+
+        if cache is None:
+            return compute()
+        return cache.get(item.mesh, self.features, compute, query_points=q)
+
+    def fit(self, database, cache: FeatureCache | None = None, progress: bool = False) -> "LandmarkModel":
+        """Learn from a :class:`~data_schema.database.LandmarkDatabase` (or any iterable of items)."""
+        from tqdm import tqdm
+
+        items = list(database)
+        if len(items) < 2:
+            raise InputError(f"a landmark model needs at least 2 training meshes, got {len(items)}")
+        feats = [self.item_features(it, cache) for it in tqdm(items, desc="training features", disable=not progress,
+                                                             unit="mesh")]
+        self.info_ = {"n_train": len(items), "database": getattr(database, "name", "")}
+        return self.fit_features(feats)
+
+    def fit_features(self, feats: list[ScanFeatures]) -> "LandmarkModel":
+        """Learn from precomputed features whose query points are the 14 landmarks."""
+        lms = np.stack([f.query_coords for f in feats])            # (M, 14, 3)
+        descs = np.stack([f.query_descriptors for f in feats])     # (M, 14, R)
+        clouds = [f.canonical.coords for f in feats]
+        if lms.shape[1] != N_LANDMARKS:
+            raise InputError("training features must have the 14 landmarks as query points")
+        if self.mirror_augment:
+            refl = np.array([-1.0, 1.0, 1.0])
+            lms = np.concatenate([lms, lms[:, MIRROR_PERMUTATION] * refl])
+            descs = np.concatenate([descs, descs[:, MIRROR_PERMUTATION]])
+            clouds = clouds + [c * refl for c in clouds]
+        # Generalised Procrustes (rigid, reflections allowed) of the landmark sets.
+        ref = lms[0]
+        aligned = lms.copy()
+        transforms = [(np.eye(3), np.zeros(3))] * len(lms)
+        for _ in range(8):
+            transforms = [procrustes(l, ref, allow_reflection=True) for l in lms]
+            aligned = np.stack([l @ r + t for l, (r, t) in zip(lms, transforms)])
+            new = aligned.mean(axis=0)
+            if np.abs(new - ref).max() < 1e-7:
+                break
+            ref = new
+        # Express the common frame along the mean layout's principal axes, centred (cosmetic, stable).
+        c0 = ref.mean(axis=0)
+        _, _, vt = np.linalg.svd(ref - c0)
+        rot = vt.T
+        if np.linalg.det(rot) < 0:
+            rot[:, -1] *= -1
+        aligned = (aligned - c0) @ rot
+        self.mean_ = aligned.mean(axis=0)
+        floor_loc = (0.015) ** 2
+        self.loc_ = [_fit_gauss(aligned[:, l], floor_loc) for l in range(N_LANDMARKS)]
+        self.desc_ = [_fit_gauss(descs[:, l], 2e-3) for l in range(N_LANDMARKS)]
+        self.edge_ = [_fit_gauss(aligned[:, j] - aligned[:, i], floor_loc) for i, j in self.graph.edges]
+        rng = np.random.default_rng(self.seed)
+        pooled = np.concatenate([((c @ r + t) - c0) @ rot for c, (r, t) in zip(clouds, transforms)])
+        take = rng.choice(len(pooled), size=min(4000, len(pooled)), replace=False)
+        self.ref_cloud_ = pooled[take]
+        self._prepare()
+        resid = np.linalg.norm(aligned - self.mean_, axis=2).mean()
+        log.info("trained on %d bodies (%d with mirror images); mean landmark spread %.3f (canonical units)",
+                 len(feats), len(lms), resid)
+        return self
+
+    def _prepare(self):
+        self._tree = cKDTree(self.ref_cloud_)
+        self._order = min_fill_order(N_LANDMARKS, list(self.graph.edges))
+        width = elimination_width(N_LANDMARKS, list(self.graph.edges), self._order)
+        self.k_ = int(min(self.n_candidates, max(2, np.floor(MAX_TABLE ** (1.0 / width)))))
+
+    def _check_fitted(self):
+        if not hasattr(self, "mean_"):
+            raise InputError("the landmark model is not trained", hint="call fit() or LandmarkModel.load()")
+
+    # ------------------------------------------------------------------ prediction
+    def predict(self, scan, progress=None) -> list[LandmarkOption]:
+        """The 8 options for a :class:`~data_schema.scan.Scan`, best first."""
+        self._check_fitted()
+        ft = compute_features(scan.vertices, scan.faces, scan.normals, self.features, progress=progress)
+        return self.predict_features(ft)
+
+    def predict_features(self, ft: ScanFeatures) -> list[LandmarkOption]:
+        """The 8 options from precomputed features, best first."""
+        self._check_fitted()
+        y = ft.canonical.coords
+        first = []
+        for flip in FLIPS:
+            x0 = y * flip
+            r, t, _ = icp(x0, self._tree, self.ref_cloud_)
+            x = x0 @ r + t
+            chosen, value = self._solve(x, ft.descriptors)
+            first.append((flip, x, chosen, value))
+        ranked = sorted(range(len(first)), key=lambda k: -self._score(ft, *first[k][2:]))
+        options = []
+        for rank, k in enumerate(ranked):
+            flip, x, chosen, value = first[k]
+            for _ in range(self.refine if rank < self.refine_options else 0):
+                r2, t2 = procrustes(x[chosen], self.mean_)
+                x2 = x @ r2 + t2
+                c2, v2 = self._solve(x2, ft.descriptors)
+                if v2 <= value + 1e-9:
+                    break
+                x, chosen, value = x2, c2, v2
+            pts = ft.sample_points[chosen]
+            chi = chirality(pts, ft.normals[chosen])
+            options.append(LandmarkOption(points=pts.copy(), score=float(value + self.chirality_weight * chi),
+                                          flip=flip.copy(), vertex_ids=ft.sample_vertex[chosen].copy(),
+                                          map_score=float(value), chirality=chi))
+        options.sort(key=lambda o: -o.score)
+        return options
+
+    def _score(self, ft: ScanFeatures, chosen: np.ndarray, value: float) -> float:
+        return value + self.chirality_weight * chirality(ft.sample_points[chosen], ft.normals[chosen])
+
+    def potentials(self, x: np.ndarray, desc: np.ndarray):
+        """Candidates (14, K) and log-potential tables for canonical coordinates ``x`` (N, 3)."""
+        tree = cKDTree(x)
+        k = min(self.k_, len(x))
+        _, cand = tree.query(self.mean_, k=k)
+        cand = np.asarray(cand).reshape(N_LANDMARKS, k)
+        unary = [self.desc_weight * self.desc_[l].logpdf(desc[cand[l]])
+                 + self.loc_weight * self.loc_[l].logpdf(x[cand[l]]) for l in range(N_LANDMARKS)]
+        pairwise = {}
+        for e, (i, j) in enumerate(self.graph.edges):
+            off = x[cand[j]][None, :, :] - x[cand[i]][:, None, :]
+            pairwise[(i, j)] = self.edge_weight * self.edge_[e].logpdf(off)
+        return cand, unary, pairwise
+
+    def _solve(self, x: np.ndarray, desc: np.ndarray) -> tuple[np.ndarray, float]:
+        cand, unary, pairwise = self.potentials(x, desc)
+        if self.inference == "pgmpy":
+            from .inference import energy
+            a = map_pgmpy(unary, pairwise, self._order)
+            value = energy(a, unary, pairwise)
+        else:
+            a, value = map_max_sum(unary, pairwise, self._order)
+        return cand[np.arange(N_LANDMARKS), a], float(value)
+
+    # ------------------------------------------------------------------ persistence
+    def _header(self) -> dict:
+        return {"format": MODEL_FORMAT, "version": MODEL_VERSION, "graph": self.graph.to_json(),
+                "n_candidates": self.n_candidates,
+                "features": {"n_samples": self.features.n_samples, "radii": list(self.features.radii),
+                             "max_vertices": self.features.max_vertices},
+                "chirality_weight": self.chirality_weight, "loc_weight": self.loc_weight,
+                "desc_weight": self.desc_weight, "edge_weight": self.edge_weight, "refine": self.refine, "refine_options": self.refine_options,
+                "mirror_augment": self.mirror_augment, "seed": self.seed, "info": self.info_,
+                "landmark_order": list(LANDMARK_NAMES)}
+
+    def save(self, path: str | Path) -> Path:
+        """Write the model as one NPZ (JSON header + arrays), atomically."""
+        self._check_fitted()
+        path = Path(path)
+        arrays = {
+            "header": np.frombuffer(json.dumps(self._header()).encode(), dtype=np.uint8),
+            "mean": self.mean_,
+            "loc_mean": np.stack([g.mean for g in self.loc_]), "loc_cov": np.stack([g.cov for g in self.loc_]),
+            "desc_mean": np.stack([g.mean for g in self.desc_]), "desc_cov": np.stack([g.cov for g in self.desc_]),
+            "edge_mean": np.stack([g.mean for g in self.edge_]), "edge_cov": np.stack([g.cov for g in self.edge_]),
+            "ref_cloud": self.ref_cloud_.astype(np.float32),
+        }
+        tmp = path.with_name(path.name + ".tmp.npz")
+        np.savez_compressed(tmp, **arrays)
+        tmp.replace(path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> "LandmarkModel":
+        """Read a model written by :meth:`save`; raises InputError subclasses for bad files."""
+        path = Path(path)
+        if not path.is_file():
+            raise MissingFileError("landmark model file not found", path=path,
+                                   hint="train one with 'bodycorr train DB --out MODEL'")
+        try:
+            with np.load(path, allow_pickle=False) as a:
+                header = json.loads(bytes(a["header"]).decode())
+                arr = {k: np.asarray(a[k], dtype=float) for k in a.files if k != "header"}
+        except (OSError, ValueError, KeyError, UnicodeDecodeError) as e:
+            raise CorruptFileError(f"not a landmark model ({type(e).__name__}: {e})", path=path) from None
+        if header.get("format") != MODEL_FORMAT:
+            raise SchemaError(f"not a landmark model (format {header.get('format')!r})", path=path)
+        if header.get("version") != MODEL_VERSION:
+            raise SchemaError(f"landmark model version {header.get('version')} is not supported "
+                              f"(this bodycorr reads version {MODEL_VERSION})", path=path,
+                              hint="retrain it with 'bodycorr train'")
+        g = header["graph"]
+        fp = header["features"]
+        m = cls(graph=graph_from_edges(g["edges"], name=g.get("name", "custom")),
+                n_candidates=header["n_candidates"],
+                features=FeatureParams(n_samples=fp["n_samples"], radii=tuple(fp["radii"]),
+                                       max_vertices=fp["max_vertices"]),
+                chirality_weight=header["chirality_weight"], loc_weight=header["loc_weight"],
+                desc_weight=header["desc_weight"], edge_weight=header["edge_weight"], refine=header["refine"], refine_options=header.get("refine_options", 4),
+                mirror_augment=header["mirror_augment"], seed=header["seed"])
+        m.info_ = header.get("info", {})
+        m.mean_ = arr["mean"]
+        m.loc_ = [_Gauss(mu, c) for mu, c in zip(arr["loc_mean"], arr["loc_cov"])]
+        m.desc_ = [_Gauss(mu, c) for mu, c in zip(arr["desc_mean"], arr["desc_cov"])]
+        m.edge_ = [_Gauss(mu, c) for mu, c in zip(arr["edge_mean"], arr["edge_cov"])]
+        if len(m.edge_) != len(m.graph.edges):
+            raise SchemaError("landmark model: edge tables do not match its graph", path=path)
+        m.ref_cloud_ = arr["ref_cloud"]
+        m._prepare()
+        return m
