@@ -105,6 +105,9 @@ DECIMETER = 0.1  # meters per MakeHuman base-mesh unit
 N_BODY = 13380   # the "body" group of base.obj is vertices 0..13379
 OUT = REPO / "bodycorr" / "assets" / "default.template.npz"
 
+#: Height of the knee landmark's slab above the knee joint, as a fraction of the thigh length.
+KNEE_RAISE = 0.10
+
 #: Our joints as (MakeHuman bone, "head" | "tail") of the standard rig; "{s}" is L or R.
 JOINT_SOURCES: dict[str, tuple[str, str]] = {
     "pelvis": ("spine05", "head"),
@@ -362,11 +365,17 @@ def find_landmarks(vertices: np.ndarray, joints: np.ndarray, w_mh: dict, mid: np
 
     * head: the highest vertex of the midline (the vertices that ``hm08.mirror`` maps to themselves);
     * crotch: the lowest midline vertex (between the legs, where the legs part);
-    * shoulder (acromion): the highest vertex of the shoulder region (clavicle/shoulder/upper-arm
-      weight) within 2.5 cm (horizontally) of the vertical line through the shoulder joint;
-    * elbow (lateral epicondyle) and knee (lateral): within 1.5 cm of the plane through the joint
-      perpendicular to the limb, the vertex furthest from the joint in the lateral direction
-      (away from the body in the coronal plane, perpendicular to the limb);
+    * shoulder (acromion): in the shoulder region (clavicle/shoulder/upper-arm weight, within 3 cm
+      of the joint's depth), the upper-lateral corner: the extreme vertex in the direction 30 degrees
+      from vertical towards the side (the same vertex for 20-40 degrees). Biacromial breadth is
+      then 0.226 x height (FAUST's landmarks: 0.226-0.238, SCAPE 0.198; the highest point above the
+      joint would give 0.185, too medial);
+    * elbow (lateral epicondyle) and knee (lateral): within 1.5 cm of the plane across the limb
+      through the joint, the vertex furthest in the lateral direction (away from the body in the
+      coronal plane, perpendicular to the limb). For the knee the plane is raised by
+      ``KNEE_RAISE`` (10%) of the thigh length above MakeHuman's knee rotation centre, to the
+      femoral epicondyle where FAUST and SCAPE put their knee landmarks (knee height / crotch height
+      0.61-0.69 there; 0.57 at the joint centre, 0.62 with the raise);
     * hand: the middle-finger vertex furthest along the finger (knuckle -> fingertip joint);
     * heel: the most posterior (-z) foot vertex below the ankle;
     * toe: the most anterior (+z) vertex of the second toe.
@@ -378,18 +387,21 @@ def find_landmarks(vertices: np.ndarray, joints: np.ndarray, w_mh: dict, mid: np
     ids["head"] = int(mid[np.argmax(v[mid, 1])])
     ids["crotch"] = int(mid[np.argmin(v[mid, 1])])
     for p, S, side in (("r_", "R", -1.0), ("l_", "L", 1.0)):
-        # shoulder: top of the shoulder above the gleno-humeral joint
+        # shoulder (acromion): the upper-lateral corner of the shoulder above the gleno-humeral
+        # joint, i.e. the extreme vertex in the direction 30 degrees from vertical towards the side
+        # (the same vertex for any direction between 20 and 40 degrees)
         reg = _part(w_mh, [f"clavicle.{S}", f"shoulder01.{S}", f"upperarm01.{S}", f"upperarm02.{S}"], n, 0.3)
         sj = J[p + "shoulder"]
-        near = reg[np.hypot(v[reg, 0] - sj[0], v[reg, 2] - sj[2]) < 0.025]
-        ids[p + "shoulder"] = int(near[np.argmax(v[near, 1])])
-        # elbow and knee: lateral extreme in the slab through the joint
-        for lm, (a, j, b), bones in (
-            ("elbow", ("shoulder", "elbow", "hand"), ["upperarm02", "lowerarm01"]),
-            ("knee", ("hip", "knee", "ankle"), ["upperleg02", "lowerleg01"]),
+        reg = reg[np.abs(v[reg, 2] - sj[2]) < 0.03]
+        corner = np.array([side * np.sin(np.radians(30)), np.cos(np.radians(30)), 0.0])
+        ids[p + "shoulder"] = int(reg[np.argmax((v[reg] - sj) @ corner)])
+        # elbow and knee: lateral extreme in a slab across the limb
+        for lm, (a, j, b), bones, raise_ in (
+            ("elbow", ("shoulder", "elbow", "hand"), ["upperarm02", "lowerarm01"], 0.0),
+            ("knee", ("hip", "knee", "ankle"), ["upperleg02", "lowerleg01"], KNEE_RAISE),
         ):
-            c = J[p + j]
-            axis = _unit(_unit(c - J[p + a]) + _unit(J[p + b] - c))  # mean limb direction at the joint
+            axis = _unit(_unit(J[p + j] - J[p + a]) + _unit(J[p + b] - J[p + j]))  # limb direction at the joint
+            c = J[p + j] + raise_ * np.linalg.norm(J[p + j] - J[p + a]) * _unit(J[p + a] - J[p + j])
             reg = _part(w_mh, [f"{x}.{S}" for x in bones], n, 0.5)
             slab = reg[np.abs((v[reg] - c) @ axis) < 0.015]
             lat = _lateral(axis, side)

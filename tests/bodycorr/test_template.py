@@ -90,11 +90,17 @@ def test_landmarks_are_surface_vertices_at_their_anatomical_places(default_templ
         foot = v[(np.sign(v[:, 0]) == side) & (v[:, 1] < jt[s + "ankle"][1])]
         assert lm[s + "toe"][2] > foot[:, 2].max() - 0.02
         assert lm[s + "heel"][2] < foot[:, 2].min() + 0.005
-        # shoulder above its joint, elbow and knee lateral of theirs
-        assert lm[s + "shoulder"][1] > jt[s + "shoulder"][1] + 0.03
+        # acromion: above the shoulder joint and lateral of it
+        assert lm[s + "shoulder"][1] > jt[s + "shoulder"][1] + 0.02
+        assert side * (lm[s + "shoulder"][0] - jt[s + "shoulder"][0]) > 0.005
+        # elbow and knee lateral of their joints; the knee a little above (femoral epicondyle)
         assert side * (lm[s + "elbow"][0] - jt[s + "elbow"][0]) > 0.02
         assert side * (lm[s + "knee"][0] - jt[s + "knee"][0]) > 0.03
-        assert abs(lm[s + "knee"][1] - jt[s + "knee"][1]) < 0.03
+        assert 0.0 < lm[s + "knee"][1] - jt[s + "knee"][1] < 0.07
+    # proportions like the real landmark sets' (FAUST biacromial 0.23 x height, knee 0.61-0.69 of crotch height)
+    assert 0.20 < np.linalg.norm(lm["l_shoulder"] - lm["r_shoulder"]) / t.height < 0.25
+    floor = v[:, 1].min()
+    assert 0.58 < (lm["l_knee"][1] - floor) / (lm["crotch"][1] - floor) < 0.70
     # crotch between the legs: on the midline, between hips and knees
     assert abs(lm["crotch"][0]) < 1e-6
     assert jt["l_knee"][1] < lm["crotch"][1] < jt["l_hip"][1]
@@ -144,6 +150,8 @@ def test_dominant_bones_are_plausible(default_template):
     tt = np.clip(np.einsum("ij,ij->i", t.vertices - a, b - a) / np.einsum("ij,ij->i", b - a, b - a), 0, 1)
     d = np.linalg.norm(t.vertices - (a + tt[:, None] * (b - a)), axis=1)
     assert d.max() < 0.2
+    limb = ~np.isin(dom, [B["lower_back"], B["upper_back"], B["head"]])
+    assert d[limb].max() < 0.13
     # left bones dominate only at +x, right bones only at -x
     left = np.isin(dom, [i for i, n in enumerate(sk.BONE_NAMES) if n.startswith("l_")])
     right = np.isin(dom, [i for i, n in enumerate(sk.BONE_NAMES) if n.startswith("r_")])
