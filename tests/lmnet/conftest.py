@@ -28,8 +28,10 @@ def feature_cache():
 
 @pytest.fixture(scope="session")
 def trained(faust, small_params, feature_cache):
-    """A model trained on FAUST subjects 0-3 with small features (subject 4 is held out)."""
+    """A model trained on 20 FAUST meshes of subjects 0-3 (every other pose), small features.
+
+    Subject 4 is held out for testing."""
     from lmnet import LandmarkModel
-    train = faust.subset(lambda it: it.meta["subject"] != "faust4")
+    train = faust.subset(lambda it: it.meta["subject"] != "faust4" and int(it.id[-1]) % 2 == 0)
     model = LandmarkModel(graph="paper", features=small_params, n_candidates=40)
     return model.fit(train, cache=feature_cache)
