@@ -86,3 +86,59 @@ def test_views_helper_makes_one_panel_per_view():
     v, f = _sphere()
     ps = views([MeshLayer(v, f)], ("front", "left", (10, 10)))
     assert [p.view for p in ps] == ["front", "left", (10, 10)]
+
+
+def _ink_bbox(img):
+    """(height, width) of the non-white part of an image."""
+    ink = img[..., :3].min(axis=2) < 0.9
+    ys, xs = np.nonzero(ink)
+    return np.ptp(ys) + 1, np.ptp(xs) + 1
+
+
+def test_scan_drawn_upright_with_frame_from_landmarks(shared_data, tmp_path):
+    """A SCAPE body (not +y up in general) drawn with up/front from its landmarks stands upright."""
+    import json
+
+    from bodycorr.render import frame_from_landmarks
+    from data_schema.landmarks import LANDMARK_NAMES
+
+    from scipy.spatial.transform import Rotation
+
+    m = trimesh.load(shared_data / "scape" / "mesh000.ply", process=False)
+    # tip the body over by a random rotation, so that no axis is up
+    rot = Rotation.from_euler("zxy", [65, 40, 20], degrees=True).as_matrix()
+    m = trimesh.Trimesh(np.asarray(m.vertices) @ rot.T, m.faces, process=False)
+    ids = json.loads((shared_data / "scape" / "landmarks.json").read_text())["vertex_ids"]
+    lm = np.asarray(m.vertices)[[ids[n] for n in LANDMARK_NAMES]]
+    up, front = frame_from_landmarks(lm)
+    assert np.abs(up).max() < 0.95  # really tipped over
+    assert np.isclose(np.linalg.norm(up), 1) and abs(up @ front) < 0.5
+    out = render_panels([Panel((MeshLayer(m.vertices, m.faces),), view="front", up=up, front=front)],
+                        tmp_path / "s.png", panel_size=(4, 4), dpi=50)
+    h, w = _ink_bbox(imread(out))
+    assert h > 1.8 * w  # a standing person, seen from the front: much taller than wide
+    # seen from the top the same body is short
+    out = render_panels([Panel((MeshLayer(m.vertices, m.faces),), view="top", up=up, front=front)],
+                        tmp_path / "t.png", panel_size=(4, 4), dpi=50)
+    h2, w2 = _ink_bbox(imread(out))
+    assert h2 < 0.8 * h
+
+
+def test_rig_layers_and_skeleton_segments(default_template, tmp_path):
+    from bodycorr.render import rig_layers, skeleton_segments
+    from data_schema.skeleton import BONE_JOINTS
+
+    t = default_template
+    seg = skeleton_segments(t.joints)
+    assert seg.shape == (17, 2, 3)
+    assert np.allclose(seg[:, 0], t.joints[[h for h, _ in BONE_JOINTS]])
+    layers = rig_layers(t.vertices, t.faces, t.weights, t.joints, t.landmarks)
+    mesh = layers[0]
+    assert isinstance(mesh, MeshLayer) and np.shape(mesh.color) == (len(t.vertices), 3)
+    assert isinstance(layers[-1], PointLayer) and len(layers[-1].labels) == 14
+    out = render_panels([Panel(layers, view="front")], tmp_path / "r.png", panel_size=(3, 4), dpi=60)
+    img = imread(out)
+    assert img.shape[:2] == (240, 180)
+    # many distinct bone colours are visible
+    q = (img[..., :3] * 8).astype(int).reshape(-1, 3)
+    assert len(np.unique(q, axis=0)) > 20
