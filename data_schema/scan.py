@@ -87,8 +87,23 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 def _read_mesh(path: Path):
     import trimesh
 
+    source, kind = str(path), None
+    if path.suffix.lower() in (".obj", ".off"):
+        # Text formats: trimesh needs the optional charset_normalizer for text that is not UTF-8 and
+        # fails with ModuleNotFoundError without it; binary garbage is reported as such here.
+        import io
+
+        data = path.read_bytes()
+        try:
+            data.decode("utf-8")
+        except UnicodeDecodeError:
+            text = data.decode("latin-1")
+            if sum(c < " " and c not in "\t\r\n\f" for c in text[:65536]) > 0.01 * min(len(text), 65536):
+                raise CorruptFileError(f"holds binary data, not {path.suffix[1:].upper()} text", path=path,
+                                       hint="check that the file is complete and a valid mesh") from None
+            source, kind = io.BytesIO(text.encode("utf-8")), path.suffix[1:].lower()
     try:
-        loaded = trimesh.load(str(path), process=False, maintain_order=True)
+        loaded = trimesh.load(source, file_type=kind, process=False, maintain_order=True)
     except (MemoryError, KeyboardInterrupt):
         raise
     except Exception as e:  # trimesh raises many types for corrupt files; report them all the same way
@@ -238,7 +253,9 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
         if len(first) < len(f):
             report.append(f"{len(f) - len(first)} duplicate faces were removed")
             f = f[np.sort(first)]
-    if len(f) == 0:
+    # No surface left but round-off (e.g. every vertex on one line, stored as float32): a body's area
+    # is about 0.6 times its extent squared, this is below 1e-5 times it.
+    if len(f) == 0 or area2[~degenerate].sum() <= 2e-5 * scale_ref ** 2:
         raise EmptyMeshError("has no faces of non-zero area", path=name,
                              hint="the mesh is degenerate; re-export the scan")
     # Connected components (through shared vertices): keep the largest by area, report debris.
