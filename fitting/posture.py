@@ -1,0 +1,385 @@
+"""Posture fitting: the template's skeleton brought to a scan's posture from 14 landmarks.
+
+:func:`initial_skeleton` turns the landmarks into joints and a first parameter vector;
+:func:`fit_posture` then minimises, with NLopt,
+
+* ``E_lnd``: mean squared distance between the skinned template landmarks and the landmarks,
+* ``E_nn``: mean squared distance between the skinned template vertices and their nearest scan
+  vertices, keeping only pairs whose normals differ by at most 110 degrees; nearest neighbours
+  (``scipy.spatial.cKDTree``) are re-queried between solver rounds,
+
+under limits (:class:`PostureLimits`): bounds on the scale keep the person's height within
+1.40-2.10 m, and a nonlinear inequality keeps the head from facing backwards.
+
+A light regulariser ``lambda * sum_b |q_b - q_b^0|^2`` pulls each bone quaternion towards the
+initial skeleton's. It is needed: 14 landmarks (42 equations) cannot determine 72 parameters (the
+twist of each limb about its own axis, for instance, is free in ``E_lnd``), and the normalisation
+``q / |q|`` leaves every quaternion's length free; the term fixes both (it is minimal along the
+length direction at ``|q| = 1``), and at the default weight it moves the fit by well under a
+millimetre where the data do determine the posture.
+"""
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from data_schema.errors import LandmarkError
+from data_schema.landmarks import LANDMARK_INDEX as L
+from data_schema.landmarks import N_LANDMARKS
+from data_schema.scan import vertex_normals
+from data_schema.skeleton import BONE_JOINTS, BONE_PARENTS, JOINT_INDEX as J, N_BONES, N_JOINTS
+
+from . import skeleton as sk
+from ._nlopt import minimize
+
+log = logging.getLogger(__name__)
+
+#: Energies are handed to the solvers in cm^2 (meters^2 * 1e4) so that they are O(1).
+_E_SCALE = 1e4
+_HEAD_BONE = 2
+
+#: For each joint, the landmarks whose affine combination gives it (fitted on the template).
+JOINT_LANDMARKS: dict[str, tuple[str, ...]] = {
+    "pelvis": ("crotch", "r_shoulder", "l_shoulder", "head"),
+    "spine": ("crotch", "r_shoulder", "l_shoulder", "head"),
+    "neck": ("crotch", "r_shoulder", "l_shoulder", "head"),
+    "head": ("head", "r_shoulder", "l_shoulder", "crotch"),
+    "r_hip": ("crotch", "r_shoulder", "l_shoulder", "head"),
+    "l_hip": ("crotch", "r_shoulder", "l_shoulder", "head"),
+    "r_knee": ("r_knee", "r_heel", "r_toe", "crotch"),
+    "l_knee": ("l_knee", "l_heel", "l_toe", "crotch"),
+    "r_ankle": ("r_heel", "r_toe", "r_knee", "crotch"),
+    "l_ankle": ("l_heel", "l_toe", "l_knee", "crotch"),
+    "r_toe": ("r_toe", "r_heel", "r_knee", "crotch"),
+    "l_toe": ("l_toe", "l_heel", "l_knee", "crotch"),
+    "r_shoulder": ("r_shoulder", "l_shoulder", "crotch", "head"),
+    "l_shoulder": ("l_shoulder", "r_shoulder", "crotch", "head"),
+    "r_elbow": ("r_elbow", "r_shoulder", "r_hand", "crotch"),
+    "l_elbow": ("l_elbow", "l_shoulder", "l_hand", "crotch"),
+    "r_hand": ("r_hand", "r_elbow", "r_shoulder", "crotch"),
+    "l_hand": ("l_hand", "l_elbow", "l_shoulder", "crotch"),
+}
+_TORSO_BONES = (0, 1, 3, 7, 11, 14)
+_TORSO_JOINTS = tuple(J[n] for n in ("pelvis", "spine", "neck", "r_hip", "l_hip", "r_shoulder", "l_shoulder"))
+
+
+def joint_regressor(landmarks: np.ndarray, joints: np.ndarray) -> np.ndarray:
+    """The (18, 14) matrix ``C`` with ``joints = C @ landmarks`` for the given template.
+
+    Each row is an affine combination (sums to 1, so it moves with any rotation, scale and
+    translation of the landmarks) of the few landmarks named in :data:`JOINT_LANDMARKS`, solved
+    (minimum norm) so that the template's own landmarks reproduce its joints.
+    """
+    lm = np.asarray(landmarks, float)
+    jt = np.asarray(joints, float)
+    from data_schema.skeleton import JOINT_NAMES
+
+    C = np.zeros((N_JOINTS, N_LANDMARKS))
+    for j, name in enumerate(JOINT_NAMES):
+        idx = [L[n] for n in JOINT_LANDMARKS[name]]
+        A = np.vstack([lm[idx].T, np.ones(len(idx))])      # (4, k)
+        b = np.append(jt[j], 1.0)
+        c, *_ = np.linalg.lstsq(A, b, rcond=1e-10)
+        C[j, idx] = c
+    return C
+
+
+@dataclass(frozen=True)
+class PostureLimits:
+    """Physical limits of the posture fit.
+
+    height : (min, max) standing height in meters, enforced as bounds on the scale (template
+        height times scale). None disables.
+    forbid_head_backward : keep the head facing forwards: the angle between the head's front and
+        the chest's front stays at most ``max_head_angle`` degrees (a nonlinear inequality).
+    """
+
+    height: tuple[float, float] | None = (1.40, 2.10)
+    forbid_head_backward: bool = True
+    max_head_angle: float = 90.0
+
+
+@dataclass(frozen=True)
+class InitialSkeleton:
+    joints: np.ndarray        # (18, 3) joints on the scan, from the landmarks
+    params: np.ndarray        # (72,) the deformation taking the template skeleton close to them
+    regressor: np.ndarray     # (18, 14) joints = regressor @ landmarks
+
+
+@dataclass(frozen=True, eq=False)
+class PostureFit:
+    """Result of :func:`fit_posture` (all lengths in meters, in the scan's frame)."""
+
+    params: np.ndarray                  # (72,)
+    vertices: np.ndarray                # (n, 3) skinned template vertices
+    joints: np.ndarray                  # (18, 3) posed joints
+    initial: InitialSkeleton
+    energies: dict                      # stage -> list of energies (m^2, mean per point) after each round
+    active_constraints: tuple           # names of the limits active at the end
+    height: float                       # fitted standing height (template height * scale), m
+    head_angle: float                   # degrees between head front and chest front
+    timings: dict                       # seconds per stage
+    nevals: dict                        # objective evaluations per stage
+    status: dict                        # NLopt result per stage (last round)
+
+
+def _as_landmarks(landmarks) -> np.ndarray:
+    lm = np.asarray(landmarks, dtype=float)
+    if lm.shape != (N_LANDMARKS, 3) or not np.all(np.isfinite(lm)):
+        raise LandmarkError(f"need ({N_LANDMARKS}, 3) finite landmark coordinates in meters, got shape {lm.shape}")
+    return lm
+
+
+def _head_cos(x: np.ndarray) -> tuple[float, np.ndarray]:
+    """cos of the angle between the head's front and its parent's (chest) front, with gradient."""
+    sl = sk.quat_slice(_HEAD_BONE)
+    R, dR = sk.quat_to_matrix_grad(x[sl])
+    g = np.zeros(sk.N_PARAMS)
+    g[sl] = dR[:, 2, 2]
+    return float(R[2, 2]), g
+
+
+def head_angle(params: np.ndarray) -> float:
+    """Degrees between the head's front and the chest's front for a parameter vector."""
+    return float(np.degrees(np.arccos(np.clip(_head_cos(np.asarray(params, float))[0], -1, 1))))
+
+
+def scale_bounds(template, limits: PostureLimits) -> tuple[float, float]:
+    if limits.height is None:
+        return 1e-3, 1e3
+    h = template.height
+    return limits.height[0] / h, limits.height[1] / h
+
+
+def initial_skeleton(template, landmarks, limits: PostureLimits = PostureLimits()) -> InitialSkeleton:
+    """Joints from the landmarks and the parameters taking the template's skeleton onto them.
+
+    The joints are affine combinations of the landmarks (:func:`joint_regressor`, fitted on the
+    template). The scale is the ratio of torso bone lengths (clipped to the height limits); the
+    root rotation and translation align the torso joints (Kabsch); every other bone is given the
+    smallest rotation, relative to its parent, that points it along its initial joint direction.
+    """
+    lm = _as_landmarks(landmarks)
+    JT = np.asarray(template.joints, float)
+    C = joint_regressor(template.landmarks, JT)
+    JP = C @ lm
+    len_t = sum(np.linalg.norm(JT[t] - JT[h]) for h, t in (BONE_JOINTS[b] for b in _TORSO_BONES))
+    len_p = sum(np.linalg.norm(JP[t] - JP[h]) for h, t in (BONE_JOINTS[b] for b in _TORSO_BONES))
+    lo, hi = scale_bounds(template, limits)
+    s = float(np.clip(len_p / max(len_t, 1e-12), lo, hi))
+    idx = list(_TORSO_JOINTS)
+    A = JT[idx] - JT[idx].mean(0)
+    B = JP[idx] - JP[idx].mean(0)
+    U, _, Vt = np.linalg.svd(B.T @ A)
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
+    R0 = U @ D @ Vt
+    c = JT[sk.ROOT_JOINT]
+    t = JP[idx].mean(0) - c - s * R0 @ (JT[idx].mean(0) - c)
+    x = sk.identity_params()
+    x[sk.quat_slice(0)] = sk.matrix_to_quat(R0)
+    x[sk.SCALE_INDEX] = s
+    x[sk.TRANSLATION_SLICE] = t
+    Rg = np.empty((N_BONES, 3, 3))
+    Rg[0] = R0
+    for b in range(1, N_BONES):
+        h, tl = BONE_JOINTS[b]
+        Rp = Rg[BONE_PARENTS[b]]
+        d_t = JT[tl] - JT[h]
+        d_p = JP[tl] - JP[h]
+        if np.linalg.norm(d_t) < 1e-9 or np.linalg.norm(d_p) < 1e-9:
+            Rb = np.eye(3)
+        else:
+            Rb = sk.rotation_between(d_t, Rp.T @ d_p)
+        q = sk.matrix_to_quat(Rb)
+        x[sk.quat_slice(b)] = q
+        Rg[b] = Rp @ sk.quat_to_matrix(q)
+    if limits.forbid_head_backward:  # the head bone's own direction rarely needs twist: keep it legal
+        cos, _ = _head_cos(x)
+        if cos < np.cos(np.radians(limits.max_head_angle)):
+            x[sk.quat_slice(_HEAD_BONE)] = (1.0, 0.0, 0.0, 0.0)
+    return InitialSkeleton(joints=JP, params=x, regressor=C)
+
+
+def _scan_arrays(scan):
+    if isinstance(scan, tuple):
+        v, f = scan[0], scan[1]
+        v = np.asarray(v, float)
+        return v, np.asarray(f, np.int64), vertex_normals(v, f)
+    v = np.asarray(scan.vertices, float)
+    f = np.asarray(scan.faces, np.int64)
+    n = getattr(scan, "normals", None)
+    return v, f, (vertex_normals(v, f) if n is None else np.asarray(n, float))
+
+
+class _PostureProblem:
+    """Energy of a parameter vector against fixed targets, with analytic gradient."""
+
+    def __init__(self, template, x_ref, reg):
+        self.JT = np.asarray(template.joints, float)
+        self.x_ref = x_ref
+        self.reg = reg
+        self.qidx = sk.QUAT_INDEX[1:].ravel()
+
+    def regularizer(self, x):
+        d = x[self.qidx] - self.x_ref[self.qidx]
+        q0 = x[sk.quat_slice(0)]
+        n0 = float(q0 @ q0) - 1.0
+        g = np.zeros_like(x)
+        g[self.qidx] = 2 * self.reg * d
+        g[sk.quat_slice(0)] = 4 * self.reg * n0 * q0
+        return self.reg * (float(d @ d) + n0 * n0), g
+
+    def energy(self, x, terms):
+        """``terms``: list of (vertices (k,3), weights (k,17), targets (k,3), weight per point (k,))."""
+        G, dG = sk.forward_kinematics(x, self.JT, jacobian=True)
+        e, g = self.regularizer(x)
+        for v, w, target, c in terms:
+            r = sk.skin(v, w, G) - target
+            e += _E_SCALE * float(np.sum(c * np.einsum("ij,ij->i", r, r)))
+            g = g + _E_SCALE * sk.skin_energy_gradient(v, w, dG, r * c[:, None])
+        return e, g
+
+
+def _gate(normals_a, normals_b, max_angle_deg):
+    return np.einsum("ij,ij->i", normals_a, normals_b) >= np.cos(np.radians(max_angle_deg))
+
+
+def fit_posture(template, scan, landmarks, limits: PostureLimits = PostureLimits(), *,
+                initial: InitialSkeleton | None = None, algorithm: str = "LD_SLSQP",
+                landmark_maxeval: int = 300, nn_rounds: int = 8, nn_maxeval: int = 60,
+                ftol_rel: float = 1e-6, normal_angle: float = 110.0, nn_landmark_weight: float = 0.1,
+                max_points: int = 4000, regularizer: float = 1.0, progress: bool = False) -> PostureFit:
+    """Fit the template's skeleton posture to a scan.
+
+    Parameters
+    ----------
+    template : :class:`data_schema.template.Template` (meters).
+    scan : :class:`data_schema.scan.Scan`, or a tuple ``(vertices, faces)`` in meters.
+    landmarks : (14, 3) landmarks on the scan, meters, canonical order.
+    limits : height bounds and the head constraint.
+    initial : start from this initial skeleton instead of :func:`initial_skeleton`.
+    algorithm : NLopt algorithm (``"LD_SLSQP"``; ``"AUGLAG:LD_LBFGS"``; ``"LD_MMA"``...).
+    landmark_maxeval : evaluations for the ``E_lnd`` stage.
+    nn_rounds, nn_maxeval : rounds of ``E_nn`` (nearest neighbours re-queried before each) and the
+        evaluations per round; rounds stop early when the energy changes by less than 0.5%.
+    ftol_rel : NLopt relative tolerance on the energy.
+    normal_angle : the normal gate in degrees (pairs whose normals differ more are dropped).
+    nn_landmark_weight : weight of ``E_lnd`` kept during the ``E_nn`` stage (0: the paper's pure ``E_nn``).
+    max_points : template vertices used in ``E_nn`` (an even subsample; all of them if fewer).
+    regularizer : ``lambda`` (cm^2 per squared quaternion difference) of the pull towards the
+        initial skeleton's bone rotations.
+    progress : show a tqdm bar over the rounds.
+    """
+    t_start = time.perf_counter()
+    lm = _as_landmarks(landmarks)
+    sv, sf, sn = _scan_arrays(scan)
+    timings, energies, nevals, status = {}, {}, {}, {}
+    init = initial if initial is not None else initial_skeleton(template, lm, limits)
+    timings["initial"] = time.perf_counter() - t_start
+    x = init.params.copy()
+    TV = np.asarray(template.vertices, float)
+    TW = np.asarray(template.weights, float)
+    TF = np.asarray(template.faces, np.int64)
+    lid = np.asarray(template.landmark_ids)
+    prob = _PostureProblem(template, init.params, regularizer)
+
+    lo = np.full(sk.N_PARAMS, -2.0)
+    hi = np.full(sk.N_PARAMS, 2.0)
+    lo[sk.TRANSLATION_SLICE], hi[sk.TRANSLATION_SLICE] = -1e3, 1e3
+    lo[sk.SCALE_INDEX], hi[sk.SCALE_INDEX] = scale_bounds(template, limits)
+    cons = []
+    if limits.forbid_head_backward:
+        cmin = float(np.cos(np.radians(limits.max_head_angle)))
+
+        def head_con(xx):
+            c, g = _head_cos(xx)
+            return cmin - c, -g
+        cons.append(head_con)
+
+    lm_term = (TV[lid], TW[lid], lm, np.full(N_LANDMARKS, 1.0 / N_LANDMARKS))
+
+    # Stage 1: landmarks.
+    t0 = time.perf_counter()
+    sol = minimize(lambda xx: prob.energy(xx, [lm_term]), x, lower=lo, upper=hi, inequalities=cons,
+                   algorithm=algorithm, maxeval=landmark_maxeval, ftol_rel=ftol_rel)
+    x = sol.x
+    e_lnd = _E_lnd(prob, x, lm_term)
+    energies["landmarks"] = [e_lnd]
+    nevals["landmarks"], status["landmarks"] = sol.nevals, sol.status
+    timings["landmarks"] = time.perf_counter() - t0
+
+    # Stage 2: nearest neighbours, re-queried between rounds.
+    t0 = time.perf_counter()
+    tree = cKDTree(sv)
+    step = max(1, int(np.ceil(len(TV) / max_points))) if max_points else 1
+    sub = np.arange(0, len(TV), step)
+    energies["nearest"] = []
+    nevals["nearest"] = 0
+    prev = None
+    rounds = range(nn_rounds)
+    if progress:
+        from tqdm import tqdm
+        rounds = tqdm(rounds, desc="posture E_nn", leave=False)
+    for _ in rounds:
+        G = sk.forward_kinematics(x, prob.JT)
+        posed = sk.skin(TV, TW, G)
+        pn = vertex_normals(posed, TF)[sub]
+        _, nn = tree.query(posed[sub])
+        keep = _gate(pn, sn[nn], normal_angle)
+        if keep.sum() < 10:
+            log.warning("posture: only %d template points pass the normal gate; stopping E_nn", keep.sum())
+            break
+        k = sub[keep]
+        terms = [(TV[k], TW[k], sv[nn[keep]], np.full(len(k), 1.0 / len(k)))]
+        if nn_landmark_weight > 0:
+            terms.append((lm_term[0], lm_term[1], lm_term[2], lm_term[3] * nn_landmark_weight))
+        sol = minimize(lambda xx: prob.energy(xx, terms), x, lower=lo, upper=hi, inequalities=cons,
+                       algorithm=algorithm, maxeval=nn_maxeval, ftol_rel=ftol_rel)
+        x = sol.x
+        nevals["nearest"] += sol.nevals
+        status["nearest"] = sol.status
+        r = sk.skin(terms[0][0], terms[0][1], sk.forward_kinematics(x, prob.JT)) - terms[0][2]
+        e = float(np.mean(np.einsum("ij,ij->i", r, r)))
+        energies["nearest"].append(e)
+        if prev is not None and abs(prev - e) <= 5e-3 * prev:
+            break
+        prev = e
+    timings["nearest"] = time.perf_counter() - t0
+
+    G = sk.forward_kinematics(x, prob.JT)
+    posed = sk.skin(TV, TW, G)
+    active = []
+    smin, smax = scale_bounds(template, limits)
+    if limits.height is not None:
+        if x[sk.SCALE_INDEX] <= smin * (1 + 1e-6):
+            active.append("height_min")
+        if x[sk.SCALE_INDEX] >= smax * (1 - 1e-6):
+            active.append("height_max")
+    ang = head_angle(x)
+    if limits.forbid_head_backward and ang >= limits.max_head_angle - 0.5:
+        active.append("head_backward")
+    timings["total"] = time.perf_counter() - t_start
+    return PostureFit(params=x, vertices=posed, joints=sk.posed_joints(x, prob.JT, G), initial=init,
+                      energies=energies, active_constraints=tuple(active),
+                      height=float(x[sk.SCALE_INDEX] * template.height), head_angle=ang, timings=timings,
+                      nevals=nevals, status=status)
+
+
+def _E_lnd(prob, x, lm_term):
+    G = sk.forward_kinematics(x, prob.JT)
+    r = sk.skin(lm_term[0], lm_term[1], G) - lm_term[2]
+    return float(np.mean(np.einsum("ij,ij->i", r, r)))
+
+
+def skin_template(template, params: np.ndarray) -> np.ndarray:
+    """The template's vertices (n, 3) deformed by a parameter vector."""
+    G = sk.forward_kinematics(params, template.joints)
+    return sk.skin(template.vertices, template.weights, G)
+
+
+__all__ = ["PostureLimits", "PostureFit", "InitialSkeleton", "initial_skeleton", "fit_posture",
+           "joint_regressor", "head_angle", "skin_template", "scale_bounds", "JOINT_LANDMARKS"]

@@ -1,0 +1,254 @@
+"""Bring your own template: an automatic 17-bone rig for any human mesh with 14 landmarks.
+
+:func:`rig` places the 18 joints from the landmarks (anatomical linear combinations of the
+landmarks, then moved to the inside of the body: to the centroid of the local cross-section of the
+limb or torso, or half way through the body along the inward normal), and computes skinning
+weights by bone-heat diffusion as in Baran and Popovic's automatic rigging (SIGGRAPH 2007): for
+each bone ``b`` solve ``(-Laplacian + H) w_b = H p_b`` on the surface, with the cotangent Laplacian,
+``H_ii = 1 / d_i^2`` for the distance ``d_i`` from vertex i to its nearest visible bone, and
+``p_b,i = 1`` when bone b is that bone.
+
+:func:`template_from_mesh` wraps it into a :class:`data_schema.template.Template`.
+"""
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from data_schema.errors import LandmarkError
+from data_schema.landmarks import LANDMARK_INDEX as L
+from data_schema.landmarks import N_LANDMARKS, front_direction
+from data_schema.skeleton import BONE_JOINTS, JOINT_INDEX as J, N_BONES, N_JOINTS
+from data_schema.template import Template
+
+log = logging.getLogger(__name__)
+
+
+def anatomical_joints(landmarks: np.ndarray) -> np.ndarray:
+    """A first guess of the 18 joints as affine combinations of the 14 landmarks (on the surface
+    or near it; :func:`rig` moves them inside). Landmarks in canonical order, (14, 3)."""
+    p = np.asarray(landmarks, dtype=float)
+    crotch, head = p[L["crotch"]], p[L["head"]]
+    rs, ls = p[L["r_shoulder"]], p[L["l_shoulder"]]
+    ms = 0.5 * (rs + ls)
+    up = ms - crotch
+    lat = ls - rs                     # towards the subject's left
+    out = np.zeros((N_JOINTS, 3))
+    out[J["pelvis"]] = crotch + 0.12 * up
+    out[J["spine"]] = crotch + 0.50 * up
+    out[J["neck"]] = ms + 0.05 * (head - ms)
+    out[J["head"]] = head + 0.06 * (ms - head)
+    out[J["r_hip"]] = out[J["pelvis"]] - 0.21 * lat
+    out[J["l_hip"]] = out[J["pelvis"]] + 0.21 * lat
+    for side in ("r", "l"):
+        knee, heel, toe = p[L[f"{side}_knee"]], p[L[f"{side}_heel"]], p[L[f"{side}_toe"]]
+        out[J[f"{side}_knee"]] = knee
+        out[J[f"{side}_ankle"]] = heel + 0.22 * (toe - heel) + 0.14 * (knee - heel)
+        out[J[f"{side}_toe"]] = toe + 0.12 * (heel - toe)
+        sh, el, ha = p[L[f"{side}_shoulder"]], p[L[f"{side}_elbow"]], p[L[f"{side}_hand"]]
+        out[J[f"{side}_shoulder"]] = sh
+        out[J[f"{side}_elbow"]] = el
+        out[J[f"{side}_hand"]] = ha + 0.06 * (el - ha)
+    return out
+
+
+def _section_centroid(mesh, point: np.ndarray, axis: np.ndarray, radius: float) -> np.ndarray | None:
+    """Centroid of the cross-section loop (plane through ``point`` normal to ``axis``) nearest to
+    ``point``; None if there is no loop within ``radius``."""
+    axis = np.asarray(axis, float)
+    n = np.linalg.norm(axis)
+    if n < 1e-12:
+        return None
+    try:
+        path = mesh.section(plane_origin=point, plane_normal=axis / n)
+    except (ValueError, IndexError):
+        return None
+    if path is None:
+        return None
+    best, best_d = None, np.inf
+    for loop in path.discrete:
+        if len(loop) < 3:
+            continue
+        d = np.min(np.linalg.norm(loop - point, axis=1))
+        if d < best_d:
+            best, best_d = loop, d
+    if best is None or best_d > radius:
+        return None
+    seg = np.diff(best, axis=0)
+    length = np.linalg.norm(seg, axis=1)
+    if length.sum() <= 0:
+        return None
+    if np.max(np.linalg.norm(best - best.mean(0), axis=1)) > radius:  # loop far too big (merged parts)
+        return None
+    mid = 0.5 * (best[1:] + best[:-1])
+    return (mid * length[:, None]).sum(0) / length.sum()
+
+
+def _medial(mesh, point: np.ndarray, max_depth: float = np.inf) -> np.ndarray:
+    """Half way through the body along the inward normal at the surface point nearest ``point``
+    (at most ``max_depth`` below the surface)."""
+    import trimesh
+
+    closest, _, tri = trimesh.proximity.closest_point(mesh, point[None])
+    n = mesh.face_normals[tri[0]]
+    origin = closest[0] - 1e-4 * n
+    locs, _, _ = mesh.ray.intersects_location(origin[None], -n[None], multiple_hits=False)
+    if len(locs) == 0:
+        return closest[0]
+    depth = float(np.linalg.norm(locs[0] - origin))
+    return origin - min(0.5 * depth, max_depth) * n
+
+
+def place_joints(vertices: np.ndarray, faces: np.ndarray, landmark_ids: np.ndarray) -> np.ndarray:
+    """The 18 joints of a mesh, inside the body, from its 14 landmark vertices."""
+    import trimesh
+
+    v = np.asarray(vertices, dtype=float)
+    mesh = trimesh.Trimesh(v, np.asarray(faces, dtype=np.int64), process=False)
+    lm = v[np.asarray(landmark_ids)]
+    g = anatomical_joints(lm)
+    out = g.copy()
+    torso = g[J["neck"]] - g[J["pelvis"]]
+    size = float(np.linalg.norm(torso))
+    # Torso joints: centroid of the horizontal (torso-normal) cross-section of the trunk.
+    for name in ("pelvis", "spine", "neck"):
+        c = _section_centroid(mesh, g[J[name]], torso, radius=0.45 * size)
+        if c is not None:
+            out[J[name]] = c
+    # Hips: keep their lateral and vertical place, take the pelvis's front-back depth.
+    front = front_direction(lm)
+    for name in ("r_hip", "l_hip"):
+        out[J[name]] = g[J[name]] + front * float(np.dot(out[J["pelvis"]] - g[J[name]], front))
+    limb = {  # joint: (axis from, axis to) for the limb cross-section
+        "r_knee": ("r_hip", "r_ankle"), "l_knee": ("l_hip", "l_ankle"),
+        "r_ankle": ("r_knee", "r_ankle"), "l_ankle": ("l_knee", "l_ankle"),
+        "r_toe": ("r_ankle", "r_toe"), "l_toe": ("l_ankle", "l_toe"),
+        "r_elbow": ("r_shoulder", "r_hand"), "l_elbow": ("l_shoulder", "l_hand"),
+        "r_hand": ("r_elbow", "r_hand"), "l_hand": ("l_elbow", "l_hand"),
+        "head": ("neck", "head"),
+    }
+    for name, (a, b) in limb.items():
+        c = _section_centroid(mesh, g[J[name]], g[J[b]] - g[J[a]], radius=0.12 * size)
+        out[J[name]] = c if c is not None else _medial(mesh, g[J[name]])
+    for name in ("r_shoulder", "l_shoulder"):
+        out[J[name]] = _medial(mesh, g[J[name]], max_depth=0.09 * size)
+    return out
+
+
+def _segment_distances(points: np.ndarray, heads: np.ndarray, tails: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distances (n, k) from points to k segments, and the closest points (n, k, 3)."""
+    d = tails - heads                                             # (k,3)
+    dd = np.maximum(np.einsum("kj,kj->k", d, d), 1e-300)
+    t = np.clip(np.einsum("nkj,kj->nk", points[:, None, :] - heads[None], d) / dd, 0.0, 1.0)
+    closest = heads[None] + t[..., None] * d[None]
+    return np.linalg.norm(points[:, None, :] - closest, axis=2), closest
+
+
+def bone_heat_weights(vertices: np.ndarray, faces: np.ndarray, joints: np.ndarray,
+                      min_weight: float = 1e-3) -> np.ndarray:
+    """Skinning weights (n, 17) by bone-heat diffusion (Baran and Popovic 2007).
+
+    Visibility of a bone from a vertex is approximated by ``(v - c) . n_v > 0`` (the vertex's outward
+    normal points away from the closest point ``c`` on the bone), instead of ray casting the segment:
+    trimesh's pure-python ray intersector costs about 1 ms per ray here, and the normal test rejects the
+    same cases that matter on a body (inner thigh vs. the other leg, inner arm vs. the trunk).
+    """
+    import potpourri3d as pp
+
+    from data_schema.scan import vertex_normals
+
+    v = np.asarray(vertices, dtype=float)
+    f = np.asarray(faces, dtype=np.int64)
+    Jt = np.asarray(joints, dtype=float)
+    heads = Jt[[h for h, _ in BONE_JOINTS]]
+    tails = Jt[[t for _, t in BONE_JOINTS]]
+    dist, closest = _segment_distances(v, heads, tails)
+    normals = vertex_normals(v, f)
+    visible = np.einsum("nkj,nj->nk", v[:, None, :] - closest, normals) > 0
+    dvis = np.where(visible, dist, np.inf)
+    none = ~np.isfinite(dvis).any(axis=1)
+    dvis[none] = dist[none]
+    dmin = np.maximum(dvis.min(axis=1), 1e-4)
+    nearest = dvis <= dmin[:, None] * (1 + 1e-6) + 1e-12
+    p = nearest / nearest.sum(axis=1, keepdims=True)              # (n,17)
+    H = 1.0 / dmin ** 2
+    Lc = pp.cotan_laplacian(v, f)                                  # positive semi-definite stiffness
+    M = pp.vertex_areas(v, f)
+    A = (Lc + sp.diags(M * H)).tocsc()
+    solve = spla.factorized(A)
+    rhs = (M * H)[:, None] * p
+    w = np.column_stack([solve(rhs[:, b]) for b in range(N_BONES)])
+    w = np.clip(w, 0.0, None)
+    w[w < min_weight] = 0.0
+    s = w.sum(axis=1, keepdims=True)
+    bad = s[:, 0] <= 0
+    w[bad] = p[bad]
+    s[bad] = 1.0
+    return w / s
+
+
+def rig(vertices: np.ndarray, faces: np.ndarray, landmark_vertex_ids) -> tuple[np.ndarray, np.ndarray]:
+    """Rig a human mesh automatically.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float, meters.
+    faces : (m, 3) int.
+    landmark_vertex_ids : (14,) vertex id of each landmark, canonical order.
+
+    Returns
+    -------
+    joints : (18, 3) joint positions inside the body.
+    weights : (n, 17) skinning weights, rows summing to 1.
+    """
+    ids = np.asarray(landmark_vertex_ids, dtype=np.int64)
+    v = np.asarray(vertices, dtype=float)
+    if ids.shape != (N_LANDMARKS,) or ids.min() < 0 or ids.max() >= len(v):
+        raise LandmarkError(f"need {N_LANDMARKS} landmark vertex ids within the mesh, got {ids.tolist()}")
+    joints = place_joints(v, faces, ids)
+    weights = bone_heat_weights(v, faces, joints)
+    return joints, weights
+
+
+def _canonical_rotation(landmarks: np.ndarray) -> np.ndarray:
+    """The axis permutation/sign matrix (3, 3) closest to taking (front, up) of the landmarks to
+    (+z, +y): the template frame wants up +y, front +z, subject's left +x."""
+    p = np.asarray(landmarks, float)
+    up = p[L["head"]] - 0.5 * (p[L["r_heel"]] + p[L["l_heel"]])
+    front = front_direction(p)
+    def snap(d):
+        k = int(np.argmax(np.abs(d)))
+        e = np.zeros(3)
+        e[k] = np.sign(d[k])
+        return e
+    u, f = snap(up), snap(front)
+    if abs(np.dot(u, f)) > 0.5:  # degenerate (lying body, etc.): use the exact frame, not snapped
+        u = up / np.linalg.norm(up)
+        f = front - np.dot(front, u) * u
+        f /= np.linalg.norm(f)
+    left = np.cross(u, f)
+    return np.stack([left, u, f])  # rows: where x, y, z of the template come from
+
+
+def template_from_mesh(vertices: np.ndarray, faces: np.ndarray, landmark_vertex_ids, name: str = "template",
+                       meta: dict | None = None) -> Template:
+    """A rigged :class:`Template` from any human mesh standing roughly upright, with its landmarks.
+
+    The mesh is turned (by a right-angle rotation, when needed) into the template frame (up +y,
+    front +z, subject's left +x), then rigged with :func:`rig`.
+    """
+    v = np.asarray(vertices, dtype=float)
+    ids = np.asarray(landmark_vertex_ids, dtype=np.int64)
+    Rm = _canonical_rotation(v[ids])
+    v = v @ Rm.T
+    joints, weights = rig(v, faces, ids)
+    m = dict(meta or {})
+    m.setdefault("rig", "fitting.rig (bone heat)")
+    return Template(vertices=v, faces=np.asarray(faces, dtype=np.int64), landmark_ids=ids, joints=joints,
+                    weights=weights, name=name, meta=m)
+
+
+__all__ = ["rig", "place_joints", "anatomical_joints", "bone_heat_weights", "template_from_mesh"]
