@@ -73,10 +73,14 @@ def _names():
 
 
 def run(args) -> int:
+    from data_schema.errors import InputError
     from data_schema.template import load_template
 
     from ..assets import default_template
 
+    if args.out.exists() and not args.out.is_dir():
+        raise InputError("--out is an existing file, not a folder", path=args.out,
+                         hint="give a folder (it is created if needed)")
     template = load_template(args.template) if args.template is not None else default_template()
     paths = export_template(template, args.out)
     for kind, p in paths.items():

@@ -211,3 +211,4 @@ def test_template_command_writes_mesh_landmarks_and_picture(tmp_path):
     # a template given with --template is used; a missing one is a one-line error (exit 2)
     assert main(["template", "--out", str(tmp_path / "u"), "--template", str(default_template_path()), "-q"]) == 0
     assert main(["template", "--out", str(tmp_path / "v"), "--template", str(tmp_path / "nope.npz"), "-q"]) == 2
+    assert main(["template", "--out", str(out / "template.ply"), "-q"]) == 2  # --out is a file
