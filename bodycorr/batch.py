@@ -491,7 +491,18 @@ def run_scan(spec: JobSpec, item: BatchInput, out_dir: str | os.PathLike, contex
             _write_failure(out_dir, item.id, text)
         entry["timings"] = {"total_s": round(time.perf_counter() - t0, 3)}
     entry["finished"] = _now()
+    entry["worker_peak_rss_mb"] = _peak_rss_mb()
     return entry
+
+
+def _peak_rss_mb() -> float | None:
+    """Peak resident memory of this (worker) process so far, in MB."""
+    try:
+        import resource
+        kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    except (ImportError, OSError):
+        return None
+    return round(kb / (1024 * 1024) if sys.platform == "darwin" else kb / 1024, 1)
 
 
 def _setup_context(spec: JobSpec) -> dict:
