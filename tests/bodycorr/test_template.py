@@ -77,6 +77,10 @@ def test_landmarks_are_surface_vertices_at_their_anatomical_places(default_templ
     ids = t.landmark_ids
     assert ids.shape == (14,) and len(set(ids.tolist())) == 14
     assert np.all(np.isin(ids, t.faces))  # on the surface: used by faces
+    # ... and on the outside of the body: 2 mm out along the normal is outside, 2 mm in is inside
+    n = trimesh.Trimesh(t.vertices, t.faces, process=False).vertex_normals[ids]
+    assert np.all(winding_numbers(t.vertices, t.faces, t.landmarks + 0.002 * n) < 0.5)
+    assert np.all(winding_numbers(t.vertices, t.faces, t.landmarks - 0.002 * n) > 0.5)
     v, L = t.vertices, t.landmarks
     lm = {n: L[i] for i, n in enumerate(LANDMARK_NAMES)}
     jt = {n: t.joints[i] for i, n in enumerate(sk.JOINT_NAMES)}
