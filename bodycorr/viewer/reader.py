@@ -1,0 +1,400 @@
+"""Defensive reading of ``bodycorr correspond`` / ``fit`` output folders and ``bodycorr batch`` folders.
+
+What is read from a **result folder** (every file is optional except that there must be something to
+show; what is missing or unreadable becomes a warning shown in the page, never a crash):
+
+``report.json``
+    Any JSON object. Key ``"scan"`` (or ``"scan_path"``, or ``"input"``) is the scan's path: tried as
+    given, relative to the folder, and relative to the current directory. ``"units"`` (or
+    ``"scan_units"``), when present, is the unit of the ``.ply`` files; otherwise the scan's detected
+    units are used, otherwise units are detected from the fitted mesh's extent. Every scalar (and
+    nested object / list of objects, one level down) is shown in the side panel as the key figures.
+``fitted.ply``
+    The template moved onto the scan after shape fitting (stage "shape"), scan units and frame.
+``posture.ply``
+    The template after posture fitting only (stage "posture").
+``landmarks.json``
+    The predicted landmarks, landmark-file format ``{"units", "landmarks": {name: [x, y, z]},
+    "options": [{"landmarks", "score", "flip"}, ...]}`` (see ``data_schema.landmark_io``).
+``correspondence.npz``
+    Only its array names and shapes are listed in the panel (the maps themselves are not needed to draw).
+``fit.png``
+    Not read (the static picture of ``bodycorr fit``); its presence is noted.
+a scan file
+    From the report's path, else a ``scan.{ply,obj,off,stl}`` inside the folder, else ``--scan``.
+
+What is read from a **batch folder**: ``manifest.json``, either a list of entries or an object whose
+``"entries"`` / ``"scans"`` / ``"items"`` / ``"results"`` key holds the list. Each entry: ``id``,
+``status`` (done / failed / skipped), ``reason``, ``out`` (the scan's result folder, relative to the
+batch folder or absolute; default ``<batch>/<id>``), ``flagged`` and any key figures such as
+``shape_distance`` (meters, as in the reports), all optional except ``id``.
+
+Everything returned is in **meters**, in the scan's own frame.
+"""
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from data_schema.errors import InputError, MissingFileError
+from data_schema.units import UNIT_SCALE, detect_units, normalize_units
+
+log = logging.getLogger(__name__)
+
+#: Files of a result folder, by role.
+FITTED = "fitted.ply"
+POSTURE = "posture.ply"
+REPORT = "report.json"
+LANDMARKS = "landmarks.json"
+CORRESPONDENCE = "correspondence.npz"
+FIT_PNG = "fit.png"
+MANIFEST = "manifest.json"
+
+#: Stage name -> file, in the order the pipeline produces them.
+STAGE_FILES = {"posture": POSTURE, "shape": FITTED}
+
+_SCAN_KEYS = ("scan", "scan_path", "input")
+_UNIT_KEYS = ("units", "scan_units")
+_ENTRY_LIST_KEYS = ("entries", "scans", "items", "results")
+
+
+@dataclass(frozen=True, eq=False)
+class Mesh:
+    """Vertices (n, 3) float64 in meters and faces (m, 3) int64."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    path: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class ResultData:
+    """Everything the viewer shows of one result folder (meters, scan frame)."""
+
+    folder: Path
+    report: dict
+    units: str
+    scan: Mesh | None
+    stages: dict            # stage name -> Mesh, in pipeline order
+    landmarks: np.ndarray | None           # (14, 3) predicted (chosen) landmarks
+    options: list           # [(label, (14, 3) points)] the alternatives in landmarks.json
+    ground_truth: np.ndarray | None        # (14, 3)
+    files: dict             # file name -> short description of what was found
+    warnings: list = field(default_factory=list)
+
+    @property
+    def title(self) -> str:
+        return self.folder.name or str(self.folder)
+
+
+@dataclass(frozen=True, eq=False)
+class BatchEntry:
+    """One line of a batch manifest."""
+
+    id: str
+    status: str
+    reason: str
+    out: Path | None
+    flagged: bool
+    shape_distance: float | None   # meters
+    figures: dict                  # the entry's other scalar fields
+
+
+@dataclass(frozen=True, eq=False)
+class BatchData:
+    folder: Path
+    entries: list
+    manifest: object
+    warnings: list = field(default_factory=list)
+
+
+# ----------------------------------------------------------------------------------------------
+# small readers
+
+def _read_json_object(path: Path, warnings: list, what: str):
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        warnings.append(f"{what} {path.name} could not be read ({type(e).__name__}: {e})")
+        return None
+    return doc
+
+
+def _read_ply(path: Path, scale: float) -> Mesh:
+    import trimesh
+
+    m = trimesh.load(str(path), process=False, maintain_order=True, force="mesh")
+    v = np.asarray(m.vertices, dtype=np.float64) * scale
+    f = np.asarray(m.faces, dtype=np.int64)
+    if len(v) == 0 or len(f) == 0:
+        raise ValueError("no vertices or no faces")
+    if not np.all(np.isfinite(v)):
+        raise ValueError("non-finite vertex coordinates")
+    return Mesh(v, f, str(path))
+
+
+def _points_in_meters(landmarks: dict, units: str) -> np.ndarray:
+    from data_schema.landmarks import as_array
+
+    return as_array(landmarks) * UNIT_SCALE[normalize_units(units)]
+
+
+def find_scan_path(folder: Path, report: dict, scan: str | Path | None = None) -> tuple[Path | None, list]:
+    """The scan file of a result folder and the candidates tried (for the warning when none exists)."""
+    tried = []
+    candidates = []
+    if scan is not None:
+        candidates.append(Path(scan))
+    for key in _SCAN_KEYS:
+        value = report.get(key) if isinstance(report, dict) else None
+        if isinstance(value, str) and value:
+            p = Path(value)
+            candidates += [p] if p.is_absolute() else [folder / p, Path.cwd() / p, p]
+    for suffix in (".ply", ".obj", ".off", ".stl"):
+        candidates.append(folder / f"scan{suffix}")
+    for c in candidates:
+        tried.append(str(c))
+        if c.is_file():
+            return c, tried
+    return None, tried
+
+
+def read_ground_truth(path: str | Path, scan_file_vertices: np.ndarray | None, scan_units: str,
+                      source_ids: np.ndarray | None = None) -> np.ndarray:
+    """Ground-truth landmarks (14, 3) in meters from a landmark file or a vertex-id table.
+
+    A landmark file (``{"units", "landmarks"}``) gives points. A vertex-id table (``{"vertex_ids"}``,
+    as in ``../shared/data/*/landmarks.json``) gives indices of the scan file's vertices:
+    ``scan_file_vertices`` (meters, indexed as loaded) and ``source_ids`` (the file index of each
+    loaded vertex) turn them into points.
+    """
+    from data_schema.landmark_io import read_landmarks, read_vertex_id_table
+
+    path = Path(path)
+    if not path.is_file():
+        raise MissingFileError("ground-truth landmark file not found", path=path)
+    doc = json.loads(path.read_text())
+    if isinstance(doc, dict) and "vertex_ids" in doc:
+        ids, _ = read_vertex_id_table(path)
+        if scan_file_vertices is None:
+            raise InputError("holds vertex ids, but the result's scan could not be found to look them up",
+                             path=path, hint="pass --scan SCAN or give landmarks as points")
+        if source_ids is not None:
+            lookup = {int(s): i for i, s in enumerate(source_ids)}
+            missing = [int(i) for i in ids if int(i) not in lookup]
+            if missing:
+                raise InputError(f"vertex ids {missing} are not vertices of the scan (removed as debris?)", path=path)
+            rows = np.array([lookup[int(i)] for i in ids])
+        else:
+            rows = ids
+        if rows.max() >= len(scan_file_vertices):
+            raise InputError(f"vertex id {int(rows.max())} is beyond the scan's {len(scan_file_vertices)} vertices",
+                             path=path, hint="the table must belong to this scan's topology")
+        return np.asarray(scan_file_vertices, dtype=float)[rows]
+    points, units, _ = read_landmarks(path)
+    return points * UNIT_SCALE[units]
+
+
+# ----------------------------------------------------------------------------------------------
+# result folders
+
+def is_result_dir(folder: Path) -> bool:
+    return any((folder / name).is_file() for name in (FITTED, POSTURE, REPORT, LANDMARKS))
+
+
+def is_batch_dir(folder: Path) -> bool:
+    return (folder / MANIFEST).is_file()
+
+
+def read_result(folder: str | Path, ground_truth: str | Path | None = None,
+                scan: str | Path | None = None) -> ResultData:
+    """Read one ``correspond`` / ``fit`` output folder (see the module docstring for what is read).
+
+    Raises :class:`~data_schema.errors.InputError` only when there is nothing at all to show
+    (no scan and no fitted mesh), or when an explicitly given file (``ground_truth``, ``scan``)
+    is bad; everything else missing or broken becomes an entry of ``warnings``.
+    """
+    from data_schema.scan import load_scan
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise MissingFileError("result folder not found", path=folder)
+    warnings: list[str] = []
+    files: dict[str, str] = {}
+
+    report = {}
+    if (folder / REPORT).is_file():
+        doc = _read_json_object(folder / REPORT, warnings, "report")
+        if isinstance(doc, dict):
+            report = doc
+            files[REPORT] = f"{len(doc)} keys"
+        elif doc is not None:
+            warnings.append(f"{REPORT} is not a JSON object; ignored")
+    else:
+        warnings.append(f"no {REPORT} in the folder: no key figures, and the scan is looked for as scan.ply")
+
+    units = None
+    for key in _UNIT_KEYS:
+        if isinstance(report.get(key), str):
+            try:
+                units = normalize_units(report[key])
+                break
+            except InputError:
+                warnings.append(f"report's {key!r} = {report[key]!r} is not a known unit; ignored")
+
+    # the scan
+    scan_mesh = None
+    scan_obj = None
+    scan_path, tried = find_scan_path(folder, report, scan)
+    if scan_path is None:
+        if scan is not None:
+            raise MissingFileError("scan file not found", path=scan)
+        warnings.append("scan not found (tried: " + ", ".join(tried[:4]) + "); showing the fit only")
+    else:
+        try:
+            scan_obj = load_scan(scan_path, units=units or "auto")
+        except InputError as e:
+            if scan is not None:
+                raise
+            warnings.append(f"scan could not be loaded: {e}")
+        else:
+            units = units or scan_obj.units
+            scan_mesh = Mesh(scan_obj.vertices, scan_obj.faces, str(scan_path))
+            files[scan_path.name] = f"scan, {len(scan_obj.vertices)} vertices, {scan_obj.units}"
+
+    # fitted stages
+    stages: dict[str, Mesh] = {}
+    for stage, name in STAGE_FILES.items():
+        p = folder / name
+        if not p.is_file():
+            continue
+        try:
+            if units is None:  # no scan and no report units: detect from the fit's own extent
+                import trimesh
+                units = detect_units(np.asarray(trimesh.load(str(p), process=False, force="mesh").vertices), path=p)
+                warnings.append(f"units detected from {name}'s extent: {units}")
+            stages[stage] = _read_ply(p, UNIT_SCALE[units])
+            files[name] = f"{stage} fit, {len(stages[stage].vertices)} vertices"
+        except (InputError, ValueError, OSError) as e:
+            warnings.append(f"{name} could not be read ({e})")
+        except Exception as e:  # trimesh raises many types for broken files: report them the same way
+            warnings.append(f"{name} could not be read ({type(e).__name__}: {e})")
+    if scan_mesh is None and not stages:
+        raise InputError("nothing to show: no readable scan and no fitted.ply / posture.ply", path=folder,
+                         hint="give a folder written by 'bodycorr correspond' or 'bodycorr fit'")
+    if "shape" not in stages:
+        warnings.append(f"no readable {FITTED}: the shape stage is not shown")
+    units = units or "m"
+
+    # landmarks
+    landmarks = None
+    options = []
+    if (folder / LANDMARKS).is_file():
+        doc = _read_json_object(folder / LANDMARKS, warnings, "landmarks")
+        if isinstance(doc, dict):
+            try:
+                lm_units = normalize_units(doc.get("units", units))
+                landmarks = _points_in_meters(doc["landmarks"], lm_units)
+                files[LANDMARKS] = "14 predicted landmarks"
+            except (InputError, KeyError, TypeError, ValueError) as e:
+                warnings.append(f"{LANDMARKS} has no usable 'landmarks' ({e})")
+                lm_units = units
+            for k, opt in enumerate(doc.get("options") or []):
+                try:
+                    pts = _points_in_meters(opt["landmarks"], lm_units)
+                except (InputError, KeyError, TypeError, ValueError):
+                    continue
+                label = f"option {k}"
+                if isinstance(opt.get("flip"), list):
+                    label += " flip " + "".join("+" if s > 0 else "-" for s in opt["flip"])
+                if isinstance(opt.get("score"), (int, float)):
+                    label += f" (score {opt['score']:.3g})"
+                options.append((label, pts))
+            if options:
+                files[LANDMARKS] += f", {len(options)} options"
+
+    if (folder / CORRESPONDENCE).is_file():
+        try:
+            with np.load(folder / CORRESPONDENCE, allow_pickle=False) as z:
+                files[CORRESPONDENCE] = ", ".join(f"{k} {tuple(z[k].shape)}" for k in z.files)
+        except Exception as e:  # a broken npz must not stop the viewer
+            warnings.append(f"{CORRESPONDENCE} could not be read ({type(e).__name__})")
+    if (folder / FIT_PNG).is_file():
+        files[FIT_PNG] = "picture of the fit"
+
+    gt = None
+    if ground_truth is not None:
+        file_vertices = source_ids = None
+        if scan_obj is not None:
+            file_vertices, source_ids = scan_obj.vertices, scan_obj.source_ids
+        gt = read_ground_truth(ground_truth, file_vertices, units, source_ids)
+        files[Path(ground_truth).name] = "ground-truth landmarks"
+
+    return ResultData(folder=folder, report=report, units=units, scan=scan_mesh, stages=stages,
+                      landmarks=landmarks, options=options, ground_truth=gt, files=files, warnings=warnings)
+
+
+# ----------------------------------------------------------------------------------------------
+# batch folders
+
+def _as_float(x) -> float | None:
+    if isinstance(x, bool):
+        return None
+    if isinstance(x, (int, float)) and np.isfinite(x):
+        return float(x)
+    return None
+
+
+def read_batch(folder: str | Path) -> BatchData:
+    """Read a ``bodycorr batch`` folder's ``manifest.json`` (see the module docstring)."""
+    folder = Path(folder)
+    path = folder / MANIFEST
+    if not path.is_file():
+        raise MissingFileError("no manifest.json: not a batch folder", path=folder)
+    warnings: list[str] = []
+    try:
+        manifest = json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        from data_schema.errors import CorruptFileError
+        raise CorruptFileError(f"not valid JSON ({e})", path=path) from None
+    raw = manifest
+    if isinstance(manifest, dict):
+        raw = next((manifest[k] for k in _ENTRY_LIST_KEYS if isinstance(manifest.get(k), list)), None)
+        if raw is None and all(isinstance(v, dict) for v in manifest.values()):
+            raw = [dict(v, id=v.get("id", k)) for k, v in manifest.items()]  # {id: entry}
+    if not isinstance(raw, list):
+        from data_schema.errors import SchemaError
+        raise SchemaError("manifest holds no list of entries", path=path,
+                          hint=f"expected a list, or an object with one of {', '.join(_ENTRY_LIST_KEYS)}")
+    entries = []
+    for k, e in enumerate(raw):
+        if not isinstance(e, dict):
+            warnings.append(f"manifest entry {k} is not an object; skipped")
+            continue
+        eid = str(e.get("id", e.get("name", f"#{k}")))
+        status = str(e.get("status", "unknown")).lower()
+        out = e.get("out", e.get("output"))
+        out_path = None
+        if isinstance(out, str) and out:
+            out_path = Path(out) if Path(out).is_absolute() else folder / out
+        elif (folder / eid).is_dir():
+            out_path = folder / eid
+        if out_path is not None and not out_path.is_dir():
+            out_path = None
+        sd = _as_float(e.get("shape_distance"))
+        if sd is None and isinstance(e.get("figures"), dict):
+            sd = _as_float(e["figures"].get("shape_distance"))
+        skip = ("id", "name", "status", "reason", "out", "output", "flagged", "shape_distance")
+        figures = {key: val for key, val in e.items()
+                   if key not in skip and isinstance(val, (int, float, str, bool))}
+        if isinstance(e.get("figures"), dict):
+            figures.update({key: val for key, val in e["figures"].items()
+                            if isinstance(val, (int, float, str, bool)) and key != "shape_distance"})
+        entries.append(BatchEntry(id=eid, status=status, reason=str(e.get("reason") or ""),
+                                  out=out_path, flagged=bool(e.get("flagged", False)),
+                                  shape_distance=sd, figures=figures))
+    return BatchData(folder=folder, entries=entries, manifest=manifest, warnings=warnings)

@@ -1,0 +1,346 @@
+"""The HTML viewer, its batch index and its PNG pictures, checked in a real headless Chromium.
+
+Until the pipeline writes real outputs, result folders are built here from real FAUST bodies
+(research data in ../shared/data, read in place): the independently remeshed body is the "scan",
+its registration (template topology) moved by a smooth known displacement is the "shape fit", the
+registration of another subject in the same pose is the "posture fit", and the registration's
+landmark vertices (perturbed) are the "predicted" landmarks. So the distances the viewer computes
+are known in advance.
+"""
+from __future__ import annotations
+
+import base64
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from data_schema.landmarks import LANDMARK_NAMES
+
+REPO = Path(__file__).resolve().parents[2]
+SHIFT_MM = 4.0  # amplitude of the smooth displacement of the "shape fit" along its normals
+
+
+def _shared_data() -> Path:
+    p = Path(os.environ.get("BODYCORR_SHARED_DATA", REPO.parent / "shared" / "data"))
+    return p
+
+
+FAUST = _shared_data() / "faust_dev"
+needs_faust = pytest.mark.skipif(not (FAUST / "remeshed_10k" / "tr_reg_000.ply").is_file(),
+                                 reason=f"FAUST development set not found under {FAUST}")
+
+
+def _chromium_or_skip() -> str:
+    from bodycorr.viewer.browser import find_chromium
+
+    exe = find_chromium()
+    if exe is None:
+        if os.environ.get("CI"):
+            pytest.fail("chromium is not installed in CI: .ci/run must apt-get install it")
+        pytest.skip("chromium not installed (apt-get install -y --no-install-recommends chromium)")
+    return exe
+
+
+# ----------------------------------------------------------------------------------------------
+# building result folders from real bodies
+
+def _gt_ids() -> np.ndarray:
+    doc = json.loads((FAUST / "landmarks.json").read_text())
+    return np.array([doc["vertex_ids"][n] for n in LANDMARK_NAMES])
+
+
+def make_result_dir(folder: Path, k: int = 0, *, shift_mm: float = SHIFT_MM, flagged: bool = False,
+                    rng_seed: int = 0, with_posture: bool = True, scan_in_report: bool = True) -> Path:
+    """A result folder like ``bodycorr correspond`` writes, from FAUST body ``tr_reg_{k:03d}``."""
+    import trimesh
+
+    rng = np.random.default_rng(rng_seed)
+    folder.mkdir(parents=True, exist_ok=True)
+    scan_path = FAUST / "remeshed_10k" / f"tr_reg_{k:03d}.ply"
+    reg = trimesh.load(FAUST / "registrations" / f"tr_reg_{k:03d}.ply", process=False)
+    v = np.asarray(reg.vertices, dtype=float)
+    n = np.asarray(reg.vertex_normals, dtype=float)
+    # smooth displacement along the normals: shift_mm * (0.5 + 0.5 sin(height)) in [0, shift_mm]
+    amp = shift_mm / 1000 * (0.5 + 0.5 * np.sin(8.0 * v[:, 1]))
+    fitted = trimesh.Trimesh(v + amp[:, None] * n, reg.faces, process=False)
+    fitted.export(folder / "fitted.ply")
+    if with_posture:
+        # another subject in the same pose, moved onto this one (FAUST subjects stand at different places)
+        other = trimesh.load(FAUST / "registrations" / f"tr_reg_{(k + 10) % 50:03d}.ply", process=False)
+        other.vertices = np.asarray(other.vertices) - np.asarray(other.vertices).mean(axis=0) + v.mean(axis=0)
+        other.export(folder / "posture.ply")
+    lm = v[_gt_ids()] + rng.normal(scale=0.01, size=(14, 3))
+    options = []
+    for i in range(8):
+        flip = [1 if (i >> b) & 1 == 0 else -1 for b in range(3)]
+        pts = lm + rng.normal(scale=0.03, size=(14, 3)) * (i > 0)
+        options.append({"landmarks": {nm: p.tolist() for nm, p in zip(LANDMARK_NAMES, pts)},
+                        "score": float(-10 - i), "flip": flip})
+    (folder / "landmarks.json").write_text(json.dumps(
+        {"units": "m", "landmarks": {nm: p.tolist() for nm, p in zip(LANDMARK_NAMES, lm)}, "options": options}))
+    report = {"units": "m", "shape_distance": 0.0025 + 0.001 * k, "flagged": flagged, "confidence": 0.93,
+              "chosen_option": 0, "height": 1.74,
+              "timings": {"canonical": 1.4, "posture": 2.1, "shape": 3.3},
+              "options": [{"option": i, "score": float(-10 - i), "shape_distance": 0.003 * (i + 1),
+                           "pruned": i > 3} for i in range(8)]}
+    if scan_in_report:
+        report["scan"] = str(scan_path)
+    (folder / "report.json").write_text(json.dumps(report, indent=1))
+    np.savez(folder / "correspondence.npz", template_to_scan=np.zeros((len(v), 3)),
+             scan_face=np.zeros(10000, dtype=np.int64))
+    return folder
+
+
+def make_batch_dir(folder: Path, n_done: int = 4) -> Path:
+    """A batch folder: ``n_done`` results (one flagged), one failed scan without output."""
+    entries = []
+    for i in range(n_done):
+        k = [0, 11, 22, 33, 44][i]
+        sid = f"tr_reg_{k:03d}"
+        flagged = i == 2
+        make_result_dir(folder / sid, k, shift_mm=2.0 + 3 * i, flagged=flagged, rng_seed=i)
+        entries.append({"id": sid, "status": "done", "reason": "mirrored option chosen" if flagged else "",
+                        "out": sid, "shape_distance": 0.002 + 0.0015 * i, "flagged": flagged,
+                        "time": 20.0 + i, "confidence": 0.9 - 0.1 * i})
+    entries.append({"id": "broken_scan", "status": "failed", "reason": "CorruptFileError: not a PLY",
+                    "out": None, "flagged": True})
+    (folder / "manifest.json").write_text(json.dumps({"entries": entries}, indent=1))
+    return folder
+
+
+@pytest.fixture(scope="module")
+def result_dir(tmp_path_factory):
+    if not (FAUST / "remeshed_10k" / "tr_reg_000.ply").is_file():
+        pytest.skip(f"FAUST development set not found under {FAUST}")
+    return make_result_dir(tmp_path_factory.mktemp("result") / "tr_reg_000")
+
+
+@pytest.fixture(scope="module")
+def result_page(result_dir):
+    from bodycorr.viewer import view_result
+
+    return view_result(result_dir, ground_truth=FAUST / "landmarks.json")
+
+
+def _scene(page: Path) -> dict:
+    text = page.read_text()
+    m = re.search(r'<script type="application/json" id="bodycorr-data">(.*?)</script>', text, flags=re.S)
+    return json.loads(m.group(1).replace("<\\/", "</"))
+
+
+# ----------------------------------------------------------------------------------------------
+# reading and the data put in the page
+
+@needs_faust
+def test_reader_reads_every_file_in_meters(result_dir):
+    from bodycorr.viewer import read_result
+
+    r = read_result(result_dir, ground_truth=FAUST / "landmarks.json")
+    assert r.units == "m" and r.scan is not None and len(r.scan.vertices) == 10000
+    assert list(r.stages) == ["posture", "shape"]
+    assert r.landmarks.shape == (14, 3) and len(r.options) == 8
+    # ground truth from the vertex-id table, looked up in the remeshed scan (first 6890 = registration)
+    import trimesh
+    reg = trimesh.load(FAUST / "registrations" / "tr_reg_000.ply", process=False)
+    assert np.allclose(r.ground_truth, np.asarray(reg.vertices)[_gt_ids()], atol=1e-6)
+    assert "correspondence.npz" in r.files and r.report["confidence"] == 0.93
+    assert r.warnings == []
+
+
+@needs_faust
+def test_heat_map_measures_the_known_displacement(result_page):
+    """Scan-to-fit distances in the page match the displacement put into the fit."""
+    from bodycorr.viewer.payload import b64  # noqa: F401  (the encoding under test)
+
+    scene = _scene(result_page)
+    heat = np.frombuffer(base64.b64decode(scene["heat"]["shape"]), dtype="<f4")
+    assert heat.shape == (10000,)
+    # the displacement is 0-4 mm along the normals, so distances are within [0, 4] mm (plus the
+    # remeshing's own sub-millimetre deviation) and spread over that range
+    assert heat.max() < SHIFT_MM + 1.0
+    assert 1.0 < heat.mean() < 3.0
+    assert np.percentile(heat, 90) > 2.5
+    # the posture stage is another subject: centimetres away
+    assert scene["heat_stats"]["posture"]["mean"] > 3 * scene["heat_stats"]["shape"]["mean"]
+    assert scene["heat_max_mm"] in (4.0, 5.0)
+    pos = np.frombuffer(base64.b64decode(scene["meshes"]["scan"]["positions"]), dtype="<f4").reshape(-1, 3)
+    # viewer frame: subject upright along +y, about 1.7 m tall, centred
+    assert 1.5 < np.ptp(pos[:, 1]) < 1.95 and np.abs((pos.max(0) + pos.min(0)) / 2).max() < 0.05
+    assert "faces_of" in scene["meshes"]["shape"] or "faces_of" in scene["meshes"]["posture"]
+    # landmark errors: predicted = ground truth + 1 cm Gaussian noise per axis
+    err = np.array(scene["landmarks"]["errors_mm"])
+    assert err.shape == (14,) and 5 < err.mean() < 30
+    keys = [row[0] for row in scene["figures"]]
+    assert keys[:3] == ["flagged", "confidence", "shape_distance"]
+    assert any(t["title"] == "options" and len(t["rows"]) == 8 for t in scene["tables"])
+
+
+@needs_faust
+def test_page_is_self_contained_and_small(result_page):
+    text = result_page.read_text()
+    assert "<script src" not in text and "<link" not in text
+    assert not re.search(r"""(src|href)=["']?https?://""", text)
+    assert "http://" not in text.replace("http://www.w3.org", "") and "https://" not in text
+    assert result_page.stat().st_size < 5e6
+
+
+@needs_faust
+def test_decimates_large_meshes(result_dir, tmp_path):
+    from bodycorr.viewer import read_result
+    from bodycorr.viewer.payload import build_scene
+
+    scene = build_scene(read_result(result_dir), max_faces=5000)
+    assert scene["meshes"]["scan"]["n_faces"] <= 5500 and scene["meshes"]["scan"]["source_faces"] == 19996
+    heat = np.frombuffer(base64.b64decode(scene["heat"]["shape"]), dtype="<f4")
+    assert len(heat) == scene["meshes"]["scan"]["n_vertices"] < 4000
+
+
+@needs_faust
+def test_missing_files_become_warnings(tmp_path):
+    from bodycorr.viewer import read_result, view_result
+
+    d = make_result_dir(tmp_path / "r", 0, with_posture=False, scan_in_report=False)
+    (d / "landmarks.json").write_text("{not json")
+    r = read_result(d)
+    assert r.scan is None and list(r.stages) == ["shape"] and r.landmarks is None
+    assert any("scan not found" in w for w in r.warnings) and any("landmarks" in w for w in r.warnings)
+    page = view_result(d)
+    assert "scan not found" in page.read_text()
+
+
+def test_empty_folder_is_an_input_error(tmp_path):
+    from bodycorr.cli import main
+
+    assert main(["view", str(tmp_path), "-q"]) == 2
+    (tmp_path / "report.json").write_text("{}")
+    assert main(["view", str(tmp_path), "-q"]) == 2
+
+
+# ----------------------------------------------------------------------------------------------
+# in a real browser
+
+def _canvas_pixels(png: Path, panel_px: int = 341):
+    """Pixels of the 3D canvas region (the window minus the 340 px side panel on the right)."""
+    from PIL import Image
+
+    img = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    return img[:, : img.shape[1] - panel_px]
+
+
+@needs_faust
+def test_page_draws_in_chromium_without_errors(result_page, tmp_path):
+    from bodycorr.viewer.browser import load_page, screenshot
+
+    exe = _chromium_or_skip()
+    run = load_page(result_page, chromium=exe)
+    assert run.errors == "", run.errors
+    assert run.title == "bodycorr-viewer-ok", (run.title, run.console[-5:])
+    assert run.status.get("data-status") == "ok"
+    assert float(run.status["data-nonblank"]) > 0.05  # measured inside the page with readPixels
+    assert not [c for c in run.console if "Uncaught" in c or ":ERROR:CONSOLE" in c], run.console
+    png = screenshot(result_page, tmp_path / "view.png", size=(1200, 800), chromium=exe)
+    px = _canvas_pixels(png)
+    nonwhite = (px < 235).any(axis=2)
+    assert nonwhite.mean() > 0.05, f"canvas nearly blank: {nonwhite.mean():.3f} non-white"
+    # heat-map colours (turbo: saturated) and the orange fit must both be on screen
+    sat = px.max(axis=2) - px.min(axis=2)
+    orange = (px[..., 0] > 200) & (px[..., 1] > 110) & (px[..., 1] < 190) & (px[..., 2] < 120)
+    assert (sat > 80).mean() > 0.02 and orange.mean() > 0.005
+    # the panel text is there too
+    assert "Landmark errors" in run.dom and "shape_distance" in run.dom
+
+
+@needs_faust
+def test_stage_toggle_changes_the_picture(result_page, tmp_path):
+    from bodycorr.viewer.browser import screenshot
+
+    exe = _chromium_or_skip()
+    a = _canvas_pixels(screenshot(result_page, tmp_path / "a.png", size=(900, 600), chromium=exe))
+    b = _canvas_pixels(screenshot(result_page, tmp_path / "b.png", fragment="stage=posture", size=(900, 600),
+                                  chromium=exe))
+    c = _canvas_pixels(screenshot(result_page, tmp_path / "c.png", fragment="heat=0&fit=0&landmarks=0&ground_truth=0",
+                                  size=(900, 600), chromium=exe))
+    changed = (np.abs(a - b).sum(axis=2) > 60).mean()
+    assert changed > 0.01, changed
+    # scan alone in grey: nearly no saturated pixels
+    sat_c = (c.max(axis=2) - c.min(axis=2) > 80).mean()
+    assert sat_c < 0.002 and (c < 235).any(axis=2).mean() > 0.03
+
+
+@needs_faust
+def test_batch_index_in_chromium(tmp_path):
+    from bodycorr.viewer import read_batch
+    from bodycorr.viewer.browser import load_page, screenshot
+    from bodycorr.cli import main
+
+    exe = _chromium_or_skip()
+    batch = make_batch_dir(tmp_path / "batch")
+    assert len(read_batch(batch).entries) == 5
+    assert main(["view", str(batch), "-q"]) == 0
+    index = batch / "view.html"
+    pages = sorted((batch / "view_scans").glob("*.html"))
+    assert len(pages) == 4
+    data = json.loads(re.search(r'id="bodycorr-index">(.*?)</script>', index.read_text(), flags=re.S).group(1))
+    rows = {r["id"]: r for r in data["rows"]}
+    assert rows["broken_scan"]["status"] == "failed" and "href" not in rows["broken_scan"]
+    assert rows["tr_reg_022"]["flagged"] and rows["tr_reg_011"]["shape_distance_mm"] == pytest.approx(3.5)
+    run = load_page(index, chromium=exe)
+    assert run.title == "bodycorr-index-ok", run.console[-5:]
+    # default order: shape distance, largest first; failed row highlighted
+    ids = re.findall(r'<tr class="row [^"]*" data-id="([^"]+)"', run.dom)
+    assert ids[:4] == ["tr_reg_033", "tr_reg_022", "tr_reg_011", "tr_reg_000"] and ids[4] == "broken_scan"
+    assert re.search(r'class="row failed[^"]*" data-id="broken_scan"', run.dom)
+    assert re.search(r'class="row done flagged[^"]*" data-id="tr_reg_022"', run.dom)
+    assert 'id="index-frame"' in run.dom
+    # every per-scan page works on its own
+    one = load_page(pages[0], chromium=exe)
+    assert one.title == "bodycorr-viewer-ok" and one.errors == ""
+    # the index shows the worst scan's 3D view in its right-hand pane
+    png = screenshot(index, tmp_path / "index.png", size=(1400, 800), chromium=exe)
+    from PIL import Image
+    img = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    right = img[80:, 700:1000]  # the embedded viewer's canvas
+    assert ((right.max(axis=2) - right.min(axis=2)) > 80).mean() > 0.02
+    # incremental: a second run reuses the per-scan pages
+    mtimes = [p.stat().st_mtime_ns for p in pages]
+    assert main(["view", str(batch), "-q"]) == 0
+    assert [p.stat().st_mtime_ns for p in pages] == mtimes
+
+
+@needs_faust
+def test_single_file_batch_in_chromium(tmp_path):
+    from bodycorr.viewer import view_batch
+    from bodycorr.viewer.browser import load_page
+
+    exe = _chromium_or_skip()
+    batch = make_batch_dir(tmp_path / "batch", n_done=2)
+    out = view_batch(batch, tmp_path / "all.html", single_file=True, quiet=True)
+    assert not (tmp_path / "all_scans").exists()
+    run = load_page(out, chromium=exe)
+    assert run.title == "bodycorr-index-ok" and "srcdoc" in run.dom
+
+
+# ----------------------------------------------------------------------------------------------
+# command line and PNG pictures
+
+@needs_faust
+def test_cli_and_pngs(result_dir, tmp_path):
+    from PIL import Image
+
+    out = tmp_path / "x" / "page.html"
+    cp = subprocess.run([sys.executable, "-m", "bodycorr", "view", str(result_dir), "--out", str(out), "--png",
+                         "--ground-truth", str(FAUST / "landmarks.json"), "--heat-max", "6"],
+                        capture_output=True, text=True, timeout=300)
+    assert cp.returncode == 0, cp.stderr
+    assert out.is_file() and _scene(out)["heat_max_mm"] == 6.0
+    for name in ("view_stages.png", "view_heat.png"):
+        img = np.asarray(Image.open(out.parent / name).convert("RGB")).astype(int)
+        assert (img < 230).any(axis=2).mean() > 0.03, name
+    heat = np.asarray(Image.open(out.parent / "view_heat.png").convert("RGB")).astype(int)
+    assert ((heat.max(axis=2) - heat.min(axis=2)) > 80).mean() > 0.02  # coloured, not grey
