@@ -968,7 +968,8 @@ def run_batch(inputs: Sequence[BatchInput], out_dir: str | os.PathLike, spec: Jo
         prev_entries = {e.get("id"): e for e in (previous or {}).get("scans", []) if isinstance(e, dict)}
         entries, todo = [], []
         for item in inputs:
-            e = {"id": item.id, "input": item.path, "status": "pending", "reason": None, **_fingerprint(item.path)}
+            e = {"id": item.id, "input": item.path, "out": item.id, "status": "pending", "reason": None,
+                 **_fingerprint(item.path)}
             old = prev_entries.get(item.id)
             why = None
             if resume and not overwrite:
