@@ -41,6 +41,10 @@ def add_arguments(parser) -> None:
                         help="meshes with more triangles are decimated for the page (default 100000)")
     parser.add_argument("--single-file", action="store_true",
                         help="batch: embed every scan's viewer in the index instead of writing one file per scan")
+    parser.add_argument("--screenshot", type=Path, default=None, metavar="PNG",
+                        help="also take a screenshot of the page in headless Chromium (needs the chromium package)")
+    parser.add_argument("--window", type=int, nargs=2, default=(1400, 850), metavar=("W", "H"),
+                        help="window size of --screenshot in pixels (default 1400 850)")
     parser.add_argument("--png", action="store_true",
                         help="also write the static pictures view_stages.png and view_heat.png (next to the HTML)")
 
@@ -70,6 +74,15 @@ def run(args) -> int:
     size_mb = out.stat().st_size / 1e6
     if not args.quiet:
         print(f"wrote {out} ({size_mb:.1f} MB)")
+    if args.screenshot:
+        from bodycorr.viewer.browser import find_chromium, screenshot
+
+        if find_chromium() is None:
+            raise InputError("--screenshot needs Chromium, which is not installed",
+                             hint="apt-get install -y --no-install-recommends chromium")
+        shot = screenshot(out, args.screenshot, size=tuple(args.window))
+        if not args.quiet:
+            print(f"wrote {shot}")
     if args.png:
         pngs = render_pngs(folder, out.parent if not is_batch_dir(folder) else None,
                            ground_truth=args.ground_truth, scan=args.scan, heat_max_mm=args.heat_max)

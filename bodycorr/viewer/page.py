@@ -165,7 +165,10 @@ def view_batch(folder: str | Path, out: str | Path | None = None, *, single_file
         row = {"id": e.id, "status": e.status, "flagged": e.flagged, "reason": e.reason,
                "shape_distance_mm": None if e.shape_distance is None else round(e.shape_distance * 1000, 3),
                "figures": e.figures}
-        if e.out is not None and e.status != "skipped":
+        from .reader import is_result_dir
+
+        if e.out is not None and is_result_dir(e.out) and (e.status in ("done", "skipped") or
+                                                           (e.out / "fitted.ply").is_file()):
             name = _safe_name(e.id)
             while name in used:
                 name += "_"

@@ -30,8 +30,9 @@ HEAT_COLORMAP = "turbo"
 _LUT_SIZE = 64
 
 #: Report keys shown first in the side panel, when present (anything else follows in file order).
-PRIORITY_KEYS = ("flagged", "failure", "failed", "flags", "confidence", "shape_distance", "choice", "chosen",
-                 "chosen_option", "option", "height", "fitted_height", "time", "timings", "scan", "units")
+PRIORITY_KEYS = ("status", "flagged", "flags", "failure", "confidence", "shape_distance_mm", "shape_distance_m",
+                 "shape_distance", "posture_distance_m", "posture_distance", "chosen_option", "choice",
+                 "height_m", "height", "active_constraints", "timings", "timings_s", "scan", "units", "scan_units")
 
 
 def b64(array: np.ndarray, dtype: str) -> str:

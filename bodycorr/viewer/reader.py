@@ -23,11 +23,14 @@ show; what is missing or unreadable becomes a warning shown in the page, never a
 a scan file
     From the report's path, else a ``scan.{ply,obj,off,stl}`` inside the folder, else ``--scan``.
 
-What is read from a **batch folder**: ``manifest.json``, either a list of entries or an object whose
-``"entries"`` / ``"scans"`` / ``"items"`` / ``"results"`` key holds the list. Each entry: ``id``,
+What is read from a **batch folder**: ``manifest.json``. Each entry: ``id``,
 ``status`` (done / failed / skipped), ``reason``, ``out`` (the scan's result folder, relative to the
-batch folder or absolute; default ``<batch>/<id>``), ``flagged`` and any key figures such as
-``shape_distance`` (meters, as in the reports), all optional except ``id``.
+batch folder or absolute; default ``<batch>/<id>``), ``flagged``, ``flags`` (list of strings) and any key figures: the shape distance is taken from
+``shape_distance_m``, else ``shape_distance_mm``, else ``shape_distance`` (taken as meters), as
+``bodycorr.batch`` writes them; other scalar fields become columns. All optional except ``id``. A
+failed scan without a reason gets the second line of its ``<out>/error.log``. The manifest may be a
+list of entries or an object whose ``"scans"`` (``bodycorr batch``) / ``"entries"`` / ``"items"`` /
+``"results"`` key holds the list.
 
 Everything returned is in **meters**, in the scan's own frame.
 """
@@ -59,7 +62,7 @@ STAGE_FILES = {"posture": POSTURE, "shape": FITTED}
 
 _SCAN_KEYS = ("scan", "scan_path", "input")
 _UNIT_KEYS = ("units", "scan_units")
-_ENTRY_LIST_KEYS = ("entries", "scans", "items", "results")
+_ENTRY_LIST_KEYS = ("scans", "entries", "items", "results")
 
 
 @dataclass(frozen=True, eq=False)
@@ -349,6 +352,19 @@ def _as_float(x) -> float | None:
     return None
 
 
+#: Manifest keys holding the shape distance, with their scale to meters (as ``bodycorr.batch`` writes them).
+_DISTANCE_KEYS = ("shape_distance_m", "shape_distance_mm", "shape_distance")
+_DISTANCE_SCALE = {"shape_distance_m": 1.0, "shape_distance_mm": 1e-3, "shape_distance": 1.0}
+
+
+def _shape_distance_m(fields: dict) -> float | None:
+    for key in _DISTANCE_KEYS:
+        x = _as_float(fields.get(key))
+        if x is not None:
+            return x * _DISTANCE_SCALE[key]
+    return None
+
+
 def read_batch(folder: str | Path) -> BatchData:
     """Read a ``bodycorr batch`` folder's ``manifest.json`` (see the module docstring)."""
     folder = Path(folder)
@@ -385,16 +401,22 @@ def read_batch(folder: str | Path) -> BatchData:
             out_path = folder / eid
         if out_path is not None and not out_path.is_dir():
             out_path = None
-        sd = _as_float(e.get("shape_distance"))
-        if sd is None and isinstance(e.get("figures"), dict):
-            sd = _as_float(e["figures"].get("shape_distance"))
-        skip = ("id", "name", "status", "reason", "out", "output", "flagged", "shape_distance")
-        figures = {key: val for key, val in e.items()
-                   if key not in skip and isinstance(val, (int, float, str, bool))}
+        fields = dict(e)
         if isinstance(e.get("figures"), dict):
-            figures.update({key: val for key, val in e["figures"].items()
-                            if isinstance(val, (int, float, str, bool)) and key != "shape_distance"})
-        entries.append(BatchEntry(id=eid, status=status, reason=str(e.get("reason") or ""),
-                                  out=out_path, flagged=bool(e.get("flagged", False)),
-                                  shape_distance=sd, figures=figures))
+            fields.update(e["figures"])
+        sd = _shape_distance_m(fields)
+        skip = ("id", "name", "status", "reason", "out", "output", "flagged", "flags", "input", "error_type",
+                *_DISTANCE_KEYS)
+        figures = {key: val for key, val in fields.items()
+                   if key not in skip and isinstance(val, (int, float, str, bool))}
+        reason = str(e.get("reason") or "")
+        if not reason and status == "failed" and out_path is not None and (out_path / "error.log").is_file():
+            # the batch writes the input path, then the reason, into <id>/error.log
+            lines = (out_path / "error.log").read_text(errors="replace").splitlines()
+            reason = lines[1] if len(lines) > 1 else (lines[0] if lines else "")
+        flags = fields.get("flags")
+        if isinstance(flags, list) and flags:
+            figures["flags"] = "; ".join(str(x) for x in flags)
+        entries.append(BatchEntry(id=eid, status=status, reason=reason, out=out_path,
+                                  flagged=bool(fields.get("flagged", False)), shape_distance=sd, figures=figures))
     return BatchData(folder=folder, entries=entries, manifest=manifest, warnings=warnings)

@@ -177,7 +177,7 @@ def test_heat_map_measures_the_known_displacement(result_page):
     err = np.array(scene["landmarks"]["errors_mm"])
     assert err.shape == (14,) and 5 < err.mean() < 30
     keys = [row[0] for row in scene["figures"]]
-    assert keys[:3] == ["flagged", "confidence", "shape_distance"]
+    assert keys[:3] == ["flagged", "confidence", "shape_distance"]  # priority order
     assert any(t["title"] == "options" and len(t["rows"]) == 8 for t in scene["tables"])
 
 
@@ -225,12 +225,12 @@ def test_empty_folder_is_an_input_error(tmp_path):
 # ----------------------------------------------------------------------------------------------
 # in a real browser
 
-def _canvas_pixels(png: Path, panel_px: int = 341):
-    """Pixels of the 3D canvas region (the window minus the 340 px side panel on the right)."""
+def _canvas_pixels(png: Path, fraction: float = 0.6):
+    """Pixels of the left ``fraction`` of the window: inside the 3D canvas (the side panel is on the right)."""
     from PIL import Image
 
     img = np.asarray(Image.open(png).convert("RGB")).astype(int)
-    return img[:, : img.shape[1] - panel_px]
+    return img[:, : int(img.shape[1] * fraction)]
 
 
 @needs_faust

@@ -518,6 +518,7 @@
 
   function checkbox(viewer, key, label, enabled) {
     var box = el("input", { type: "checkbox", id: "layer-" + key });
+    if (!enabled) viewer.state.layers[key] = false;  // nothing to show: off, and greyed out
     box.checked = !!viewer.state.layers[key];
     box.disabled = !enabled;
     box.addEventListener("change", function () { viewer.set(key, box.checked); });
@@ -601,18 +602,19 @@
     function refresh() {
       ticks.innerHTML = "";
       for (var i = 0; i <= 4; i++) {
-        var t = el("span", { text: String(Number((viewer.state.heatMax * i / 4).toFixed(2))) + (i === 4 ? " mm or more" : "") });
+        var t = el("span", { text: String(Number((viewer.state.heatMax * i / 4).toFixed(2))) + (i === 4 ? "+" : "") });
         if (i < 4) t.style.left = (25 * i) + "%"; else { t.style.right = "0"; t.style.transform = "none"; }
         ticks.appendChild(t);
       }
       var s = sc.heat_stats[viewer.state.stage], sd = sc.shape_distance_mm[viewer.state.stage];
-      stats.textContent = s ? (viewer.state.stage + " fit: scan-to-fit mean " + fmt(s.mean, 2) + " mm, median " + fmt(s.median, 2) +
-        ", 95% " + fmt(s.p95, 2) + ", max " + fmt(s.max, 1) + " mm; symmetric shape distance " + fmt(sd, 2) + " mm") : "";
+      stats.textContent = s ? (viewer.state.stage + " fit, scan point to fitted surface: mean " + fmt(s.mean, 2) + " mm, median " +
+        fmt(s.median, 2) + ", 95% " + fmt(s.p95, 2) + ", max " + fmt(s.max, 1) + " mm; both ways (scan to fit and fit to scan) " +
+        fmt(sd, 2) + " mm") : "";
     }
     refresh();
     var prev = viewer.onchange;
     viewer.onchange = function (k, v) { if (prev) prev(k, v); if (k === "heatMax" || k === "stage") refresh(); };
-    return el("div", { class: "legend" }, [bar, ticks, el("label", {}, [document.createTextNode("scale maximum (mm) "), input]), stats]);
+    return el("div", { class: "legend" }, [bar, ticks, el("label", {}, [document.createTextNode("millimetres; scale maximum "), input]), stats]);
   }
 
   function bindKeys(viewer) {
