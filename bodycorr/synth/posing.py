@@ -1,0 +1,158 @@
+"""Posing a shaped body: skinning (``fitting.skeleton``), floor placement, self-intersection check.
+
+The skinning is ``fitting``'s linear blend skinning with the template's weights; here we only
+turn a :class:`~bodycorr.synth.postures.Posture` into its 72 parameters, and check the result.
+
+Self-intersection test (cheap, measured in ``benchmarks/bench_synth.py``): vertices of body parts
+that are not neighbours in the skeleton (bone-tree distance > 2; e.g. forearm vs. trunk, hand vs.
+head, thigh vs. the other thigh) that lie within 3 cm of each other are paired with a kd-tree;
+a vertex ``p`` is *inside* the other part by ``-(p - q) . n_q`` for its neighbour ``q`` with
+normal ``n_q``. The posture is rejected when more than a few vertices are inside by more than
+the tolerance (default 6 mm). Thigh-thigh contact is measured relative to the body's own rest
+pose (heavy bodies touch there already standing).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from data_schema import skeleton as sk
+from data_schema.scan import vertex_normals
+
+from . import postures as pl
+
+
+def _bone_distance() -> np.ndarray:
+    n = sk.N_BONES
+    D = np.full((n, n), 99, dtype=int)
+    np.fill_diagonal(D, 0)
+    for b, p in enumerate(sk.BONE_PARENTS):
+        if p >= 0:
+            D[b, p] = D[p, b] = 1
+    for k in range(n):  # Floyd-Warshall on 17 nodes
+        D = np.minimum(D, D[:, [k]] + D[[k], :])
+    return D
+
+
+BONE_DISTANCE = _bone_distance()
+
+
+@dataclass(frozen=True)
+class PosedBody:
+    """A posed body: vertices (n, 3) on the template's faces, joints (18, 3), the 72 parameters."""
+
+    vertices: np.ndarray
+    joints: np.ndarray
+    params: np.ndarray
+    used: dict
+
+
+def pose_body(vertices: np.ndarray, joints: np.ndarray, weights: np.ndarray, posture: pl.Posture,
+              yaw_deg: float = 0.0) -> PosedBody:
+    """Skin a shaped rest body into ``posture``, turned by ``yaw_deg`` about +y, feet on y = 0.
+
+    The pelvis joint ends at x = z = 0 and the lowest vertex at y = 0.
+    """
+    from fitting.skeleton import forward_kinematics, posed_joints, skin
+
+    R_local, used = pl.local_rotations(posture, joints)
+    yaw = pl._rot([0.0, 1.0, 0.0], yaw_deg)
+    x = pl.pose_params(R_local, root_rotation=yaw)
+    G = forward_kinematics(x, joints)
+    v = skin(vertices, weights, G)
+    j = posed_joints(x, joints, G)
+    pelvis = j[sk.JOINT_INDEX["pelvis"]]
+    shift = np.array([-pelvis[0], -v[:, 1].min(), -pelvis[2]])
+    x[5:8] += shift
+    return PosedBody(v + shift, j + shift, x, used)
+
+
+def penetration(vertices: np.ndarray, faces: np.ndarray, part: np.ndarray, radius: float = 0.03,
+                min_bone_distance: int = 3, skip_pairs: frozenset = frozenset(),
+                normals: np.ndarray | None = None) -> np.ndarray:
+    """Per-vertex depth (m) inside a distant body part (0 where none), see the module docstring.
+
+    For every vertex ``p`` of part A, ``q`` is its nearest vertex among the parts far enough from
+    A in the skeleton (one kd-tree per part over those parts); the depth is ``-(p - q) . n_q``.
+    """
+    n = vertex_normals(vertices, faces) if normals is None else normals
+    allowed = BONE_DISTANCE >= min_bone_distance
+    for i, j in skip_pairs:
+        allowed[i, j] = allowed[j, i] = False
+    out = np.zeros(len(vertices))
+    order = np.argsort(part, kind="stable")
+    bounds = np.searchsorted(part[order], np.arange(sk.N_BONES + 1))
+    members = [order[bounds[b]:bounds[b + 1]] for b in range(sk.N_BONES)]
+    for a in range(sk.N_BONES):
+        ids_a = members[a]
+        if len(ids_a) == 0:
+            continue
+        others = np.concatenate([members[b] for b in range(sk.N_BONES) if allowed[a, b]])
+        if len(others) == 0:
+            continue
+        # only candidates near part A's bounding box are worth a tree
+        lo, hi = vertices[ids_a].min(0) - radius, vertices[ids_a].max(0) + radius
+        near = others[np.all((vertices[others] >= lo) & (vertices[others] <= hi), axis=1)]
+        if len(near) == 0:
+            continue
+        d, k = cKDTree(vertices[near]).query(vertices[ids_a], distance_upper_bound=radius)
+        hit = np.isfinite(d)
+        if not hit.any():
+            continue
+        p, q = ids_a[hit], near[k[hit]]
+        out[p] = np.maximum(out[p], -((vertices[p] - vertices[q]) * n[q]).sum(1))
+    return out
+
+
+def intersection_report(posed: np.ndarray, rest_depth: np.ndarray, faces: np.ndarray, part: np.ndarray,
+                        tol: float = 0.006, max_vertices: int = 5) -> dict:
+    """Whether a posed body intersects itself beyond ``tol``: counts and depth of inside vertices.
+
+    Depths are relative to the body's own rest pose (``rest_depth = penetration(rest, ...)``):
+    where distant parts meet on the rest surface (the crotch, heavy thighs) the test would
+    otherwise fire in every posture.
+    """
+    depth = penetration(posed, faces, part) - rest_depth
+    bad = depth > tol
+    pairs = {}
+    if bad.any():
+        worst = np.flatnonzero(bad)
+        for b in np.unique(part[worst]):
+            pairs[sk.BONE_NAMES[b]] = int((part[worst] == b).sum())
+    return {"ok": bool(bad.sum() <= max_vertices), "vertices_inside": int(bad.sum()),
+            "max_depth_m": float(max(depth.max(), 0.0)), "tol_m": tol, "parts": pairs}
+
+
+
+
+def pose_without_intersection(vertices: np.ndarray, joints: np.ndarray, template, posture: pl.Posture,
+                              rng: np.random.Generator, *, yaw_deg: float = 0.0, perturbation: float = 1.0,
+                              attempts: int = 4, tol: float = 0.006,
+                              rest_depth: np.ndarray | None = None) -> tuple[PosedBody, pl.Posture, dict]:
+    """A random perturbation of ``posture`` on a shaped body, free of self-intersection beyond ``tol``.
+
+    Up to ``attempts`` perturbations are drawn; if all intersect, the last one is *repaired* by
+    blending it towards the A-pose in steps of 15% until the test passes (the blend is recorded).
+    Returns the posed body, the posture used and a report for the item's meta.
+    """
+    faces, part = template.faces, template.dominant_bone
+    rest_depth = penetration(vertices, faces, part) if rest_depth is None else rest_depth
+    safe = pl.POSTURES["a_pose"]
+    p = posture
+    rep: dict = {}
+    for k in range(attempts):
+        p = pl.perturb(posture, rng, perturbation)
+        body = pose_body(vertices, joints, template.weights, p, yaw_deg)
+        rep = intersection_report(body.vertices, rest_depth, faces, part, tol)
+        if rep["ok"]:
+            return body, p, {"attempts": k + 1, "repair_blend": 0.0, **rep}
+    last = p
+    for t in np.arange(1, 8) * 0.15:
+        p = pl.blend(last, safe, float(min(t, 1.0)))
+        body = pose_body(vertices, joints, template.weights, p, yaw_deg)
+        rep = intersection_report(body.vertices, rest_depth, faces, part, tol)
+        if rep["ok"]:
+            break
+    return body, p, {"attempts": attempts, "repair_blend": round(float(min(t, 1.0)), 2), **rep}
