@@ -137,11 +137,12 @@ def index_page(batch: BatchData, rows: list, embeds: dict | None = None, title: 
 
 
 def _newer_than_inputs(page: Path, folder: Path) -> bool:
-    """True when ``page`` exists and is newer than every file of the result folder."""
+    """True when ``page`` exists and is newer than every file of the result folder and of the viewer."""
     if not page.is_file():
         return False
     t = page.stat().st_mtime
-    return all(p.stat().st_mtime < t for p in folder.iterdir() if p.is_file())
+    own = [p for p in Path(__file__).parent.rglob("*") if p.suffix in (".py", ".js", ".css")]
+    return all(p.stat().st_mtime < t for p in [*folder.iterdir(), *own] if p.is_file())
 
 
 def view_batch(folder: str | Path, out: str | Path | None = None, *, single_file: bool = False,
@@ -162,7 +163,8 @@ def view_batch(folder: str | Path, out: str | Path | None = None, *, single_file
     rows, embeds = [], {}
     used = set()
     for e in tqdm(batch.entries, desc="viewer pages", unit="scan", disable=quiet or len(batch.entries) < 2):
-        row = {"id": e.id, "status": e.status, "flagged": e.flagged, "reason": e.reason,
+        row = {"id": e.id, "status": e.status, "flagged": e.flagged,
+               "reason": e.reason or str(e.figures.get("flags", "")),
                "shape_distance_mm": None if e.shape_distance is None else round(e.shape_distance * 1000, 3),
                "figures": e.figures}
         from .reader import is_result_dir

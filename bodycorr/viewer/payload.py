@@ -165,7 +165,7 @@ def report_figures(report: dict) -> tuple[list, list]:
                 tables.append({"title": key, "columns": cols,
                                "rows": [[_fmt(x.get(c)) for c in cols] for x in value[:64]]})
             elif len(value) <= 8 and all(isinstance(x, (int, float, str, bool)) for x in value):
-                rows.append([key, ", ".join(_fmt(x) for x in value)])
+                rows.append([key, ", ".join(_fmt(x) for x in value) if value else "none"])
             else:
                 rows.append([key, f"list of {len(value)}"])
     return rows, tables

@@ -417,6 +417,8 @@ def read_batch(folder: str | Path) -> BatchData:
         flags = fields.get("flags")
         if isinstance(flags, list) and flags:
             figures["flags"] = "; ".join(str(x) for x in flags)
+        elif isinstance(flags, str) and flags:
+            figures["flags"] = flags
         entries.append(BatchEntry(id=eid, status=status, reason=reason, out=out_path,
                                   flagged=bool(fields.get("flagged", False)), shape_distance=sd, figures=figures))
     return BatchData(folder=folder, entries=entries, manifest=manifest, warnings=warnings)
