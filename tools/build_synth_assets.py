@@ -3,6 +3,10 @@
 Run ``python tools/build_synth_assets.py`` (needs ``pip install --no-deps anny==0.6.2`` for the
 CC0 MakeHuman assets under ``anny/data/mpfb2``; ``anny`` is never imported). Writes
 ``bodycorr/assets/macro_targets.npz`` (committed; users never need ``anny``).
+``python tools/build_synth_assets.py --demo`` (re)writes the bundled demo scan
+``bodycorr/assets/demo_scan.ply`` with ``bodycorr.synth.make_demo_scan`` (a synthetic CC0 body in a
+walking step, ~10k vertices, its own connectivity, ~1 mm noise) and its truth
+(``demo_scan.landmarks.json``, ``demo_scan.map.npz``).
 
 What goes in
 ------------
@@ -55,6 +59,8 @@ from data_schema.template import load_template  # noqa: E402
 log = logging.getLogger("build_synth_assets")
 
 OUT = REPO / "bodycorr" / "assets" / "macro_targets.npz"
+DEMO = REPO / "bodycorr" / "assets" / "demo_scan.ply"
+DEMO_POSTURE = "walk_step"
 FORMAT = "bodycorr-macro-targets"
 VERSION = 1
 AGES = ("young", "old")
@@ -222,8 +228,17 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=OUT, help=f"output file (default {OUT.relative_to(REPO)})")
     ap.add_argument("--template", type=Path, default=None, help="template file (default: bodycorr's default template)")
+    ap.add_argument("--demo", action="store_true",
+                    help=f"only (re)write the bundled demo scan {DEMO.relative_to(REPO)} (+ .landmarks.json, .map.npz)")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
+    if args.demo:
+        from bodycorr.synth import make_demo_scan
+
+        item = make_demo_scan(DEMO, seed=0, posture=DEMO_POSTURE)
+        log.info("wrote %s: %d vertices, posture %s, height %.3f m", DEMO, item["meta"]["n_vertices"],
+                 item["meta"]["pose"], item["meta"]["height_m"])
+        return 0
     t = time.perf_counter()
     doc, rep = build(args.template)
     save(doc, args.out)

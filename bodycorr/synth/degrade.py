@@ -13,7 +13,7 @@ output is the same bytes for the same seed.
   count (like a scanner's fused surface: touching limbs may merge, fingers get smoothed).
 * **Dense map**: every new vertex is projected to the posed template surface
   (:class:`~bodycorr.synth.geometry.MeshProjector`): its template face and barycentric weights.
-* **Noise**: Gaussian displacement along the vertex normal, sd drawn in [0.6, 1.4] mm.
+* **Noise**: Gaussian displacement along the vertex normal, sd drawn in [0.5, 1.2] mm.
 * **Holes** where scanners miss: armpits, crotch, soles, top of the head (each with a
   probability); a hole removes the faces near a random centre of the region (radius 1.5-4 cm;
   soles: the whole sole, as when standing on a platform). Faces within 2 cm of a landmark are
@@ -37,7 +37,7 @@ from .geometry import MeshProjector
 log = logging.getLogger(__name__)
 
 VERTEX_RANGE = (8_000, 60_000)
-NOISE_SD_RANGE = (0.0006, 0.0014)
+NOISE_SD_RANGE = (0.0005, 0.0012)
 HOLE_PROBABILITY = {"armpit_l": 0.3, "armpit_r": 0.3, "crotch": 0.3, "soles": 0.25, "head_top": 0.25}
 LANDMARK_KEEP_RADIUS = 0.02
 #: MeshLab's isotropic remeshing gives about ``c * area / L^2`` vertices for target edge L
@@ -75,8 +75,8 @@ def template_regions(template) -> dict[str, np.ndarray]:
     out["crotch"] = np.flatnonzero(np.linalg.norm(v - lm[LANDMARK_INDEX["crotch"]], axis=1) < 0.06)
     ankle_y = max(J[I["l_ankle"], 1], J[I["r_ankle"], 1])
     out["soles"] = np.flatnonzero((n[:, 1] < -0.6) & (v[:, 1] < ankle_y - 0.03))
-    d_head = np.linalg.norm(v - lm[LANDMARK_INDEX["head"]], axis=1)
-    out["head_top"] = np.flatnonzero(d_head < 0.08)
+    top = lm[LANDMARK_INDEX["head"]]
+    out["head_top"] = np.flatnonzero((np.linalg.norm(v - top, axis=1) < 0.08) & (v[:, 1] > top[1] - 0.035))
     return out
 
 

@@ -11,7 +11,8 @@ The three ``variation`` modes mirror the reference paper's Section 7.1 training 
 * ``shape``: every item a different subject, in one of a few standard standing postures
   (A-pose, scanner stance, arms down, attention, wide stance, T-pose), lightly perturbed;
 * ``posture``: 7 subjects (fewer if ``n < 7``), postures cycling through the whole library;
-* ``both``: about 43 subjects per 200 items (at least one), postures cycling through the library.
+* ``both``: about 43 subjects per 200 items (at least 7, or ``n`` if fewer), postures cycling
+  through the library.
 """
 from __future__ import annotations
 
@@ -66,7 +67,7 @@ def plan(n: int, seed: int, variation: str = "both") -> list[ItemSpec]:
         postures = [base[i % len(base)] for i in rng.permutation(n)]
         scale = 0.5
     else:
-        n_subj = min(7, n) if variation == "posture" else max(1, int(round(n * 43 / 200)))
+        n_subj = min(7, n) if variation == "posture" else max(min(7, n), int(round(n * 43 / 200)))
         order = list(rng.permutation(len(names)))
         postures = [names[order[i % len(names)]] for i in range(n)]
         subjects = np.concatenate([np.arange(n_subj), rng.integers(0, n_subj, max(0, n - n_subj))])[:n]
@@ -236,7 +237,8 @@ def make_demo_scan(path: str | Path, seed: int = 0, posture: str = "walk_step", 
 
     The body is subject 0 of population ``seed`` in ``posture`` (perturbed), remeshed isotropically
     to about ``vertices`` vertices, with noise and no holes or debris. Writes ``path`` and
-    ``<path stem>.landmarks.json``; returns the item (id, landmarks, meta).
+    ``<path stem>.landmarks.json`` and ``<path stem>.map.npz`` (the dense truth: ``face``, ``bary``
+    per vertex, as in a database's ``template_map``); returns the item (id, landmarks, meta).
     """
     from data_schema.landmark_io import write_landmarks
 
@@ -246,6 +248,8 @@ def make_demo_scan(path: str | Path, seed: int = 0, posture: str = "walk_step", 
     item = make_item(spec, seed, None, vertex_range=(lo, hi), method="isotropic", holes=False, debris=False)
     arr = item.pop("_arrays")
     save_ply(path, arr["vertices"], arr["faces"])
+    save_npz(path.with_name(path.stem + ".map.npz"), face=arr["face"].astype(np.int32),
+             bary=arr["bary"].astype(np.float32))
     write_landmarks(path.with_name(path.stem + ".landmarks.json"), item["landmarks"], "m",
                     source="bodycorr.synth.make_demo_scan", seed=int(seed), posture=posture)
     return item
