@@ -123,6 +123,9 @@ class LandmarkModel:
     mirror_augment : also train on the mirror image of every training body.
     inference : ``numpy`` (max-sum, fast) or ``pgmpy`` (reference junction tree).
     seed : for the reference-cloud subsample.
+    train_features : feature parameters for the training meshes (default: ``features``). A smaller
+        sample makes training cheaper: the landmarks' canonical coordinates and descriptors hardly
+        depend on the sample size, while prediction keeps the denser candidate sample.
     """
 
     graph: object = "paper"
@@ -137,23 +140,26 @@ class LandmarkModel:
     mirror_augment: bool = True
     inference: str = "numpy"
     seed: int = 0
+    train_features: FeatureParams | None = None
 
     def __post_init__(self):
         self.graph = load_graph(self.graph)
         self.info_: dict = {}
 
     # ------------------------------------------------------------------ training
-    def item_features(self, item, cache: FeatureCache | None = None, landmarks: bool = True) -> ScanFeatures:
+    def item_features(self, item, cache: FeatureCache | None = None, landmarks: bool = True,
+                      params: FeatureParams | None = None) -> ScanFeatures:
         """Features of a database item (with its landmarks as query points), cached if a cache is given."""
         q = item.landmarks_m if landmarks else None
+        params = params or self.features
 
         def compute():
             scan = item.load_scan()
-            return compute_features(scan.vertices, scan.faces, scan.normals, self.features, query_points=q)
+            return compute_features(scan.vertices, scan.faces, scan.normals, params, query_points=q)
 
         if cache is None:
             return compute()
-        return cache.get(item.mesh, self.features, compute, query_points=q)
+        return cache.get(item.mesh, params, compute, query_points=q)
 
     def fit(self, database, cache: FeatureCache | None = None, progress: bool = False) -> "LandmarkModel":
         """Learn from a :class:`~data_schema.database.LandmarkDatabase` (or any iterable of items)."""
@@ -162,9 +168,11 @@ class LandmarkModel:
         items = list(database)
         if len(items) < 2:
             raise InputError(f"a landmark model needs at least 2 training meshes, got {len(items)}")
-        feats = [self.item_features(it, cache) for it in tqdm(items, desc="training features", disable=not progress,
+        params = self.train_features or self.features
+        feats = [self.item_features(it, cache, params=params) for it in tqdm(items, desc="training features", disable=not progress,
                                                              unit="mesh")]
-        self.info_ = {"n_train": len(items), "database": getattr(database, "name", "")}
+        self.info_ = {"n_train": len(items), "database": getattr(database, "name", ""),
+                      "train_n_samples": params.n_samples}
         return self.fit_features(feats)
 
     def fit_features(self, feats: list[ScanFeatures]) -> "LandmarkModel":

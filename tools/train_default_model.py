@@ -1,0 +1,74 @@
+"""Train the default landmark model shipped as ``bodycorr/assets/default.lmnet.npz``.
+
+The shipped model must be trained on synthetic data only (``bodycorr synth``): research data
+(FAUST, SCAPE, TOSCA) is never shipped, not even as a model. This script refuses databases that
+live in, or point into, the shared research data, or whose items say they come from it.
+
+    bodycorr synth --n 250 --out /tmp/synth_db --seed 1
+    python tools/train_default_model.py /tmp/synth_db [--out bodycorr/assets/default.lmnet.npz]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+RESEARCH_SETS = {"faust", "scape", "tosca"}
+
+
+def check_synthetic(db) -> None:
+    """Raise SystemExit if any item of ``db`` is (or may be) research data."""
+    from data_schema.database import shared_data_root
+
+    try:
+        shared = shared_data_root()
+    except Exception:  # no shared data on this machine: nothing to confuse it with
+        shared = None
+    for item in db:
+        mesh = Path(item.mesh).resolve()
+        if shared is not None and shared in mesh.parents:
+            raise SystemExit(f"refusing: {item.id} is a research mesh ({mesh}); the default model is trained "
+                             f"on 'bodycorr synth' data only")
+        ds = str(item.meta.get("dataset", "")).lower()
+        if ds in RESEARCH_SETS or str(item.meta.get("subject", "")).lower().startswith(tuple(RESEARCH_SETS)):
+            raise SystemExit(f"refusing: {item.id} says it comes from {ds or item.meta.get('subject')}")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("database", help="folder written by 'bodycorr synth'")
+    ap.add_argument("--out", default=str(REPO / "bodycorr" / "assets" / "default.lmnet.npz"))
+    ap.add_argument("--graph", default="paper")
+    ap.add_argument("--train-samples", type=int, default=300,
+                    help="sample size for the training meshes (prediction keeps the model default)")
+    ap.add_argument("--cache", help="feature cache folder")
+    args = ap.parse_args()
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+
+    from data_schema.database import open_database
+    from lmnet import FeatureCache, FeatureParams, LandmarkModel
+
+    db = open_database(args.database)
+    check_synthetic(db)
+    manifest = json.loads((Path(args.database) / "manifest.json").read_text())
+    t = time.perf_counter()
+    model = LandmarkModel(graph=args.graph, train_features=FeatureParams(n_samples=args.train_samples))
+    model.fit(db, cache=FeatureCache(args.cache) if args.cache else None, progress=True)
+    model.info_.update({"database": "bodycorr synth", "synth": {k: v for k, v in manifest.items() if k != "items"},
+                        "trained_by": "tools/train_default_model.py", "seconds": round(time.perf_counter() - t)})
+    path = model.save(args.out)
+    print(f"trained on {len(db)} synthetic bodies in {time.perf_counter() - t:.0f} s; wrote {path} "
+          f"({path.stat().st_size / 1e6:.2f} MB)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
