@@ -38,7 +38,12 @@ class PipelineOptions:
     max_options : how many of the model's landmark options (best-ranked first) to fit (1-8).
     prune_ratio, prune_margin : an option is pruned after posture fitting when its posture distance
         exceeds ``prune_ratio * best + prune_margin`` (meters).
-    min_shape_fits : the best this many options (by posture distance) are always shape-fitted.
+    min_shape_fits, max_shape_fits : at least / at most this many options (best posture distance
+        first) are shape-fitted.
+    screen_rounds : rounds of the short shape fit that ranks the surviving options (0: every
+        survivor gets the full fit).
+    refine_margin, max_refined : screened options within this relative margin of the best one (at
+        most ``max_refined``) get the full shape fit; the choice is made among them.
     flag_distance : a chosen shape distance above this (meters) flags the result.
     mirror_margin : the chosen option must beat the best differently-oriented option by this
         relative margin of shape distance, else the result is flagged as an ambiguous mirror choice.
@@ -46,9 +51,13 @@ class PipelineOptions:
     """
 
     max_options: int = 8
-    prune_ratio: float = 1.5
-    prune_margin: float = 0.005
+    prune_ratio: float = 1.3
+    prune_margin: float = 0.003
     min_shape_fits: int = 2
+    max_shape_fits: int = 4
+    screen_rounds: int = 8
+    refine_margin: float = 0.1
+    max_refined: int = 2
     flag_distance: float = 0.01
     mirror_margin: float = 0.05
     posture: dict = field(default_factory=dict)
@@ -62,11 +71,14 @@ class OptionOutcome:
     index: int
     flip: tuple
     landmark_score: float
-    landmarks: np.ndarray
+    predicted: np.ndarray           # (14, 3) the model's landmarks of this option, meters
+    landmarks: np.ndarray           # (14, 3) the posed template's landmark vertices, meters
     posture: object | None = None
     shape: object | None = None
     posture_distance: float = float("inf")
     shape_distance: float = float("inf")
+    screen_distance: float = float("inf")
+    refined: bool = False
     pruned: bool = False
     note: str = ""
     seconds: float = 0.0
@@ -83,6 +95,8 @@ class OptionOutcome:
             "landmark_score": float(self.landmark_score),
             "posture_distance_m": _finite(self.posture_distance),
             "shape_distance_m": _finite(self.shape_distance),
+            "screen_distance_m": _finite(self.screen_distance),
+            "refined": bool(self.refined),
             "pruned": bool(self.pruned),
             "note": self.note,
             "seconds": round(float(self.seconds), 3),
@@ -90,7 +104,7 @@ class OptionOutcome:
 
 
 @dataclass(frozen=True, eq=False)
-class Correspondence:
+class PipelineResult:
     """The result of :func:`correspond` (everything in meters, in the scan's frame)."""
 
     scan: Scan
@@ -115,7 +129,8 @@ class Correspondence:
 
     @property
     def landmarks(self) -> np.ndarray:
-        return self.best.landmarks
+        """The chosen option's predicted landmarks (meters)."""
+        return self.best.predicted
 
     @property
     def shape_distance(self) -> float:
@@ -166,7 +181,7 @@ def _progress(iterable, enabled: bool, **kw):
 
 
 def correspond(scan: Scan, template: Template | None = None, model=None,
-               options: PipelineOptions | None = None, progress: bool = False) -> Correspondence:
+               options: PipelineOptions | None = None, progress: bool = False) -> PipelineResult:
     """Landmark-free correspondence of a scan and a rigged template.
 
     Parameters
@@ -179,10 +194,11 @@ def correspond(scan: Scan, template: Template | None = None, model=None,
 
     Returns
     -------
-    Correspondence with every option's outcome, the chosen one, a confidence and failure flags.
+    PipelineResult with every option's outcome, the chosen one, a confidence and failure flags.
     """
     from .assets import default_template
 
+    check_human(scan)
     opts = options or PipelineOptions()
     template = template or default_template()
     model = model or default_model()
@@ -202,6 +218,7 @@ def correspond(scan: Scan, template: Template | None = None, model=None,
         d = fitting.shape_distance(posture.vertices, scan.vertices)
         outcomes.append(OptionOutcome(index=k, flip=tuple(getattr(opt, "flip", (1, 1, 1))),
                                       landmark_score=float(getattr(opt, "score", 0.0)),
+                                      predicted=np.asarray(opt.points, float),
                                       landmarks=np.asarray(posture.vertices)[template.landmark_ids],
                                       posture=posture, posture_distance=float(d),
                                       seconds=time.perf_counter() - ts))
@@ -213,24 +230,49 @@ def correspond(scan: Scan, template: Template | None = None, model=None,
     limit = opts.prune_ratio * best_posture + opts.prune_margin
     keep = {int(i) for i in order[: max(1, opts.min_shape_fits)]}
     keep |= {o.index for o in outcomes if o.posture_distance <= limit}
-    t2 = time.perf_counter()
-    for o in _progress([o for o in outcomes if o.index in keep], progress, desc="shape", unit="option", leave=False):
-        ts = time.perf_counter()
-        shape = fitting.fit_shape(o.posture.vertices, template.faces, scan, **opts.shape)
-        d = fitting.shape_distance(shape.vertices, scan.vertices)
-        outcomes[o.index] = replace(o, shape=shape, shape_distance=float(d),
-                                    seconds=o.seconds + time.perf_counter() - ts)
+    keep = {int(i) for i in order if int(i) in keep}
+    keep = set(sorted(keep, key=lambda i: outcomes[i].posture_distance)[: max(1, opts.max_shape_fits)])
     for o in outcomes:
         if o.index not in keep:
             outcomes[o.index] = replace(o, pruned=True, note=(
-                f"pruned after posture fitting: distance {1000 * o.posture_distance:.1f} mm > "
-                f"{1000 * limit:.1f} mm ({opts.prune_ratio:g} x best + {1000 * opts.prune_margin:g} mm)"))
+                f"pruned after posture fitting: distance {1000 * o.posture_distance:.1f} mm, best "
+                f"{1000 * best_posture:.1f} mm (kept: within {opts.prune_ratio:g} x best + "
+                f"{1000 * opts.prune_margin:g} mm, at most {opts.max_shape_fits})"))
+    t2 = time.perf_counter()
+    # Screening: a short shape fit of every surviving option ranks them; the full fit is kept for the
+    # best (and any within ``refine_margin`` of it). The short fit already separates a wrong option
+    # (tens of mm) from a right one (a few mm); the long tail of rounds only polishes.
+    survivors = [o for o in outcomes if o.index in keep]
+    screen = len(survivors) > 1 and opts.screen_rounds > 0
+    for o in _progress(survivors, progress, desc="shape", unit="option", leave=False):
+        ts = time.perf_counter()
+        kw = dict(opts.shape)
+        if screen:
+            kw["max_rounds"] = min(opts.screen_rounds, kw.get("max_rounds", opts.screen_rounds))
+        shape = fitting.fit_shape(o.posture.vertices, template.faces, scan, **kw)
+        d = fitting.shape_distance(shape.vertices, scan.vertices)
+        outcomes[o.index] = replace(o, shape=shape, shape_distance=float(d), screen_distance=float(d),
+                                    seconds=o.seconds + time.perf_counter() - ts,
+                                    note="screened" if screen else "")
+    if screen:
+        ranked = sorted((o for o in outcomes if np.isfinite(o.shape_distance)), key=lambda o: o.shape_distance)
+        best_screen = ranked[0].shape_distance
+        refine = [o for o in ranked if o.shape_distance <= best_screen * (1 + opts.refine_margin)][: opts.max_refined]
+        for o in refine:
+            ts = time.perf_counter()
+            shape = fitting.fit_shape(o.posture.vertices, template.faces, scan, **opts.shape)
+            d = fitting.shape_distance(shape.vertices, scan.vertices)
+            outcomes[o.index] = replace(o, shape=shape, shape_distance=float(d), refined=True,
+                                        seconds=o.seconds + time.perf_counter() - ts, note="screened, refined")
     timings["shape"] = time.perf_counter() - t2
 
-    chosen = int(np.argmin([o.shape_distance for o in outcomes]))
+    # The choice: the least shape distance among fully fitted options (screened-only ones are not
+    # comparable with refined ones: fewer rounds leave a larger distance).
+    final = [o for o in outcomes if o.refined or (not screen and np.isfinite(o.shape_distance))]
+    chosen = min(final, key=lambda o: o.shape_distance).index
     confidence, flags = assess(outcomes, chosen, opts)
     timings["total"] = time.perf_counter() - t0
-    return Correspondence(scan=scan, template=template, options=tuple(outcomes), chosen=chosen,
+    return PipelineResult(scan=scan, template=template, options=tuple(outcomes), chosen=chosen,
                           confidence=confidence, flags=tuple(flags), timings=timings)
 
 
@@ -244,22 +286,45 @@ def assess(outcomes: list[OptionOutcome], chosen: int, opts: PipelineOptions) ->
     active = getattr(best.posture, "active_constraints", ()) or ()
     for name in active:
         flags.append(f"posture limit active: {name}")
-    # The runner-up that faces another way (a front/back or left/right confusion).
-    others = [o for o in outcomes if o.index != chosen and np.isfinite(o.shape_distance)
+    # The runner-up that faces another way (a front/back or left/right confusion), compared at the
+    # screening stage, where every surviving option had the same number of rounds.
+    others = [o for o in outcomes if o.index != chosen and np.isfinite(o.screen_distance)
               and np.dot(o.facing, best.facing) < 0.0]
     if others:
-        rival = min(others, key=lambda o: o.shape_distance)
-        margin = (rival.shape_distance - best.shape_distance) / max(best.shape_distance, 1e-9)
+        rival = min(others, key=lambda o: o.screen_distance)
+        margin = (rival.screen_distance - best.screen_distance) / max(best.screen_distance, 1e-9)
         confidence = float(np.clip(margin / (4 * opts.mirror_margin), 0.0, 1.0))
         if margin < opts.mirror_margin:
             flags.append(f"ambiguous orientation: option {rival.index} facing the other way fits almost as well "
-                         f"({1000 * rival.shape_distance:.1f} vs {1000 * best.shape_distance:.1f} mm)")
+                         f"({1000 * rival.screen_distance:.1f} vs {1000 * best.screen_distance:.1f} mm)")
     else:
+        # Every differently-facing option was pruned after posture fitting: a clear choice.
         pruned_rivals = [o for o in outcomes if o.index != chosen and np.dot(o.facing, best.facing) < 0.0]
         confidence = 1.0 if pruned_rivals else 0.5
     if best.shape_distance > opts.flag_distance:
         confidence = min(confidence, 0.1)
     return confidence, flags
+
+
+#: Volume over convex-hull volume: 0.10-0.45 on the FAUST, SCAPE and TOSCA bodies (any posture), 1.0 for
+#: a sphere, box or capsule. Above this a shape cannot be a human body with limbs.
+MAX_HUMAN_SOLIDITY = 0.75
+
+
+def check_human(scan: Scan) -> None:
+    """Refuse shapes that cannot be a human body (a sphere, a box...), with a one-line reason."""
+    tri = scan.vertices[scan.faces]
+    volume = abs(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0)
+    try:
+        from scipy.spatial import ConvexHull
+        hull = ConvexHull(scan.vertices).volume
+    except Exception:  # qhull fails on flat or degenerate input: that is not a body either
+        raise NotHumanError("the shape is flat or degenerate, not a human body", path=scan.path) from None
+    solidity = volume / hull if hull > 0 else 1.0
+    if solidity > MAX_HUMAN_SOLIDITY:
+        raise NotHumanError(f"the shape fills {100 * solidity:.0f}% of its convex hull (a human body fills 10-45%): "
+                            "it looks like a solid blob, not a person with limbs", path=scan.path,
+                            hint="give a scan of one whole human body")
 
 
 def correspond_file(scan_path, out_dir, *, template=None, model=None, units: str = "auto", progress: bool = False,
@@ -278,4 +343,4 @@ def correspond_file(scan_path, out_dir, *, template=None, model=None, units: str
     return write_correspondence(result, out_dir, picture=picture)
 
 
-__all__ = ["Correspondence", "OptionOutcome", "PipelineOptions", "correspond", "correspond_file", "default_model"]
+__all__ = ["PipelineResult", "OptionOutcome", "PipelineOptions", "correspond", "correspond_file", "default_model"]

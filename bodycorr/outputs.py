@@ -1,0 +1,108 @@
+"""Writing pipeline results: the output folder of ``bodycorr correspond`` (and ``demo``, ``batch``).
+
+The folder is first written as ``<out>.tmp-<random>/`` and renamed to ``<out>/`` at the end, so a
+killed run never leaves a half-written folder that looks finished. An existing ``<out>/`` is replaced.
+Contents (lengths in the scan's units and frame): ``fitted.ply``, ``posture.ply``,
+``correspondence.npz`` + ``report.json`` (``data_schema.result``), ``landmarks.json`` (the chosen
+option's predicted landmarks under ``landmarks``, all options under ``options``), ``fit.png``.
+"""
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import fitting
+from data_schema.landmark_io import write_landmarks
+from data_schema.landmarks import as_dict
+from data_schema.result import write_result
+
+
+def write_ply(path: Path, vertices, faces) -> None:
+    """A PLY mesh written atomically."""
+    import trimesh
+
+    tmp = path.with_name(path.name + ".tmp.ply")
+    trimesh.Trimesh(np.asarray(vertices, float), np.asarray(faces, np.int64), process=False).export(str(tmp))
+    tmp.replace(path)
+
+
+def draw_fit(path, scan, landmarks, template_faces, posed, fitted, title: str = "", truth=None) -> Path:
+    """Scan with landmarks, posture fit and shape fit side by side (the paper's Figure 4).
+
+    ``truth``: optional ground-truth landmarks, drawn red beside the green predicted ones.
+    """
+    from .render import MeshLayer, Panel, PointLayer, frame_from_landmarks, render_panels
+
+    up, front = frame_from_landmarks(landmarks)
+    pts = [PointLayer(landmarks, color=(0.1, 0.7, 0.1), size=25)]
+    if truth is not None:
+        pts.append(PointLayer(truth, color=(0.85, 0.1, 0.1), size=18))
+    panels = [
+        Panel((MeshLayer(scan.vertices, scan.faces, (0.75, 0.75, 0.8)), *pts), title="scan + landmarks",
+              up=up, front=front),
+        Panel((MeshLayer(posed, template_faces, (0.85, 0.7, 0.55)), pts[0]), title="posture fit", up=up, front=front),
+        Panel((MeshLayer(fitted, template_faces, (0.55, 0.7, 0.85)),), title="shape fit", up=up, front=front),
+    ]
+    return render_panels(panels, path, title=title or None)
+
+
+def _replace_dir(tmp: Path, out: Path) -> None:
+    """Move the finished ``tmp`` folder to ``out``, replacing an older ``out``."""
+    if out.exists():
+        old = out.with_name(out.name + f".old-{int(time.time() * 1000)}")
+        out.rename(old)
+        tmp.rename(out)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        tmp.rename(out)
+
+
+def write_correspondence(result, out_dir, picture: bool = True) -> dict:
+    """Write a :class:`bodycorr.pipeline.PipelineResult` into ``out_dir``; returns the report dict."""
+    out = Path(out_dir)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=out.name + ".tmp-", dir=out.parent))
+    try:
+        t0 = time.perf_counter()
+        scan, template, best = result.scan, result.template, result.best
+        corr = fitting.correspondence(best.shape.vertices, template.faces, scan,
+                                      meta={"scan": scan.path, "template": template.name})
+        write_ply(tmp / "fitted.ply", scan.to_file_units(best.shape.vertices), template.faces)
+        write_ply(tmp / "posture.ply", scan.to_file_units(best.posture.vertices), template.faces)
+        options = [{"landmarks": as_dict(scan.to_file_units(o.predicted)), "score": float(o.landmark_score),
+                    "flip": [int(s) for s in o.flip], "shape_distance": _units(o.shape_distance, scan),
+                    "pruned": bool(o.pruned)} for o in result.options]
+        write_landmarks(tmp / "landmarks.json", scan.to_file_units(best.predicted), scan.units,
+                        options=options, chosen_option=int(result.chosen), source="bodycorr correspond")
+        report = result.report()
+        posture, shape = best.posture, best.shape
+        report.update({
+            "format": "bodycorr-fit-report", "version": 1, "units": scan.units,
+            "energies": {**posture.energies, "shape": shape.energies},
+            "active_constraints": list(posture.active_constraints),
+            "height_m": float(posture.height), "head_angle_deg": float(posture.head_angle),
+            "shape_distance": float(best.shape_distance) / scan.scale,
+            "posture_distance": float(best.posture_distance) / scan.scale,
+            "params": posture.params,
+        })
+        if picture:
+            draw_fit(tmp / "fit.png", scan, best.predicted, template.faces, posture.vertices, shape.vertices,
+                     title=f"{Path(scan.path).name or 'scan'}: option {result.chosen}, shape distance "
+                           f"{1000 * best.shape_distance:.1f} mm" + ("  [FLAGGED]" if result.flagged else ""))
+        report["timings"]["outputs"] = round(time.perf_counter() - t0, 3)
+        report["timings_s"] = report["timings"]
+        write_result(tmp, corr, report)
+        _replace_dir(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return json.loads((out / "report.json").read_text())
+
+
+def _units(d: float, scan):
+    return None if not np.isfinite(d) else float(d) / scan.scale
