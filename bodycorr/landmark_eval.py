@@ -21,6 +21,27 @@ from data_schema.landmarks import LANDMARK_NAMES, MIRROR_PERMUTATION
 log = logging.getLogger(__name__)
 
 
+def open_database_spec(spec: str):
+    """A database from 'A+B' with optional '@key=v1,v2' filters on each part."""
+    from data_schema.database import open_database
+    from data_schema.errors import InputError
+
+    db = None
+    for part in spec.split("+"):
+        path, _, filt = part.partition("@")
+        d = open_database(path)
+        if filt:
+            key, eq, values = filt.partition("=")
+            if not eq:
+                raise InputError(f"bad filter {filt!r} in {spec!r}", hint="write @key=value1,value2")
+            wanted = set(values.split(","))
+            d = d.subset(lambda it: str(it.meta.get(key)) in wanted, name=f"{d.name}@{filt}")
+            if not len(d):
+                raise InputError(f"filter {filt!r} keeps no mesh of {path}")
+        db = d if db is None else db + d
+    return db
+
+
 def option_errors_mm(options, truth_m: np.ndarray) -> np.ndarray:
     """(n_options, 14) distances in mm between each option's points and the truth."""
     return np.stack([np.linalg.norm(o.points - truth_m, axis=1) * 1000.0 for o in options])

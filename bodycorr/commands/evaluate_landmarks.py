@@ -16,21 +16,22 @@ Example:
 
 
 def add_arguments(p):
-    p.add_argument("database", metavar="DB", help="database folder (manifest.json) or shared:<set>")
+    p.add_argument("database", metavar="DB", help="database folder (manifest.json) or shared:<set>; join with +, filter with @key=v1,v2")
     p.add_argument("--model", metavar="MODEL", help="landmark model (default: the shipped model)")
     p.add_argument("--out", default="landmark_eval", metavar="DIR", help="output folder (default landmark_eval/)")
     p.add_argument("--cache", metavar="DIR", help="folder to cache per-mesh features in")
 
 
 def run(args) -> int:
-    from data_schema.database import open_database
     from lmnet import FeatureCache
 
     from ..landmark_eval import evaluate_model, markdown, write_results
     from ..model_assets import load_model
 
     model = load_model(args.model)
-    db = open_database(args.database)
+    from ..landmark_eval import open_database_spec
+
+    db = open_database_spec(args.database)
     result = evaluate_model(model, db, cache=FeatureCache(args.cache) if args.cache else None,
                             progress=not args.quiet)
     result["model"]["path"] = str(args.model or "default")

@@ -30,34 +30,12 @@ def add_arguments(p):
     p.add_argument("--cache", metavar="DIR", help="folder to cache per-mesh features in")
 
 
-def open_spec(spec: str):
-    """A database from 'A+B' with optional '@key=v1,v2' filters on each part."""
-    from data_schema.database import open_database
-    from data_schema.errors import InputError
-
-    db = None
-    for part in spec.split("+"):
-        path, _, filt = part.partition("@")
-        d = open_database(path)
-        if filt:
-            key, eq, values = filt.partition("=")
-            if not eq:
-                raise InputError(f"bad filter {filt!r} in {spec!r}", hint="write @key=value1,value2")
-            wanted = set(values.split(","))
-            d = d.subset(lambda it: str(it.meta.get(key)) in wanted, name=f"{d.name}@{filt}")
-            if not len(d):
-                raise InputError(f"filter {filt!r} keeps no mesh of {path}")
-        db = d if db is None else db + d
-    return db
-
-
 def run(args) -> int:
     from lmnet import FeatureCache, LandmarkModel
-    from data_schema.landmarks import LANDMARK_NAMES
 
-    from ..landmark_eval import markdown, write_results, evaluate_model
+    from ..landmark_eval import evaluate_model, open_database_spec, write_results
 
-    train, test = open_spec(args.train), open_spec(args.test)
+    train, test = open_database_spec(args.train), open_database_spec(args.test)
     cache = FeatureCache(args.cache) if args.cache else FeatureCache()
     graphs = args.graph or ["paper", "tree", "dense"]
     results = {}

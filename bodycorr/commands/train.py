@@ -20,21 +20,25 @@ log = logging.getLogger(__name__)
 
 
 def add_arguments(p):
-    p.add_argument("database", metavar="DB", help="database folder (manifest.json) or shared:<set>")
+    p.add_argument("database", metavar="DB", help="database folder (manifest.json) or shared:<set>; join with +, filter with @key=v1,v2")
     p.add_argument("--out", required=True, metavar="MODEL", help="model file to write (.npz)")
     p.add_argument("--graph", default="paper", help="paper | tree | dense | FILE.json (default: paper)")
-    p.add_argument("--candidates", type=int, default=80, help="candidates per landmark (default 80)")
+    p.add_argument("--candidates", type=int, default=60, help="candidates per landmark (default 60)")
     p.add_argument("--samples", type=int, default=800, help="geodesic sample points per mesh (default 800)")
+    p.add_argument("--train-samples", type=int, metavar="N",
+                   help="geodesic sample points per training mesh (default: --samples; 300 is as good and faster)")
     p.add_argument("--cache", metavar="DIR", help="folder to cache per-mesh features in (reused across runs)")
 
 
 def run(args) -> int:
-    from data_schema.database import open_database
     from lmnet import FeatureCache, FeatureParams, LandmarkModel
 
-    db = open_database(args.database)
+    from ..landmark_eval import open_database_spec
+
+    db = open_database_spec(args.database)
     model = LandmarkModel(graph=args.graph, n_candidates=args.candidates,
-                          features=FeatureParams(n_samples=args.samples))
+                          features=FeatureParams(n_samples=args.samples),
+                          train_features=FeatureParams(n_samples=args.train_samples) if args.train_samples else None)
     t = time.perf_counter()
     model.fit(db, cache=FeatureCache(args.cache) if args.cache else None, progress=not args.quiet)
     model.info_["database"] = str(args.database)

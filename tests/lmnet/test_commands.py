@@ -64,3 +64,13 @@ def test_bad_inputs_exit_2(tmp_path, capsys):
     assert main(["landmarks", str(tmp_path / "no.ply"), "--model", str(tmp_path / "no.npz"),
                  "--out", str(tmp_path / "x.json"), "-q"]) == 2
     assert "not found" in capsys.readouterr().err
+
+
+def test_database_specs_join_and_filter():
+    from bodycorr.landmark_eval import open_database_spec
+    from data_schema.errors import InputError
+    db = open_database_spec("shared:faust_dev/registrations@subject=faust3,faust4+shared:scape")
+    assert len(db) == 20 + 70
+    assert {it.meta["subject"] for it in db} == {"faust3", "faust4", "scape"}
+    with pytest.raises(InputError, match="keeps no mesh"):
+        open_database_spec("shared:scape@subject=nobody")

@@ -1,0 +1,138 @@
+"""``bodycorr fit``: fit the template's posture, then its shape, to a scan, given 14 landmarks."""
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+
+NAME = "fit"
+HELP = "fit the template (posture, then shape) to a scan from 14 given landmarks"
+ORDER = 30
+DESCRIPTION = """\
+Constrained fitting: bring the rigged template onto a scan using 14 landmarks you give (your own,
+or from 'bodycorr landmarks'). First the skeleton posture (72 parameters; height kept within
+--height, head never facing backwards), then the detailed shape (an affine transform per vertex).
+Writes, in the scan's own units and frame:
+  DIR/fitted.ply           the template's topology moved onto the scan
+  DIR/posture.ply          the template after posture fitting only
+  DIR/correspondence.npz   template vertex -> scan point; scan vertex -> template face + barycentric weights
+  DIR/report.json          energies per stage, active constraints, fitted height, timings
+  DIR/fit.png              scan, posture fit and shape fit side by side
+
+Example:
+  bodycorr fit scan.ply --landmarks scan.landmarks.json --out fit_out/
+"""
+
+log = logging.getLogger(__name__)
+
+
+def add_arguments(p):
+    p.add_argument("scan", metavar="SCAN", help="triangle mesh (.ply, .obj, .off, .stl)")
+    p.add_argument("--landmarks", required=True, metavar="FILE.json",
+                   help="landmark file {'units', 'landmarks': {name: [x, y, z]}} in the scan's frame")
+    p.add_argument("--template", metavar="PATH", help="rigged template (*.template.npz; default: the shipped one)")
+    p.add_argument("--units", default="auto", help="units of the scan: auto, m, cm, mm, in (default auto)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
+    p.add_argument("--height", nargs=2, type=float, default=(1.40, 2.10), metavar=("MIN", "MAX"),
+                   help="allowed standing height in meters (default 1.40 2.10)")
+    p.add_argument("--allow-head-backward", action="store_true", help="drop the head-not-backwards constraint")
+    p.add_argument("--method", choices=("direct", "lbfgs"), default="direct",
+                   help="shape-fit solver: exact sparse solve (default) or NLopt LBFGS")
+    p.add_argument("--no-png", action="store_true", help="do not draw fit.png")
+
+
+def _write_ply(path: Path, vertices, faces) -> None:
+    import trimesh
+
+    tmp = path.with_name(path.name + ".tmp.ply")
+    trimesh.Trimesh(vertices, faces, process=False).export(str(tmp))
+    tmp.replace(path)
+
+
+def draw_fit(path, scan, landmarks, template_faces, posed, fitted, title: str = "") -> Path:
+    """Scan with landmarks, posture fit and shape fit side by side (the paper's Figure 4)."""
+    from ..render import MeshLayer, Panel, PointLayer, frame_from_landmarks, render_panels
+
+    up, front = frame_from_landmarks(landmarks)
+    pts = PointLayer(landmarks, color=(0.1, 0.7, 0.1), size=25)
+    panels = [
+        Panel((MeshLayer(scan.vertices, scan.faces, (0.75, 0.75, 0.8)), pts), title="scan + landmarks",
+              up=up, front=front),
+        Panel((MeshLayer(posed, template_faces, (0.85, 0.7, 0.55)), pts), title="posture fit", up=up, front=front),
+        Panel((MeshLayer(fitted, template_faces, (0.55, 0.7, 0.85)),), title="shape fit", up=up, front=front),
+    ]
+    return render_panels(panels, path, title=title or None)
+
+
+def run(args) -> int:
+    import numpy as np
+
+    import fitting
+    from data_schema.errors import InputError
+    from data_schema.landmark_io import read_landmarks
+    from data_schema.result import write_result
+    from data_schema.scan import load_scan
+    from data_schema.template import load_template
+    from data_schema.units import UNIT_SCALE
+
+    t0 = time.perf_counter()
+    scan = load_scan(args.scan, units=args.units)
+    points, lm_units, _ = read_landmarks(args.landmarks)
+    landmarks = points * UNIT_SCALE[lm_units]
+    if args.template:
+        template = load_template(args.template)
+    else:
+        from ..assets import default_template
+        template = default_template()
+    hmin, hmax = args.height
+    if not (0 < hmin <= hmax):
+        raise InputError(f"--height {hmin} {hmax}: need 0 < MIN <= MAX (meters)")
+    extent = float(np.max(np.ptp(scan.vertices, axis=0)))
+    far = np.linalg.norm(landmarks - scan.vertices.mean(0), axis=1).max()
+    if far > 2.0 * extent:
+        raise InputError(f"landmarks lie up to {far:.2f} m from the scan's centre (scan extent {extent:.2f} m)",
+                         path=args.landmarks, hint="give them in the scan's frame, with the right 'units'")
+    limits = fitting.PostureLimits(height=(hmin, hmax), forbid_head_backward=not args.allow_head_backward)
+    progress = not args.quiet
+    posture = fitting.fit_posture(template, scan, landmarks, limits=limits, progress=progress)
+    shape = fitting.fit_shape(posture.vertices, template.faces, scan, landmark_ids=template.landmark_ids,
+                              landmarks=landmarks, method=args.method, progress=progress)
+    t_fit = time.perf_counter() - t0
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t1 = time.perf_counter()
+    corr = fitting.correspondence(shape.vertices, template.faces, scan,
+                                  meta={"scan": str(args.scan), "template": template.name})
+    dist = fitting.shape_distance(shape.vertices, scan.vertices)
+    _write_ply(out / "fitted.ply", scan.to_file_units(shape.vertices), template.faces)
+    _write_ply(out / "posture.ply", scan.to_file_units(posture.vertices), template.faces)
+    timings = {"posture_" + k: v for k, v in posture.timings.items()}
+    timings.update({"shape_" + k: v for k, v in shape.timings.items()})
+    timings["correspondence"] = time.perf_counter() - t1
+    report = {
+        "scan": str(args.scan), "template": template.meta.get("path", template.name),
+        "landmarks": str(args.landmarks),
+        "energies": {**posture.energies, "shape": shape.energies},
+        "shape_betas": shape.betas,
+        "active_constraints": list(posture.active_constraints),
+        "limits": {"height_m": [hmin, hmax], "forbid_head_backward": limits.forbid_head_backward,
+                   "max_head_angle_deg": limits.max_head_angle},
+        "height_m": posture.height, "head_angle_deg": posture.head_angle,
+        "shape_distance": dist / scan.scale,
+        "posture_distance": fitting.shape_distance(posture.vertices, scan.vertices) / scan.scale,
+        "params": posture.params, "status": posture.status, "nevals": posture.nevals,
+        "shape_method": shape.method, "scan_report": list(scan.report),
+    }
+    if not args.no_png:
+        t2 = time.perf_counter()
+        draw_fit(out / "fit.png", scan, landmarks, template.faces, posture.vertices, shape.vertices,
+                 title=f"{Path(args.scan).name}: shape distance {1000 * dist:.1f} mm")
+        timings["png"] = time.perf_counter() - t2
+    timings["total"] = time.perf_counter() - t0
+    report["timings_s"] = timings
+    write_result(out, corr, report)
+    if not args.quiet:
+        act = ", ".join(posture.active_constraints) or "none"
+        print(f"{args.scan}: fitted in {t_fit:.1f} s; height {posture.height:.2f} m; shape distance "
+              f"{1000 * dist:.1f} mm; active limits: {act}; wrote {out}/")
+    return 0
