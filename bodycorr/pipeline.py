@@ -144,7 +144,7 @@ class PipelineResult:
         b = self.best
         return {
             "status": "flagged" if self.flagged else "ok",
-            "scan": self.scan.path,
+            "scan": str(Path(self.scan.path).resolve()) if self.scan.path else "",
             "scan_units": self.scan.units,
             "scan_vertices": int(self.scan.n_vertices),
             "scan_repairs": list(self.scan.report),
