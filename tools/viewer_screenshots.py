@@ -3,8 +3,8 @@
 Until ``bodycorr demo`` ships its scan, the "scans" here are the default template (MakeHuman, CC0)
 posed with its own skeleton (arms and legs moved, a different pose per scan), remeshed
 isotropically (new connectivity) and given a smooth belly bulge; each is then fitted for real with
-``bodycorr fit`` from its exact landmarks, "predicted" landmarks are those plus noise, and a batch
-manifest in ``bodycorr batch``'s format lists them (plus one failed input). Nothing from the
+``bodycorr fit`` from its exact landmarks inside a real ``bodycorr.batch.run_batch`` (one more
+input is a broken file, recorded as failed), and "predicted" landmarks are the exact ones plus noise. Nothing from the
 research data in ../shared/data is used, so the pictures may live in the repository.
 
     python tools/viewer_screenshots.py [--work /tmp/bodycorr-viewer-shots] [--docs docs]
@@ -61,15 +61,41 @@ def make_scan(template, k: int, rng: np.random.Generator):
     return sv, sf, lm
 
 
+def fit_job(scan_path, out_dir, **_):
+    """Batch job: ``bodycorr fit`` from the scan's exact landmarks (``<scan>.gt.json``), then "predicted"
+    landmarks = exact + noise; the scan named ``*_2`` is flagged (to show a flagged row)."""
+    import argparse
+
+    from bodycorr.commands import fit
+    from data_schema.landmark_io import read_landmarks, write_landmarks
+
+    scan_path, out_dir = Path(scan_path), Path(out_dir)
+    gt = scan_path.with_suffix(".gt.json")
+    fit.run(argparse.Namespace(scan=str(scan_path), landmarks=str(gt), template=None, units="auto", out=str(out_dir),
+                               height=(1.40, 2.10), allow_head_backward=False, method="direct", no_png=False,
+                               quiet=True))
+    pts, _, _ = read_landmarks(gt)
+    k = int(scan_path.stem.rsplit("_", 1)[1])
+    rng = np.random.default_rng(k)
+    write_landmarks(out_dir / "landmarks.json", pts + rng.normal(scale=0.006 * (1 + k), size=pts.shape), "m")
+    report = json.loads((out_dir / "report.json").read_text())
+    report["flagged"] = k == 2
+    report["flags"] = ["left/right swap suspected (flag set by this demo script)"] if k == 2 else []
+    report["confidence"] = round(0.95 - 0.1 * k, 2)
+    (out_dir / "report.json").write_text(json.dumps(report, indent=1))
+    return report
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--work", type=Path, default=Path("/tmp/bodycorr-viewer-shots"))
     ap.add_argument("--docs", type=Path, default=Path(__file__).resolve().parents[1] / "docs")
-    ap.add_argument("--n", type=int, default=4, help="number of fitted scans (one failed entry is added)")
+    ap.add_argument("--n", type=int, default=4, help="number of fitted scans (one broken input is added)")
     args = ap.parse_args(argv)
 
     import trimesh
 
+    from bodycorr import batch as bbatch
     from bodycorr.assets import default_template
     from bodycorr.viewer import view_batch, view_result
     from bodycorr.viewer.browser import screenshot
@@ -77,40 +103,29 @@ def main(argv=None) -> int:
 
     rng = np.random.default_rng(7)
     template = default_template()
-    batch = args.work / "batch"
-    batch.mkdir(parents=True, exist_ok=True)
-    entries = []
+    scans = args.work / "scans"
+    scans.mkdir(parents=True, exist_ok=True)
     for k in range(args.n):
-        sid = f"cc0_body_{k}"
-        out = batch / sid
-        scan_path = args.work / f"{sid}.ply"
-        gt_path = args.work / f"{sid}.gt.json"
-        if not (out / "report.json").is_file():
+        scan_path = scans / f"cc0_body_{k}.ply"
+        if not scan_path.is_file():
             sv, sf, lm = make_scan(template, k, rng)
             trimesh.Trimesh(sv, sf, process=False).export(scan_path)
-            write_landmarks(gt_path, lm, "m")
-            subprocess.run([sys.executable, "-m", "bodycorr", "fit", str(scan_path), "--landmarks", str(gt_path),
-                            "--out", str(out), "-q"], check=True)
-            from data_schema.landmark_io import read_landmarks
-            pts, _, _ = read_landmarks(gt_path)
-            write_landmarks(out / "landmarks.json", pts + rng.normal(scale=0.006 * (1 + k), size=pts.shape), "m")
-        rep = json.loads((out / "report.json").read_text())
-        flagged = k == 2
-        entries.append({"id": sid, "input": str(scan_path), "status": "done", "reason": None,
-                        "shape_distance": rep["shape_distance"], "flagged": flagged,
-                        "flags": ["left/right swap suspected (demo flag)"] if flagged else [],
-                        "confidence": round(0.95 - 0.1 * k, 2), "time_s": rep.get("timings_s", {}).get("total")})
-    entries.append({"id": "broken_input", "input": "scans/broken.ply", "status": "failed",
-                    "reason": "scans/broken.ply: cannot be read as PLY (ValueError: bad header)", "flagged": False})
-    (batch / "manifest.json").write_text(json.dumps({"format": "bodycorr-batch-manifest", "scans": entries}, indent=1))
+            write_landmarks(scan_path.with_suffix(".gt.json"), lm, "m")
+    (scans / "broken_input.ply").write_bytes(b"ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n")
+    batch = args.work / "batch"
+    inputs = bbatch.collect_inputs(sorted(scans.glob("*.ply")))
+    spec = bbatch.JobSpec(function=fit_job, setup=None, outputs=("report.json", "fitted.ply", "posture.ply"))
+    bbatch.run_batch(inputs, batch, spec, workers=1, overwrite=True, progress=False)
 
-    first = batch / "cc0_body_1"
-    page = view_result(first, args.work / "scan_view.html", ground_truth=args.work / "cc0_body_1.gt.json")
+    page = view_result(batch / "cc0_body_1", args.work / "scan_view.html",
+                       ground_truth=scans / "cc0_body_1.gt.json")
     shot = screenshot(page, args.docs / "viewer_scan.png", size=(1400, 850), fragment="labels=1")
     index = view_batch(batch, args.work / "batch_view.html", quiet=True)
     shot2 = screenshot(index, args.docs / "viewer_batch.png", size=(1500, 850))
     print(f"{page} {page.stat().st_size / 1e6:.2f} MB -> {shot}")
-    print(f"{index} {index.stat().st_size / 1e6:.3f} MB (+ per-scan pages) -> {shot2}")
+    sizes = [p.stat().st_size / 1e6 for p in (args.work / "batch_view_scans").glob("*.html")]
+    print(f"{index} {index.stat().st_size / 1e6:.3f} MB + {len(sizes)} per-scan pages of "
+          f"{min(sizes):.2f}-{max(sizes):.2f} MB -> {shot2}")
     return 0
 
 

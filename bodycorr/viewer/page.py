@@ -100,14 +100,23 @@ def _summary(batch: BatchData) -> dict:
     return {"counts": counts, "flagged": flagged, "text": ", ".join(parts)}
 
 
+#: Numeric manifest fields shown as index columns first (others follow, up to four in all), their titles,
+#: and bookkeeping fields never shown.
+PREFERRED_COLUMNS = ("confidence", "timings.total_s", "time_s", "time", "seconds", "worker_peak_rss_mb")
+COLUMN_TITLES = {"timings.total_s": "time (s)", "time_s": "time (s)", "worker_peak_rss_mb": "peak memory (MB)"}
+HIDDEN_COLUMNS = ("input_size", "input_mtime_ns", "version")
+
+
 def index_page(batch: BatchData, rows: list, embeds: dict | None = None, title: str | None = None) -> str:
     """The HTML of a batch index; ``embeds`` maps element ids to per-scan pages (single-file mode)."""
-    figure_keys = []
+    numeric = []
     for r in rows:
-        figure_keys += [k for k, v in r["figures"].items() if k not in figure_keys and isinstance(v, (int, float))
-                        and not isinstance(v, bool)]
+        numeric += [k for k, v in r["figures"].items() if k not in numeric and isinstance(v, (int, float))
+                    and not isinstance(v, bool) and k not in HIDDEN_COLUMNS]
+    figure_keys = [k for k in PREFERRED_COLUMNS if k in numeric] + [k for k in numeric if k not in PREFERRED_COLUMNS]
     columns = [["id", "scan"], ["status", "status"], ["shape_distance_mm", "shape distance (mm)"],
-               ["flagged", "flagged"]] + [[k, k.replace("_", " ")] for k in figure_keys[:6]] + [["reason", "reason"]]
+               ["flagged", "flagged"]] + [[k, COLUMN_TITLES.get(k, k.replace("_", " "))] for k in figure_keys[:4]]
+    columns += [["reason", "reason"]]
     data = {"title": title or batch.folder.name, "summary": _summary(batch), "columns": columns, "rows": rows}
     blobs = []
     for eid, page in (embeds or {}).items():

@@ -407,8 +407,14 @@ def read_batch(folder: str | Path) -> BatchData:
         sd = _shape_distance_m(fields)
         skip = ("id", "name", "status", "reason", "out", "output", "flagged", "flags", "input", "error_type",
                 *_DISTANCE_KEYS)
-        figures = {key: val for key, val in fields.items()
-                   if key not in skip and isinstance(val, (int, float, str, bool))}
+        figures = {}
+        for key, val in fields.items():
+            if key in skip:
+                continue
+            if isinstance(val, (int, float, str, bool)):
+                figures[key] = val
+            elif isinstance(val, dict):  # one level of nesting, e.g. "timings": {"total_s": ...}
+                figures.update({f"{key}.{k2}": v2 for k2, v2 in val.items() if isinstance(v2, (int, float, str, bool))})
         reason = str(e.get("reason") or "")
         if not reason and status == "failed" and out_path is not None and (out_path / "error.log").is_file():
             # the batch writes the input path, then the reason, into <id>/error.log

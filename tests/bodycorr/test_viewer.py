@@ -98,19 +98,25 @@ def make_result_dir(folder: Path, k: int = 0, *, shift_mm: float = SHIFT_MM, fla
 
 
 def make_batch_dir(folder: Path, n_done: int = 4) -> Path:
-    """A batch folder: ``n_done`` results (one flagged), one failed scan without output."""
+    """A batch folder as ``bodycorr batch`` writes it: ``n_done`` results (one flagged) and one failed
+    scan whose folder holds only ``error.log`` (and whose manifest entry has no reason)."""
     entries = []
     for i in range(n_done):
         k = [0, 11, 22, 33, 44][i]
         sid = f"tr_reg_{k:03d}"
         flagged = i == 2
         make_result_dir(folder / sid, k, shift_mm=2.0 + 3 * i, flagged=flagged, rng_seed=i)
-        entries.append({"id": sid, "status": "done", "reason": "mirrored option chosen" if flagged else "",
-                        "out": sid, "shape_distance": 0.002 + 0.0015 * i, "flagged": flagged,
-                        "time": 20.0 + i, "confidence": 0.9 - 0.1 * i})
-    entries.append({"id": "broken_scan", "status": "failed", "reason": "CorruptFileError: not a PLY",
-                    "out": None, "flagged": True})
-    (folder / "manifest.json").write_text(json.dumps({"entries": entries}, indent=1))
+        entries.append({"id": sid, "input": f"/data/{sid}.ply", "out": sid, "status": "done", "reason": None,
+                        "input_size": 123456, "input_mtime_ns": 1797198188247252581,
+                        "shape_distance": 0.002 + 0.0015 * i, "flagged": flagged,
+                        "flags": ["mirrored option chosen"] if flagged else [], "confidence": 0.9 - 0.1 * i,
+                        "timings": {"total_s": 20.0 + i, "job": {}}, "worker_peak_rss_mb": 300.0})
+    (folder / "broken_scan").mkdir(parents=True)
+    (folder / "broken_scan" / "error.log").write_text("/data/broken_scan.ply\nCorruptFileError: not a PLY\n")
+    entries.append({"id": "broken_scan", "input": "/data/broken_scan.ply", "out": "broken_scan", "status": "failed",
+                    "reason": None, "error_type": "CorruptFileError", "timings": {"total_s": 1.0}})
+    (folder / "manifest.json").write_text(json.dumps({"format": "bodycorr-batch-manifest", "version": 1,
+                                                      "counts": {"total": 5}, "scans": entries}, indent=1))
     return folder
 
 
@@ -289,7 +295,12 @@ def test_batch_index_in_chromium(tmp_path):
     data = json.loads(re.search(r'id="bodycorr-index">(.*?)</script>', index.read_text(), flags=re.S).group(1))
     rows = {r["id"]: r for r in data["rows"]}
     assert rows["broken_scan"]["status"] == "failed" and "href" not in rows["broken_scan"]
-    assert rows["tr_reg_022"]["flagged"] and rows["tr_reg_011"]["shape_distance_mm"] == pytest.approx(3.5)
+    assert rows["broken_scan"]["reason"] == "CorruptFileError: not a PLY"  # from its error.log
+    assert rows["tr_reg_022"]["flagged"] and rows["tr_reg_022"]["reason"] == "mirrored option chosen"
+    assert rows["tr_reg_011"]["shape_distance_mm"] == pytest.approx(3.5)
+    cols = [c[0] for c in data["columns"]]
+    assert cols[:6] == ["id", "status", "shape_distance_mm", "flagged", "confidence", "timings.total_s"]
+    assert "input_mtime_ns" not in cols
     run = load_page(index, chromium=exe)
     assert run.title == "bodycorr-index-ok", run.console[-5:]
     # default order: shape distance, largest first; failed row highlighted
