@@ -23,3 +23,16 @@ def default_template_path() -> Path:
 def default_template() -> Template:
     """The default rigged template (MakeHuman CC0 body, 14 landmarks, 17 bones); read once, immutable."""
     return load_template(default_template_path())
+
+
+DEMO_SCAN_FILE = "demo_scan.ply"
+DEMO_MAP_FILE = "demo_scan.map.npz"
+
+
+def demo_scan_paths() -> tuple[Path, Path | None]:
+    """The bundled demo scan (a synthetic CC0 body made by ``bodycorr.synth.make_demo_scan``) and its
+    known dense map to the default template (``face``, ``bary`` per scan vertex), if shipped."""
+    base = Path(str(resources.files("bodycorr") / "assets"))
+    scan = base / DEMO_SCAN_FILE
+    truth = base / DEMO_MAP_FILE
+    return scan, (truth if truth.is_file() else None)

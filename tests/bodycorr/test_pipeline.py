@@ -1,0 +1,99 @@
+"""The whole pipeline on the bundled demo scan (a generated body with a known dense map to the template),
+the option choice and its flags, and the correspond / demo / transfer commands."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from bodycorr.cli import main
+from bodycorr.pipeline import OptionOutcome, PipelineOptions, assess, check_human
+from data_schema import load_scan, read_landmarks, scan_from_arrays
+from data_schema.errors import NotHumanError
+from data_schema.landmarks import MIRROR_PERMUTATION
+
+
+@pytest.fixture(scope="module")
+def demo_result(tmp_path_factory):
+    """`bodycorr correspond` on the demo scan, all 8 options (run once for the module)."""
+    from bodycorr.assets import demo_scan_paths
+
+    out = tmp_path_factory.mktemp("demo") / "result"
+    scan_path, truth = demo_scan_paths()
+    code = main(["correspond", str(scan_path), "--out", str(out), "-q"])
+    return out, scan_path, truth, code
+
+
+def test_correspond_on_the_demo_scan_is_right(demo_result, default_template):
+    from bodycorr.evaluation import ErrorSummary, map_correspondence_error, read_result
+
+    out, scan_path, truth, code = demo_result
+    for name in ("fitted.ply", "posture.ply", "correspondence.npz", "report.json", "landmarks.json", "fit.png"):
+        assert (out / name).is_file(), name
+    report = json.loads((out / "report.json").read_text())
+    assert code == 0 and report["flagged"] is False, report["flags"]
+    assert report["shape_distance_mm"] < 6.0
+    assert len(report["options"]) == 8
+    assert any(o["pruned"] for o in report["options"]), "no hopeless option was pruned"
+    # The chosen landmarks are the right ones, not their mirror image.
+    gt, _, _ = read_landmarks(str(scan_path).replace(".ply", ".landmarks.json"))
+    _, fitted, chosen, options = read_result(out)
+    direct = np.linalg.norm(chosen - gt, axis=1).mean()
+    mirrored = np.linalg.norm(chosen - gt[MIRROR_PERMUTATION], axis=1).mean()
+    assert direct < 0.06 and direct < mirrored
+    # Dense correspondence against the known map.
+    scan = load_scan(scan_path)
+    z = np.load(truth)
+    e = map_correspondence_error(fitted, default_template.faces, scan.vertices, z["face"][scan.source_ids],
+                                 z["bary"][scan.source_ids])
+    s = ErrorSummary.of(e)
+    assert s.mean_cm < 3.0 and s.under_10cm > 0.95
+
+
+def test_transfer_through_the_demo_result(demo_result, tmp_path):
+    out, *_ = demo_result
+    fp = tmp_path / "fp.json"
+    fp.write_text(json.dumps({"vertex_ids": {"a": 0, "b": 100}}))
+    assert main(["transfer", str(out), "--colors", "checker", "--feature-points", str(fp), "-q"]) == 0
+    m = trimesh.load(out / "transfer_colors.ply", process=False)
+    assert np.ptp(np.asarray(m.visual.vertex_colors)[:, :3], axis=0).max() > 100
+    pts = json.loads((out / "feature_points.json").read_text())["points"]
+    assert set(pts) == {"a", "b"}
+
+
+def test_non_human_shapes_are_refused(tmp_path, capsys):
+    sphere = trimesh.creation.icosphere(subdivisions=4, radius=0.8)
+    with pytest.raises(NotHumanError, match="convex hull"):
+        check_human(scan_from_arrays(sphere.vertices, sphere.faces))
+    box = trimesh.creation.box([0.5, 1.7, 0.3])
+    path = tmp_path / "box.ply"
+    box.export(path)
+    assert main(["correspond", str(path), "--out", str(tmp_path / "o"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "box.ply" in err and "not a person" in err and "Traceback" not in err
+    assert not (tmp_path / "o").exists()
+
+
+def _outcome(index, facing_sign, screen, final=None, pruned=False):
+    lm = np.zeros((14, 3))
+    lm[0] = (0, 1, 0)                       # head up
+    lm[2] = (-0.2 * facing_sign, 0.6, 0)    # r_shoulder
+    lm[5] = (0.2 * facing_sign, 0.6, 0)     # l_shoulder
+    return OptionOutcome(index=index, flip=(1, 1, 1), landmark_score=0.0, predicted=lm, landmarks=lm,
+                         posture=None, screen_distance=screen, shape_distance=final if final else screen,
+                         refined=final is not None, pruned=pruned)
+
+
+def test_assess_flags_an_ambiguous_mirror_and_a_bad_fit():
+    opts = PipelineOptions()
+    clear = [_outcome(0, 1, 0.004, 0.003), _outcome(1, -1, 0.009)]
+    conf, flags = assess(clear, 0, opts)
+    assert flags == [] and conf > 0.9
+    close = [_outcome(0, 1, 0.004, 0.003), _outcome(1, -1, 0.0041)]
+    conf, flags = assess(close, 0, opts)
+    assert any("ambiguous orientation" in f for f in flags) and conf < 0.2
+    bad = [_outcome(0, 1, 0.03, 0.025), _outcome(1, -1, 0.06)]
+    conf, flags = assess(bad, 0, opts)
+    assert any("large shape distance" in f for f in flags) and conf <= 0.1
