@@ -345,39 +345,41 @@ def markdown_report(metrics: dict, title: str = "bodycorr evaluation") -> str:
 
 
 def evaluate_database(db, out_root: Path, *, template=None, model=None, units: str = "auto", options=None,
-                      workers: int = 1, gt_stride: int = 1, progress: bool = False, picture: bool = True) -> dict:
-    """Run the pipeline on every item of ``db`` (resuming finished ones) and write the evaluation.
+                      workers: int = 1, gt_stride: int = 1, progress: bool = False, picture: bool = True,
+                      timeout: float | None = 1800.0) -> dict:
+    """Run the pipeline on every item of ``db`` and write the evaluation.
 
-    Writes ``out_root/results/<id>/`` per scan, ``evaluation.json``, ``evaluation.md`` and plots.
+    Scans run through the batch engine (:func:`bodycorr.batch.run_batch`: isolated workers, atomic
+    results, resumable), into ``out_root/results/<id>/``; finished ones are kept between runs. Writes
+    ``evaluation.json``, ``evaluation.md`` and plots into ``out_root``.
     """
     import json
 
     from data_schema.template import load_template
 
     from .assets import default_template
+    from .batch import BatchInput, JobSpec, run_batch
 
     out_root = Path(out_root)
     results_dir = out_root / "results"
     results_dir.mkdir(parents=True, exist_ok=True)
     tpl = load_template(template) if isinstance(template, (str, Path)) else (template or default_template())
-    done = {}
-    todo = []
-    for it in db:
-        out = results_dir / it.id
-        if (out / "report.json").is_file() and (out / "fitted.ply").is_file():
-            done[it.id] = out
+    inputs = [BatchInput(id=it.id, path=str(it.mesh)) for it in db]
+    spec = JobSpec(options={"units": units or "auto", "options": options, "picture": picture},
+                   setup_options={"template": str(template) if isinstance(template, (str, Path)) else None,
+                                  "model": str(model) if isinstance(model, (str, Path)) else None})
+    summary = run_batch(inputs, results_dir, spec, workers=max(1, workers), resume=True, timeout=timeout,
+                        progress=progress)
+    done, failures = {}, {}
+    for entry in summary.entries:
+        if entry.get("status") in ("done", "skipped"):
+            done[entry["id"]] = results_dir / entry["id"]
         else:
-            todo.append(it)
-    failures = run_items(todo, results_dir, template=tpl, model=model, units=units or "auto", options=options,
-                         workers=workers, progress=progress, picture=picture)
-    for it in todo:
-        if it.id not in failures:
-            done[it.id] = results_dir / it.id
+            failures[entry["id"]] = entry.get("reason") or entry.get("status")
     metrics = evaluate_results(db, done, tpl.faces, gt_stride=gt_stride, progress=progress)
-    for it_id, reason in failures.items():
-        for row in metrics["items"]:
-            if row["id"] == it_id:
-                row["reason"] = reason
+    for row in metrics["items"]:
+        if row["id"] in failures:
+            row["reason"] = failures[row["id"]]
     tmp = out_root / "evaluation.json.tmp"
     tmp.write_text(json.dumps(metrics, indent=1))
     tmp.replace(out_root / "evaluation.json")
@@ -387,53 +389,6 @@ def evaluate_database(db, out_root: Path, *, template=None, model=None, units: s
         md += "\n## Plots\n\n" + "\n".join(f"![{p.stem}]({p.name})" for p in plots) + "\n"
     (out_root / "evaluation.md").write_text(md)
     return metrics
-
-
-def _run_one(args):
-    item_mesh, item_units, out, template, model, options, picture = args
-    from data_schema.errors import InputError
-
-    from .pipeline import correspond_file
-    try:
-        correspond_file(item_mesh, out, template=template, model=model, units=item_units, options=options,
-                        picture=picture)
-        return None
-    except InputError as e:
-        return str(e)
-    except Exception as e:  # one scan's failure must not stop the evaluation; the reason is recorded
-        import logging
-        logging.getLogger(__name__).exception("scan %s failed", item_mesh)
-        return f"{type(e).__name__}: {e}"
-
-
-def run_items(items, results_dir: Path, *, template, model, units, options, workers, progress, picture) -> dict:
-    """Correspond each item into ``results_dir/<id>``; returns {id: failure reason}."""
-    jobs = [(str(it.mesh), it.units if units == "auto" else units, results_dir / it.id, template, model, options, picture)
-            for it in items]
-    failures = {}
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=len(jobs), desc="correspond", unit="scan")
-    if workers > 1 and len(jobs) > 1:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
-            for it, reason in zip(items, ex.map(_run_one, jobs)):
-                if reason:
-                    failures[it.id] = reason
-                if bar:
-                    bar.update()
-    else:
-        for it, job in zip(items, jobs):
-            reason = _run_one(job)
-            if reason:
-                failures[it.id] = reason
-            if bar:
-                bar.update()
-    if bar:
-        bar.close()
-    return failures
 
 
 def write_plots(metrics: dict, out_root: Path, results_dir: Path) -> list[Path]:
