@@ -165,14 +165,6 @@ def _finite(x: float):
     return None if x is None or not np.isfinite(x) else float(x)
 
 
-def default_model():
-    """The shipped landmark model (trained on bodycorr's synthetic population)."""
-    from lmnet import LandmarkModel
-
-    from .model_assets import default_model_path
-    return LandmarkModel.load(default_model_path())
-
-
 def _progress(iterable, enabled: bool, **kw):
     if not enabled:
         return iterable
@@ -197,6 +189,7 @@ def correspond(scan: Scan, template: Template | None = None, model=None,
     PipelineResult with every option's outcome, the chosen one, a confidence and failure flags.
     """
     from .assets import default_template
+    from .model_assets import default_model
 
     check_human(scan)
     opts = options or PipelineOptions()
@@ -343,4 +336,4 @@ def correspond_file(scan_path, out_dir, *, template=None, model=None, units: str
     return write_correspondence(result, out_dir, picture=picture)
 
 
-__all__ = ["PipelineResult", "OptionOutcome", "PipelineOptions", "correspond", "correspond_file", "default_model"]
+__all__ = ["PipelineResult", "OptionOutcome", "PipelineOptions", "check_human", "correspond", "correspond_file"]
