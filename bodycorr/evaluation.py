@@ -19,20 +19,11 @@ import numpy as np
 
 
 def closest_surface_points(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray):
-    """Closest point of a triangle mesh to each query point.
+    """Closest point of a triangle mesh to each query point: ``(face_ids, bary, distance)``."""
+    from fitting.correspondence import closest_points_on_mesh
 
-    Returns ``(face_ids (k,), bary (k, 3), distance (k,))``. Uses trimesh's exact point-triangle
-    projection (rtree-accelerated).
-    """
-    import trimesh
-
-    mesh = trimesh.Trimesh(np.asarray(vertices, float), np.asarray(faces, np.int64), process=False)
-    closest, distance, face_ids = trimesh.proximity.closest_point(mesh, np.asarray(points, float))
-    tri = mesh.vertices[mesh.faces[face_ids]]
-    bary = trimesh.triangles.points_to_barycentric(tri, closest)
-    bary = np.clip(bary, 0.0, 1.0)
-    bary /= bary.sum(axis=1, keepdims=True)
-    return face_ids.astype(np.int64), bary, distance
+    _, face_ids, bary, distance = closest_points_on_mesh(vertices, faces, points)
+    return face_ids, bary, distance
 
 
 def surface_points(vertices: np.ndarray, faces: np.ndarray, face_ids: np.ndarray, bary: np.ndarray) -> np.ndarray:
