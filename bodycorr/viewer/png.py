@@ -73,7 +73,7 @@ def render_result_pngs(result: ResultData, out_dir: str | Path, heat_max_mm: flo
                 heat_panels.append(Panel((layer,), title=f"to {stage} fit, {view}: mean {d.mean():.2f} mm", view=view, **kw))
         paths.append(render_panels(heat_panels, out_dir / "view_heat.png",
                                    title=f"{result.title}: distance of the scan to the fit, "
-                                         f"0 mm (blue) to {vmax:g} mm (dark red, and above), {HEAT_COLORMAP} scale"))
+                                         f"0 mm (dark blue) to {vmax:g} mm and more (dark red), {HEAT_COLORMAP} scale"))
     return paths
 
 

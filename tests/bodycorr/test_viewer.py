@@ -263,6 +263,20 @@ def test_page_draws_in_chromium_without_errors(result_page, tmp_path):
 
 
 @needs_faust
+def test_mouse_and_panel_controls_work_in_chromium(result_page):
+    """Synthetic drag / wheel / shift-drag and a click on every control, run inside the page."""
+    from bodycorr.viewer.browser import load_page
+
+    exe = _chromium_or_skip()
+    run = load_page(result_page, fragment="selftest=1", chromium=exe)
+    assert run.errors == "" and run.title == "bodycorr-viewer-ok", (run.errors, run.console[-5:])
+    result = run.status.get("data-selftest", "")
+    assert result.startswith("ok "), result
+    # 6 layer boxes (scan, fit, heat, landmarks, ground truth, names) clicked twice, 4 radios once
+    assert "clicks=16" in result, result
+
+
+@needs_faust
 def test_stage_toggle_changes_the_picture(result_page, tmp_path):
     from bodycorr.viewer.browser import screenshot
 

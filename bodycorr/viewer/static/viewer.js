@@ -438,7 +438,11 @@
       if (alpha < 1) {  // transparent over the scan: blend, no depth writes
         gl.enable(gl.BLEND); gl.blendFunc(gl.SRC_ALPHA, gl.ONE_MINUS_SRC_ALPHA); gl.depthMask(false);
       }
+      // over the scan, the fit wins depth ties (a small polygon offset) so coincident surfaces do not
+      // flicker; where the fit lies clearly inside the scan it stays hidden, which is what one wants to see
+      if (st.layout === "overlay") { gl.enable(gl.POLYGON_OFFSET_FILL); gl.polygonOffset(-1.0, -2.0); }
       this._drawMesh(fit, M, fitOffset, alpha);
+      gl.disable(gl.POLYGON_OFFSET_FILL);
       gl.disable(gl.BLEND); gl.depthMask(true);
     }
     gl.enable(gl.BLEND); gl.blendFunc(gl.SRC_ALPHA, gl.ONE_MINUS_SRC_ALPHA);
@@ -484,13 +488,19 @@
     }
   };
 
-  /** After the first frame: fraction of non-white pixels, written to the status element and title. */
-  Viewer.prototype._firstDraw = function () {
+  /** Fraction of the canvas's pixels that are not background (read back from the drawing buffer). */
+  Viewer.prototype.nonBlankFraction = function () {
     var gl = this.gl, w = this.canvas.width, h = this.canvas.height, px = new Uint8Array(w * h * 4);
     gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, px);
     var non = 0;
     for (var i = 0; i < px.length; i += 4) if (px[i] < 245 || px[i + 1] < 245 || px[i + 2] < 245) non++;
-    var frac = non / (w * h), st = document.getElementById("bodycorr-status");
+    return non / (w * h);
+  };
+
+  /** After the first frame: fraction of non-white pixels, written to the status element and title. */
+  Viewer.prototype._firstDraw = function () {
+    var w = this.canvas.width, h = this.canvas.height, frac = this.nonBlankFraction(), non = Math.round(frac * w * h);
+    var st = document.getElementById("bodycorr-status");
     if (st) {
       st.setAttribute("data-nonblank", frac.toFixed(4));
       st.setAttribute("data-canvas", w + "x" + h);
@@ -647,6 +657,39 @@
     });
   }
 
+  /**
+   * In-browser check of the controls, run when the URL has #selftest=1 (the tests use it): a
+   * synthetic mouse drag must orbit, the wheel must zoom, a shift-drag must pan, and clicking every
+   * layer box and radio button must redraw without error. The outcome goes to data-selftest.
+   */
+  function selfTest(viewer) {
+    var cv = viewer.canvas, r = cv.getBoundingClientRect(), x = r.left + r.width / 2, y = r.top + r.height / 2;
+    var c0 = { yaw: viewer.cam.yaw, pitch: viewer.cam.pitch, dist: viewer.cam.dist, target: viewer.cam.target.slice() };
+    function mouse(type, dx, dy, shift) {
+      var target = type === "mousedown" ? cv : window;
+      target.dispatchEvent(new MouseEvent(type, { clientX: x + dx, clientY: y + dy, button: 0, shiftKey: !!shift, bubbles: true }));
+    }
+    mouse("mousedown", 0, 0); mouse("mousemove", 120, 40); mouse("mouseup", 120, 40);
+    var orbited = viewer.cam.yaw !== c0.yaw && viewer.cam.pitch !== c0.pitch;
+    cv.dispatchEvent(new WheelEvent("wheel", { deltaY: -300, clientX: x, clientY: y, bubbles: true, cancelable: true }));
+    var zoomed = viewer.cam.dist < c0.dist;
+    mouse("mousedown", 0, 0, true); mouse("mousemove", 60, 0, true); mouse("mouseup", 60, 0, true);
+    var moved = Math.hypot(viewer.cam.target[0] - c0.target[0], viewer.cam.target[1] - c0.target[1], viewer.cam.target[2] - c0.target[2]);
+    var clicks = 0;
+    Array.prototype.forEach.call(document.querySelectorAll("#bodycorr-panel input[type=checkbox]:not([disabled])"), function (b) {
+      b.click(); viewer.draw(); b.click(); clicks += 2;
+    });
+    Array.prototype.forEach.call(document.querySelectorAll("#bodycorr-panel input[type=radio]"), function (b) {
+      b.click(); viewer.draw(); clicks += 1;
+    });
+    viewer.resetView(); viewer.draw();
+    var frac = viewer.nonBlankFraction();
+    var ok = orbited && zoomed && moved > 0 && frac > 0.001;
+    var st = document.getElementById("bodycorr-status");
+    st.setAttribute("data-selftest", (ok ? "ok" : "fail") + " orbit=" + orbited + " zoom=" + zoomed + " pan=" + moved.toFixed(4) +
+      " clicks=" + clicks + " nonblank=" + frac.toFixed(4));
+  }
+
   function main() {
     var node = document.getElementById("bodycorr-data");
     if (!node) throw new Error("no scene data in the page");
@@ -661,6 +704,7 @@
     window.addEventListener("resize", function () { viewer.resetView(); });
     viewer.draw();  // the first frame synchronously, so the status is set before the load event ends
     window.bodycorrViewer = viewer;
+    if (/(^|[#&])selftest=1/.test(window.location.hash)) selfTest(viewer);
   }
 
   try {
