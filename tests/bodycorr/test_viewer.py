@@ -369,3 +369,43 @@ def test_cli_and_pngs(result_dir, tmp_path):
         assert (img < 230).any(axis=2).mean() > 0.03, name
     heat = np.asarray(Image.open(out.parent / "view_heat.png").convert("RGB")).astype(int)
     assert ((heat.max(axis=2) - heat.min(axis=2)) > 80).mean() > 0.02  # coloured, not grey
+
+
+@needs_faust
+def test_centimetre_result_gives_the_same_millimetres(result_dir, tmp_path):
+    """A result in cm (as for TOSCA) is read in meters: same heat map in mm; hostile text stays text."""
+    import trimesh
+
+    from bodycorr.viewer import read_result
+    from bodycorr.viewer.browser import load_page
+    from bodycorr.viewer.page import view_result
+    from bodycorr.viewer.payload import build_scene
+
+    d = tmp_path / "cm"
+    d.mkdir()
+    scan = trimesh.load(FAUST / "remeshed_10k" / "tr_reg_000.ply", process=False)
+    scan.vertices = np.asarray(scan.vertices) * 100.0
+    scan.export(d / "scan.ply")  # a scaled temporary copy, found as scan.ply in the folder
+    for name in ("fitted.ply", "posture.ply"):
+        m = trimesh.load(result_dir / name, process=False)
+        m.vertices = np.asarray(m.vertices) * 100.0
+        m.export(d / name)
+    lm = json.loads((result_dir / "landmarks.json").read_text())
+    lm["units"] = "cm"
+    lm["landmarks"] = {k: [100 * x for x in p] for k, p in lm["landmarks"].items()}
+    lm.pop("options")
+    (d / "landmarks.json").write_text(json.dumps(lm))
+    (d / "report.json").write_text(json.dumps({"scan_units": "cm", "note": "</script><script>document.title='x'</script>"}))
+    r = read_result(d)
+    assert r.units == "cm" and r.warnings == []
+    ref = build_scene(read_result(result_dir))
+    got = build_scene(r)
+    for stage in ("posture", "shape"):
+        a = np.frombuffer(base64.b64decode(got["heat"][stage]), dtype="<f4")
+        b = np.frombuffer(base64.b64decode(ref["heat"][stage]), dtype="<f4")
+        assert np.allclose(a, b, atol=0.05), stage  # mm, both
+    page = view_result(d)
+    exe = _chromium_or_skip()
+    run = load_page(page, chromium=exe)
+    assert run.title == "bodycorr-viewer-ok" and run.errors == ""
+    assert "&lt;/script&gt;&lt;script&gt;" in run.dom  # shown as text in the report table
