@@ -74,6 +74,9 @@ def minimize(fun: Callable[[np.ndarray], tuple[float, np.ndarray]], x0: np.ndarr
             return float(value)
         return con
 
+    if inequalities and algorithm in ("LD_LBFGS", "LD_TNEWTON", "LD_VAR1", "LD_VAR2", "LN_BOBYQA",
+                                      "LN_NELDERMEAD", "LN_SBPLX", "LN_NEWUOA_BOUND", "LN_PRAXIS"):
+        algorithm = "AUGLAG:" + algorithm  # these take no constraints themselves (NLopt: invalid_argument)
     if ":" in algorithm:
         outer, inner = algorithm.split(":")
         opt = nlopt.opt(getattr(nlopt, outer), n)

@@ -249,7 +249,7 @@ def _gate(normals_a, normals_b, max_angle_deg):
 
 
 def fit_posture(template, scan, landmarks, limits: PostureLimits = PostureLimits(), *,
-                initial: InitialSkeleton | None = None, algorithm: str = "LD_SLSQP",
+                initial: InitialSkeleton | None = None, algorithm: str = "AUGLAG:LD_LBFGS",
                 landmark_maxeval: int = 300, nn_rounds: int = 8, nn_maxeval: int = 60,
                 ftol_rel: float = 1e-6, normal_angle: float = 110.0, nn_landmark_weight: float = 0.1,
                 max_points: int = 4000, regularizer: float = 1.0, progress: bool = False) -> PostureFit:
@@ -262,7 +262,9 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = PostureLimits
     landmarks : (14, 3) landmarks on the scan, meters, canonical order.
     limits : height bounds and the head constraint.
     initial : start from this initial skeleton instead of :func:`initial_skeleton`.
-    algorithm : NLopt algorithm (``"LD_SLSQP"``; ``"AUGLAG:LD_LBFGS"``; ``"LD_MMA"``...).
+    algorithm : NLopt algorithm: ``"AUGLAG:LD_LBFGS"`` (augmented Lagrangian for the head constraint
+        around quasi-Newton LBFGS, the default: faster and lower energies than ``"LD_SLSQP"`` here),
+        ``"LD_SLSQP"``, ``"LD_MMA"``...; algorithms without constraint support are wrapped in AUGLAG.
     landmark_maxeval : evaluations for the ``E_lnd`` stage.
     nn_rounds, nn_maxeval : rounds of ``E_nn`` (nearest neighbours re-queried before each) and the
         evaluations per round; rounds stop early when the energy changes by less than 0.5%.
@@ -302,10 +304,22 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = PostureLimits
 
     lm_term = (TV[lid], TW[lid], lm, np.full(N_LANDMARKS, 1.0 / N_LANDMARKS))
 
+    def solve(fun, x0, maxeval):
+        sol = minimize(fun, x0, lower=lo, upper=hi, inequalities=cons, algorithm=algorithm,
+                       maxeval=maxeval, ftol_rel=ftol_rel)
+        if cons and algorithm != "LD_SLSQP" and max(head_angle(x0), head_angle(sol.x)) > limits.max_head_angle - 30.0:
+            # The head limit is (nearly) active: an augmented Lagrangian only approaches the
+            # boundary from inside; SLSQP lands on it exactly. Polish from the best x.
+            pol = minimize(fun, sol.x, lower=lo, upper=hi, inequalities=cons, algorithm="LD_SLSQP",
+                           maxeval=maxeval, ftol_rel=ftol_rel)
+            if pol.f <= sol.f:
+                return type(sol)(x=pol.x, f=pol.f, status=sol.status + "+slsqp:" + pol.status,
+                                 nevals=sol.nevals + pol.nevals)
+        return sol
+
     # Stage 1: landmarks.
     t0 = time.perf_counter()
-    sol = minimize(lambda xx: prob.energy(xx, [lm_term]), x, lower=lo, upper=hi, inequalities=cons,
-                   algorithm=algorithm, maxeval=landmark_maxeval, ftol_rel=ftol_rel)
+    sol = solve(lambda xx: prob.energy(xx, [lm_term]), x, landmark_maxeval)
     x = sol.x
     e_lnd = _E_lnd(prob, x, lm_term)
     energies["landmarks"] = [e_lnd]
@@ -337,8 +351,7 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = PostureLimits
         terms = [(TV[k], TW[k], sv[nn[keep]], np.full(len(k), 1.0 / len(k)))]
         if nn_landmark_weight > 0:
             terms.append((lm_term[0], lm_term[1], lm_term[2], lm_term[3] * nn_landmark_weight))
-        sol = minimize(lambda xx: prob.energy(xx, terms), x, lower=lo, upper=hi, inequalities=cons,
-                       algorithm=algorithm, maxeval=nn_maxeval, ftol_rel=ftol_rel)
+        sol = solve(lambda xx: prob.energy(xx, terms), x, nn_maxeval)
         x = sol.x
         nevals["nearest"] += sol.nevals
         status["nearest"] = sol.status

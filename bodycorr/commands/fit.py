@@ -38,6 +38,8 @@ def add_arguments(p):
     p.add_argument("--allow-head-backward", action="store_true", help="drop the head-not-backwards constraint")
     p.add_argument("--method", choices=("direct", "lbfgs"), default="direct",
                    help="shape-fit solver: exact sparse solve (default) or NLopt LBFGS")
+    p.add_argument("--max-rounds", type=int, default=40, metavar="N",
+                   help="at most N shape-fit rounds (nearest neighbours re-queried each; default 40)")
     p.add_argument("--no-png", action="store_true", help="do not draw fit.png")
 
 
@@ -85,6 +87,8 @@ def run(args) -> int:
         from ..assets import default_template
         template = default_template()
     hmin, hmax = args.height
+    if args.max_rounds < 1:
+        raise InputError(f"--max-rounds {args.max_rounds}: need at least 1")
     if not (0 < hmin <= hmax):
         raise InputError(f"--height {hmin} {hmax}: need 0 < MIN <= MAX (meters)")
     extent = float(np.max(np.ptp(scan.vertices, axis=0)))
@@ -96,7 +100,8 @@ def run(args) -> int:
     progress = not args.quiet
     posture = fitting.fit_posture(template, scan, landmarks, limits=limits, progress=progress)
     shape = fitting.fit_shape(posture.vertices, template.faces, scan, landmark_ids=template.landmark_ids,
-                              landmarks=landmarks, method=args.method, progress=progress)
+                              landmarks=landmarks, method=args.method, max_rounds=args.max_rounds,
+                              progress=progress)
     t_fit = time.perf_counter() - t0
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

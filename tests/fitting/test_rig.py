@@ -1,0 +1,36 @@
+"""Automatic rigging (bone heat) of a FAUST registration."""
+import numpy as np
+import trimesh
+
+from data_schema.landmarks import LANDMARK_NAMES
+from data_schema.skeleton import BONE_NAMES, JOINT_NAMES
+
+
+def test_joints_inside_and_weights_sane(faust_template):
+    T = faust_template
+    mesh = trimesh.Trimesh(T.vertices, T.faces, process=False)
+    inside = mesh.contains(T.joints)
+    assert inside.all(), [JOINT_NAMES[i] for i in np.flatnonzero(~inside)]
+    assert np.allclose(T.weights.sum(1), 1) and T.weights.min() >= 0
+    # Template frame: up +y, front +z, subject's left at +x.
+    j = {n: T.joints[i] for i, n in enumerate(JOINT_NAMES)}
+    assert j["head"][1] > j["neck"][1] > j["pelvis"][1] > j["r_knee"][1] > j["r_ankle"][1]
+    assert j["l_shoulder"][0] > j["r_shoulder"][0]
+    assert j["r_toe"][2] > j["r_ankle"][2]
+
+
+def test_landmarks_move_with_the_right_bones(faust_template):
+    T = faust_template
+    dom = T.dominant_bone[T.landmark_ids]
+    expect = {"head": {"head"}, "r_hand": {"r_forearm"}, "l_hand": {"l_forearm"},
+              "r_elbow": {"r_upper_arm", "r_forearm"}, "l_elbow": {"l_upper_arm", "l_forearm"},
+              "r_knee": {"r_thigh", "r_shin"}, "l_knee": {"l_thigh", "l_shin"},
+              "r_toe": {"r_foot"}, "l_toe": {"l_foot"}, "r_heel": {"r_foot", "r_shin"}, "l_heel": {"l_foot", "l_shin"}}
+    for name, bones in expect.items():
+        got = BONE_NAMES[dom[LANDMARK_NAMES.index(name)]]
+        assert got in bones, (name, got)
+    # Every bone drives some part of the body, and the legs are not glued together.
+    counts = np.bincount(T.dominant_bone, minlength=17)
+    assert (counts[[1, 2, 4, 5, 8, 9, 12, 13, 15, 16]] > 50).all(), counts
+    left_leg = np.isin(T.dominant_bone, [8, 9, 10])
+    assert np.all(T.vertices[left_leg & (T.vertices[:, 1] < T.joints[9, 1]), 0] > T.joints[0, 0])

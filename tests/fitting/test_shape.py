@@ -1,0 +1,48 @@
+"""Shape fitting and the shape distance."""
+import numpy as np
+import pytest
+
+from fitting import fit_shape, shape_distance
+
+
+def test_shape_distance_properties(faust_scan):
+    v = faust_scan.vertices
+    assert shape_distance(v, v) == 0.0
+    rng = np.random.default_rng(0)
+    w = v[rng.permutation(len(v))[: len(v) // 2]] + rng.normal(0, 0.002, (len(v) // 2, 3))
+    assert shape_distance(v, w) == pytest.approx(shape_distance(w, v), rel=1e-12)
+    d5, d10 = shape_distance(v, v + (0.0, 0.0, 0.05)), shape_distance(v, v + (0.0, 0.0, 0.10))
+    assert 0.01 < d5 < 0.05 and d10 > d5                           # shifts show up (partly tangential)
+
+
+def test_shape_fit_reduces_shape_distance(faust_posture, faust_template, faust_scan, faust_ids):
+    P = faust_posture
+    d0 = shape_distance(P.vertices, faust_scan.vertices)
+    S = fit_shape(P.vertices, faust_template.faces, faust_scan, landmark_ids=faust_ids,
+                  landmarks=faust_scan.vertices[faust_ids], max_rounds=10, beta_min=0.5)
+    d1 = shape_distance(S.vertices, faust_scan.vertices)
+    assert d1 < 0.6 * d0 and d1 < 0.006, (d0, d1)
+    gt = faust_scan.vertices[:6890]
+    assert np.linalg.norm(S.vertices - gt, axis=1).mean() < np.linalg.norm(P.vertices - gt, axis=1).mean()
+    assert S.betas[0] == 10.0 and S.betas[-1] < S.betas[0]        # beta halved when the energy stalls
+    assert S.affines.shape == (len(P.vertices), 3, 4)
+
+
+def test_lbfgs_variant_minimises_the_same_energy(faust_posture, faust_template, faust_scan):
+    P = faust_posture
+    kw = dict(max_rounds=1, alpha_scan=0.0)
+    direct = fit_shape(P.vertices, faust_template.faces, faust_scan, **kw)
+    lbfgs = fit_shape(P.vertices, faust_template.faces, faust_scan, method="lbfgs", lbfgs_maxeval=40, **kw)
+    # The direct solve is the exact minimiser of each round: LBFGS can only approach it.
+    assert direct.energies[0] <= lbfgs.energies[0] * (1 + 1e-9)
+    assert lbfgs.energies[0] < 2.0 * direct.energies[0]
+    d0 = shape_distance(P.vertices, faust_scan.vertices)
+    assert shape_distance(lbfgs.vertices, faust_scan.vertices) < d0
+
+
+def test_identity_when_template_already_on_scan(faust_scan):
+    from fitting.shape import fit_shape as fs
+
+    v, f = faust_scan.vertices, faust_scan.faces
+    S = fs(v, f, faust_scan, max_rounds=1)
+    assert np.max(np.abs(S.vertices - v)) < 1e-6
