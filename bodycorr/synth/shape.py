@@ -223,8 +223,8 @@ class ShapeModel:
         """A random adult: macro values and the stature they give (meters).
 
         Gender is bimodal (45% near female, 45% near male, 10% anywhere); age uniform over
-        25-74 years; muscle and weight Beta(2, 2) over [0.05, 0.95] (weight slightly skewed to
-        heavier); proportions uniform on [0.25, 1]; race weights Dirichlet(1, 1, 1); stature
+        25-74 years; muscle Beta(1.5, 1.5) and weight Beta(1.5, 1.3) (slightly skewed to heavier)
+        over [0.02, 0.98] (MakeHuman's extremes are moderate, so they are drawn often); proportions uniform on [0.25, 1]; race weights Dirichlet(1, 1, 1); stature
         normal around 1.63 m (female) to 1.77 m (male), sd 7.5 cm, truncated to 2 cm inside
         ``height_range``.
         """
@@ -236,8 +236,8 @@ class ShapeModel:
         else:
             gender = rng.uniform(0.0, 1.0)
         age = rng.uniform(*ADULT_AGE)
-        muscle = 0.05 + 0.9 * rng.beta(2.0, 2.0)
-        weight = 0.05 + 0.9 * rng.beta(2.2, 2.0)
+        muscle = 0.02 + 0.96 * rng.beta(1.5, 1.5)
+        weight = 0.02 + 0.96 * rng.beta(1.5, 1.3)
         proportions = rng.uniform(0.25, 1.0)
         race = tuple(float(r) for r in rng.dirichlet([1.0, 1.0, 1.0]))
         lo, hi = height_range[0] + 0.02, height_range[1] - 0.02

@@ -24,8 +24,8 @@ def contact_sheet(database: str | Path, path: str | Path, n: int = 12, columns: 
         m = item.meta
         deg = m.get("degradations", {})
         rem = deg.get("remesh", {}).get("method", "")
-        title = (f"{m.get('pose', item.id)}\n{len(scan.vertices)} v, {m.get('height_m', 0):.2f} m, {rem},"
-                 f" {len(deg.get('holes', []))} holes")
+        title = (f"{m.get('pose', item.id)}: {len(scan.vertices) / 1000:.1f}k v, {m.get('height_m', 0):.2f} m,"
+                 f" {rem[:3]}, {len(deg.get('holes', []))} h")
         yaw = np.radians(m.get("posture", {}).get("yaw_deg", 0.0))
         front = (float(np.sin(yaw)), 0.0, float(np.cos(yaw)))
         panels.append(Panel((MeshLayer(scan.vertices, scan.faces), PointLayer(item.landmarks_m, size=10)),
