@@ -1,14 +1,17 @@
 """Make the viewer screenshots of docs/ (docs/viewer_scan.png, docs/viewer_batch.png) from CC0 bodies.
 
-Until ``bodycorr demo`` ships its scan, the "scans" here are the default template (MakeHuman, CC0)
-posed with its own skeleton (arms and legs moved, a different pose per scan), remeshed
-isotropically (new connectivity) and given a smooth belly bulge; each is then fitted for real with
-``bodycorr fit`` from its exact landmarks inside a real ``bodycorr.batch.run_batch`` (one more
-input is a broken file, recorded as failed), and "predicted" landmarks are the exact ones plus noise. Nothing from the
-research data in ../shared/data is used, so the pictures may live in the repository.
+docs/viewer_scan.png: the bundled demo scan (bodycorr/assets/demo_scan.ply, CC0) fitted by
+``bodycorr fit`` from its shipped landmarks, shown with them as ground truth.
+docs/viewer_batch.png: the "scans" are the default template (MakeHuman, CC0) posed with its own
+skeleton (a different pose per scan), remeshed isotropically (new connectivity) and given a smooth
+belly bulge; each is fitted for real with ``bodycorr fit`` from its exact landmarks inside a real
+``bodycorr.batch.run_batch`` (one more input is a broken file, recorded as failed), and its
+"predicted" landmarks are the exact ones plus noise.
+
+Nothing from the research data in ../shared/data is used, so the pictures may live in the repository.
 
     python tools/viewer_screenshots.py [--work /tmp/bodycorr-viewer-shots] [--docs docs]
-Needs chromium (tools/install_chromium.sh). Takes about 3 minutes (5 fits).
+Needs chromium (tools/install_chromium.sh). Takes about 3-4 minutes (5 fits).
 """
 from __future__ import annotations
 
@@ -64,16 +67,14 @@ def make_scan(template, k: int, rng: np.random.Generator):
 def fit_job(scan_path, out_dir, **_):
     """Batch job: ``bodycorr fit`` from the scan's exact landmarks (``<scan>.gt.json``), then "predicted"
     landmarks = exact + noise; the scan named ``*_2`` is flagged (to show a flagged row)."""
-    import argparse
-
-    from bodycorr.commands import fit
+    from bodycorr.cli import build_parser
     from data_schema.landmark_io import read_landmarks, write_landmarks
 
     scan_path, out_dir = Path(scan_path), Path(out_dir)
     gt = scan_path.with_suffix(".gt.json")
-    fit.run(argparse.Namespace(scan=str(scan_path), landmarks=str(gt), template=None, units="auto", out=str(out_dir),
-                               height=(1.40, 2.10), allow_head_backward=False, method="direct", no_png=False,
-                               quiet=True))
+    # through the command's own parser, so that its defaults follow the command
+    fit_args = build_parser().parse_args(["fit", str(scan_path), "--landmarks", str(gt), "--out", str(out_dir), "-q"])
+    fit_args._run(fit_args)
     pts, _, _ = read_landmarks(gt)
     k = int(scan_path.stem.rsplit("_", 1)[1])
     rng = np.random.default_rng(k)
@@ -117,8 +118,16 @@ def main(argv=None) -> int:
     spec = bbatch.JobSpec(function=fit_job, setup=None, outputs=("report.json", "fitted.ply", "posture.ply"))
     bbatch.run_batch(inputs, batch, spec, workers=1, overwrite=True, progress=False)
 
-    page = view_result(batch / "cc0_body_1", args.work / "scan_view.html",
-                       ground_truth=scans / "cc0_body_1.gt.json")
+    # the single-scan picture: the bundled demo scan, fitted by 'bodycorr fit' from its shipped landmarks
+    # (until 'bodycorr demo' can run the whole pipeline, which needs the default landmark model)
+    from bodycorr.assets import demo_scan_paths
+    demo_scan, _ = demo_scan_paths()
+    demo_lm = demo_scan.with_name(demo_scan.stem + ".landmarks.json")
+    demo_out = args.work / "demo_fit"
+    if not (demo_out / "report.json").is_file():
+        subprocess.run([sys.executable, "-m", "bodycorr", "fit", str(demo_scan), "--landmarks", str(demo_lm),
+                        "--out", str(demo_out), "-q"], check=True)
+    page = view_result(demo_out, args.work / "scan_view.html", ground_truth=demo_lm)
     shot = screenshot(page, args.docs / "viewer_scan.png", size=(1400, 850), fragment="labels=1")
     index = view_batch(batch, args.work / "batch_view.html", quiet=True)
     shot2 = screenshot(index, args.docs / "viewer_batch.png", size=(1500, 850))

@@ -611,9 +611,12 @@
     });
     function refresh() {
       ticks.innerHTML = "";
-      for (var i = 0; i <= 4; i++) {
-        var t = el("span", { text: String(Number((viewer.state.heatMax * i / 4).toFixed(2))) + (i === 4 ? "+" : "") });
-        if (i < 4) t.style.left = (25 * i) + "%"; else { t.style.right = "0"; t.style.transform = "none"; }
+      // 4 intervals, or 5 or 2 when that makes round steps (2.5 -> 0.5, not 0.625)
+      var max = viewer.state.heatMax, n = 4;
+      [4, 5, 2].some(function (k) { var s10 = max / k * 10; if (Math.abs(s10 - Math.round(s10)) < 1e-6) { n = k; return true; } return false; });
+      for (var i = 0; i <= n; i++) {
+        var t = el("span", { text: String(Number((max * i / n).toFixed(2))) + (i === n ? "+" : "") });
+        if (i < n) t.style.left = (100 * i / n) + "%"; else { t.style.right = "0"; t.style.transform = "none"; }
         ticks.appendChild(t);
       }
       var s = sc.heat_stats[viewer.state.stage], sd = sc.shape_distance_mm[viewer.state.stage];
