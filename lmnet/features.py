@@ -56,6 +56,7 @@ class ScanFeatures:
     scale : sqrt(surface area), meters.
     query_coords, query_descriptors, query_points : canonical coordinates (Q, 3), descriptors
         (Q, R) and snapped positions (Q, 3) of the query points (empty if none were given).
+    sample_working : (N,) the sample's vertex ids in the working mesh (for :func:`add_queries`).
     """
 
     sample_points: np.ndarray
@@ -67,6 +68,7 @@ class ScanFeatures:
     query_coords: np.ndarray
     query_descriptors: np.ndarray
     query_points: np.ndarray
+    sample_working: np.ndarray | None = None
 
 
 def disc_descriptors(dist_rows: np.ndarray, vertex_area: np.ndarray, radii_m: np.ndarray) -> np.ndarray:
@@ -107,21 +109,44 @@ def compute_features(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarra
     canon = classical_mds(sample_distance_matrix(rows, sample), scale=scale)
     radii_m = np.asarray(params.radii) * scale
     desc = disc_descriptors(rows, wm.vertex_area, radii_m)
-    if query_points is not None and len(query_points):
-        q = np.asarray(query_points, float)
-        _, qv = cKDTree(wm.vertices).query(q)
-        qrows = solver.distances_from(qv)
-        qcoords = canon.extend(qrows[:, sample].T)
-        qdesc = disc_descriptors(qrows, wm.vertex_area, radii_m)
-        qpts = wm.vertices[qv]
-    else:
-        qcoords = np.zeros((0, 3))
-        qdesc = np.zeros((0, len(params.radii)))
-        qpts = np.zeros((0, 3))
     sv = wm.to_scan[sample]
-    return ScanFeatures(sample_points=v[sv], sample_vertex=sv, canonical=canon, descriptors=desc,
-                        normals=np.asarray(normals, float)[sv], scale=scale, query_coords=qcoords,
-                        query_descriptors=qdesc, query_points=qpts)
+    ft = ScanFeatures(sample_points=v[sv], sample_vertex=sv, canonical=canon, descriptors=desc,
+                      normals=np.asarray(normals, float)[sv], scale=scale, query_coords=np.zeros((0, 3)),
+                      query_descriptors=np.zeros((0, len(params.radii))), query_points=np.zeros((0, 3)),
+                      sample_working=sample)
+    if query_points is not None and len(query_points):
+        ft = _with_queries(ft, wm, solver, query_points, params)
+    return ft
+
+
+def _with_queries(ft: ScanFeatures, wm, solver, query_points, params: FeatureParams) -> ScanFeatures:
+    from dataclasses import replace
+
+    q = np.asarray(query_points, float)
+    _, qv = cKDTree(wm.vertices).query(q)
+    qrows = solver.distances_from(qv)
+    # Geodesic distance is symmetric: the distances from the query points to the sample are
+    # their rows read at the sample vertices (no need to keep the sample's own rows).
+    qcoords = ft.canonical.extend(qrows[:, ft.sample_working].T)
+    qdesc = disc_descriptors(qrows, wm.vertex_area, np.asarray(params.radii) * ft.scale)
+    return replace(ft, query_coords=qcoords, query_descriptors=qdesc, query_points=wm.vertices[qv])
+
+
+def add_queries(ft: ScanFeatures, vertices: np.ndarray, faces: np.ndarray, query_points: np.ndarray,
+                params: FeatureParams = FeatureParams()) -> ScanFeatures:
+    """``ft`` (from :func:`compute_features` on the same mesh and ``params``) plus query points.
+
+    Rebuilds the working mesh (deterministic) and runs one heat solve per query point: much
+    cheaper than recomputing everything, so sample features can be cached before the landmarks
+    are known.
+    """
+    if ft.sample_working is None:
+        raise ValueError("these features have no working-mesh sample ids; recompute them")
+    wm = working_mesh(np.asarray(vertices, float), np.asarray(faces, np.int64), params.max_vertices)
+    if ft.sample_working.max() >= len(wm.vertices) or not np.allclose(
+            np.asarray(vertices, float)[wm.to_scan[ft.sample_working]], ft.sample_points):
+        raise ValueError("features do not belong to this mesh")
+    return _with_queries(ft, wm, GeodesicSolver(wm.vertices, wm.faces), query_points, params)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -134,6 +159,8 @@ _FIELDS = ("sample_points", "sample_vertex", "descriptors", "normals", "query_co
 def features_to_arrays(ft: ScanFeatures) -> dict[str, np.ndarray]:
     c = ft.canonical
     out = {k: getattr(ft, k) for k in _FIELDS}
+    if ft.sample_working is not None:
+        out["sample_working"] = ft.sample_working
     out.update(c_coords=c.coords, c_eigvals=c.eigvals, c_eigvecs=c.eigvecs, c_sq_mean=c.sq_mean,
                scale=np.array(ft.scale))
     return out
@@ -143,7 +170,8 @@ def features_from_arrays(a) -> ScanFeatures:
     scale = float(a["scale"])
     canon = CanonicalForm(coords=a["c_coords"], eigvals=a["c_eigvals"], eigvecs=a["c_eigvecs"],
                           sq_mean=a["c_sq_mean"], scale=scale)
-    return ScanFeatures(canonical=canon, scale=scale, **{k: np.asarray(a[k]) for k in _FIELDS})
+    sw = np.asarray(a["sample_working"]) if "sample_working" in getattr(a, "files", a) else None
+    return ScanFeatures(canonical=canon, scale=scale, sample_working=sw, **{k: np.asarray(a[k]) for k in _FIELDS})
 
 
 class FeatureCache:

@@ -32,7 +32,7 @@ from data_schema.landmarks import LANDMARK_NAMES, MIRROR_PERMUTATION, N_LANDMARK
 from .alignment import icp, procrustes
 from .canonical import FLIPS
 from .chirality import chirality
-from .features import FeatureCache, FeatureParams, ScanFeatures, compute_features
+from .features import FeatureCache, FeatureParams, ScanFeatures, add_queries, compute_features
 from .graph import LandmarkGraph, graph_from_edges, load_graph
 from .inference import elimination_width, map_max_sum, map_pgmpy, min_fill_order
 
@@ -150,16 +150,33 @@ class LandmarkModel:
     def item_features(self, item, cache: FeatureCache | None = None, landmarks: bool = True,
                       params: FeatureParams | None = None) -> ScanFeatures:
         """Features of a database item (with its landmarks as query points), cached if a cache is given."""
-        q = item.landmarks_m if landmarks else None
         params = params or self.features
 
-        def compute():
-            scan = item.load_scan()
+        def load():
+            return item.load_scan()
+
+        def compute_base():
+            scan = load()
+            return compute_features(scan.vertices, scan.faces, scan.normals, params)
+
+        if not landmarks:
+            return compute_base() if cache is None else cache.get(item.mesh, params, compute_base)
+        q = item.landmarks_m
+        if cache is None:
+            scan = load()
             return compute_features(scan.vertices, scan.faces, scan.normals, params, query_points=q)
 
-        if cache is None:
-            return compute()
-        return cache.get(item.mesh, params, compute, query_points=q)
+        def compute_with_queries():
+            # Sample features are cached on their own (shared with prediction-only runs); the
+            # landmarks only add one heat solve each.
+            base = cache.get(item.mesh, params, compute_base)
+            if base.sample_working is None:
+                scan = load()
+                return compute_features(scan.vertices, scan.faces, scan.normals, params, query_points=q)
+            scan = load()
+            return add_queries(base, scan.vertices, scan.faces, q, params)
+
+        return cache.get(item.mesh, params, compute_with_queries, query_points=q)
 
     def fit(self, database, cache: FeatureCache | None = None, progress: bool = False) -> "LandmarkModel":
         """Learn from a :class:`~data_schema.database.LandmarkDatabase` (or any iterable of items)."""
