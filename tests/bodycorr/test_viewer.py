@@ -409,3 +409,35 @@ def test_centimetre_result_gives_the_same_millimetres(result_dir, tmp_path):
     run = load_page(page, chromium=exe)
     assert run.title == "bodycorr-viewer-ok" and run.errors == ""
     assert "&lt;/script&gt;&lt;script&gt;" in run.dom  # shown as text in the report table
+
+
+def test_real_fit_output_of_the_demo_scan_in_chromium(tmp_path):
+    """What 'bodycorr fit' really writes (bundled CC0 demo scan, its shipped landmarks) is shown whole."""
+    from bodycorr.assets import demo_scan_paths
+    from bodycorr.cli import main
+    from bodycorr.viewer import read_result
+    from bodycorr.viewer.browser import load_page
+
+    exe = _chromium_or_skip()
+    scan, _ = demo_scan_paths()
+    lm = scan.with_name(scan.stem + ".landmarks.json")
+    if not scan.is_file() or not lm.is_file():
+        pytest.fail(f"the bundled demo scan or its landmarks are missing ({scan}, {lm})")
+    out = tmp_path / "fit"
+    assert main(["fit", str(scan), "--landmarks", str(lm), "--out", str(out), "-q", "--no-png"]) == 0
+    r = read_result(out, ground_truth=lm)
+    assert r.warnings == [] and r.landmarks is None, r.warnings  # fit writes no landmarks.json
+    assert r.scan is not None and list(r.stages) == ["posture", "shape"]
+    assert "correspondence.npz" in r.files
+    page = tmp_path / "view.html"
+    assert main(["view", str(out), "--ground-truth", str(lm), "--out", str(page), "-q"]) == 0
+    scene = _scene(page)
+    # the shape fit is close to the scan, and closer than the posture fit
+    assert scene["heat_stats"]["shape"]["mean"] < 3.0
+    assert scene["heat_stats"]["shape"]["mean"] < scene["heat_stats"]["posture"]["mean"]
+    rep = json.loads((out / "report.json").read_text())
+    # our symmetric point-to-surface figure is below the report's vertex-to-vertex shape distance
+    assert scene["shape_distance_mm"]["shape"] <= 1000 * rep["shape_distance"] + 0.5
+    run = load_page(page, chromium=exe)
+    assert run.title == "bodycorr-viewer-ok" and run.errors == "", (run.errors, run.console[-5:])
+    assert "height_m" in run.dom and "correspondence.npz" in run.dom
