@@ -162,6 +162,8 @@ def main(argv=None):
     ap.add_argument("--tosca-limit", type=int, default=19)
     ap.add_argument("--beta-min", type=float, default=None)
     ap.add_argument("--alpha-scan", type=float, default=None)
+    ap.add_argument("--lbfgs-scans", type=int, default=0,
+                    help="also shape-fit this many FAUST scans (pose 3) with method='lbfgs' and compare")
     ap.add_argument("--json", help="write all figures to this JSON file")
     ap.add_argument("--render", help="folder for a few PNGs of fits")
     args = ap.parse_args(argv)
@@ -239,6 +241,26 @@ def main(argv=None):
                 "cpu_ratio_nricp_over_ours": float(np.mean(ncpu) / our_c),
             }
             print(json.dumps(out["nricp"], indent=1), flush=True)
+    if args.lbfgs_scans > 0:
+        files = [f for f in sorted((data / "faust_dev/remeshed_10k").glob("tr_reg_*.ply"))
+                 if int(f.stem[-3:]) % 10 == 3][: args.lbfgs_scans]
+        ids, _ = read_vertex_id_table(data / "faust_dev/landmarks.json")
+        rows = []
+        for f in files:
+            scan = load_scan(f)
+            lm = scan.vertices[ids]
+            post = fitting.fit_posture(template, scan, lm)
+            row = {"scan": f.stem}
+            for method in ("direct", "lbfgs"):
+                c0, t0 = time.process_time(), time.perf_counter()
+                shp = fitting.fit_shape(post.vertices, template.faces, scan, landmark_ids=template.landmark_ids,
+                                        landmarks=lm, method=method, **shape_kw)
+                row[method] = {"cpu_s": time.process_time() - c0, "wall_s": time.perf_counter() - t0,
+                               "rounds": len(shp.energies), "final_energy": shp.energies[-1],
+                               "shape_distance_mm": 1000 * fitting.shape_distance(shp.vertices, scan.vertices)}
+            rows.append(row)
+            print(json.dumps(row, indent=1), flush=True)
+        out["lbfgs_vs_direct"] = rows
     if "scape" in sets:
         files = sorted((data / "scape").glob("mesh*.ply"))[: args.scape_limit]
         ids, _ = read_vertex_id_table(data / "scape/landmarks.json")

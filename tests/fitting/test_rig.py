@@ -34,3 +34,20 @@ def test_landmarks_move_with_the_right_bones(faust_template):
     assert (counts[[1, 2, 4, 5, 8, 9, 12, 13, 15, 16]] > 50).all(), counts
     left_leg = np.isin(T.dominant_bone, [8, 9, 10])
     assert np.all(T.vertices[left_leg & (T.vertices[:, 1] < T.joints[9, 1]), 0] > T.joints[0, 0])
+
+
+def test_rig_any_mesh_scape(shared_data):
+    """Another person and mesh (SCAPE, 12500 vertices) becomes a template too."""
+    from data_schema.landmark_io import read_vertex_id_table
+    from fitting import template_from_mesh
+
+    m = trimesh.load(shared_data / "scape/mesh000.ply", process=False)
+    ids, _ = read_vertex_id_table(shared_data / "scape/landmarks.json")
+    T = template_from_mesh(np.asarray(m.vertices), np.asarray(m.faces), ids, name="scape000")
+    mesh = trimesh.Trimesh(T.vertices, T.faces, process=False)
+    assert mesh.contains(T.joints).sum() >= 17          # one end joint may sit on a thin part's skin
+    assert 1.6 < T.height < 2.0                         # turned upright (+y) when needed
+    j = {n: T.joints[i] for i, n in enumerate(JOINT_NAMES)}
+    assert j["l_shoulder"][0] > j["r_shoulder"][0] and j["head"][1] > j["pelvis"][1]
+    counts = np.bincount(T.dominant_bone, minlength=17)
+    assert (counts[[1, 2, 4, 5, 8, 9, 12, 13, 15, 16]] > 50).all(), counts
