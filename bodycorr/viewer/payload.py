@@ -59,19 +59,40 @@ def nice_ceiling(x: float) -> float:
     return float(10 * e)
 
 
+def frame_landmarks(result: ResultData) -> np.ndarray | None:
+    """Landmarks that give the subject's up and front: predicted, else ground truth, else the default
+    template's landmark vertices on the fit (when the fit has the template's topology)."""
+    if result.landmarks is not None:
+        return result.landmarks
+    if result.ground_truth is not None:
+        return result.ground_truth
+    fit = result.stages.get("shape") or next(iter(result.stages.values()), None)
+    if fit is None:
+        return None
+    try:
+        from bodycorr.assets import default_template
+
+        t = default_template()
+    except Exception:  # no shipped template: no landmarks to use
+        return None
+    if len(t.vertices) == len(fit.vertices) and len(t.faces) == len(fit.faces):
+        return fit.vertices[t.landmark_ids]
+    return None
+
+
 def viewer_frame(result: ResultData) -> tuple[np.ndarray, np.ndarray]:
     """(centre (3,), rotation (3, 3) rows right/up/front) that put the subject upright, facing +z.
 
-    Up and front come from the predicted landmarks (head - crotch, and ``front_direction``), else the
-    ground truth; without landmarks, up is the longest principal axis of the body and front the
-    shortest (their signs cannot be known then: the user can orbit).
+    Up and front come from :func:`frame_landmarks` (head - crotch, and ``front_direction``); without
+    them, up is the longest principal axis of the body and front the shortest (their signs cannot be
+    known then: the user can orbit).
     """
     from bodycorr.render import camera_basis, frame_from_landmarks
 
     base = result.scan or result.stages.get("shape") or next(iter(result.stages.values()))
     v = base.vertices
     centre = (v.min(axis=0) + v.max(axis=0)) / 2
-    lm = result.landmarks if result.landmarks is not None else result.ground_truth
+    lm = frame_landmarks(result)
     if lm is not None:
         up, front = frame_from_landmarks(lm)
     else:
@@ -119,6 +140,58 @@ def surface_distance(points: np.ndarray, mesh: Mesh, faces: np.ndarray | None = 
     if len(d) != len(p):
         raise RuntimeError(f"pymeshlab returned {len(d)} distances for {len(p)} points")
     return np.abs(d)
+
+
+def template_colors(rest: np.ndarray) -> np.ndarray:
+    """(n, 3) colours in [0, 1] that tell the template's parts apart: x, y, z of the rest shape as red,
+    green, blue (so left and right differ), darkened in alternate bands of height (so that sliding
+    along the body shows)."""
+    rest = np.asarray(rest, dtype=float)
+    lo, hi = rest.min(axis=0), rest.max(axis=0)
+    t = (rest - lo) / np.maximum(hi - lo, 1e-12)
+    rgb = 0.12 + 0.88 * t
+    bands = (np.floor(t[:, 1] * 24) % 2) == 1
+    rgb[bands] *= 0.72
+    return rgb
+
+
+def correspondence_colors(result: ResultData, scan_vertices: np.ndarray | None) -> dict | None:
+    """Template colours on the fit, and carried to the (displayed) scan vertices through the correspondence.
+
+    The fit's colours come from the default template's rest shape when the fit has its vertex count
+    (else from the fit itself). Each scan vertex takes the colour of its point on the fitted template
+    (``scan_to_template_face`` / ``bary`` of correspondence.npz, or the nearest fitted vertex).
+    """
+    from scipy.spatial import cKDTree
+
+    fit = result.stages.get("shape")
+    if fit is None:
+        return None
+    rest = fit.vertices
+    try:
+        from bodycorr.assets import default_template
+
+        t = default_template()
+        if len(t.vertices) == len(fit.vertices) and len(t.faces) == len(fit.faces):
+            rest = t.vertices
+    except Exception as e:  # no shipped template: colour by the fit itself
+        log.debug("default template not used for colours (%s)", e)
+    fit_rgb = template_colors(rest)
+    out = {"fit": fit_rgb}
+    if scan_vertices is not None and result.scan is not None:
+        corr = result.correspondence
+        full = result.scan.vertices
+        if corr is not None and len(corr["scan_to_template_face"]) == len(full) and                 corr["scan_to_template_face"].max() < len(fit.faces):
+            tri = fit.faces[corr["scan_to_template_face"]]                     # (k, 3)
+            rgb_full = np.einsum("kj,kjc->kc", corr["scan_to_template_bary"], fit_rgb[tri])
+            if len(scan_vertices) == len(full):
+                rgb = rgb_full
+            else:  # the scan was decimated for the page: its vertices are a subset of the original ones
+                rgb = rgb_full[cKDTree(full).query(scan_vertices)[1]]
+        else:
+            rgb = fit_rgb[cKDTree(fit.vertices).query(scan_vertices)[1]]
+        out["scan"] = rgb
+    return out
 
 
 def _stats_mm(d_m: np.ndarray) -> dict:
@@ -211,6 +284,9 @@ def build_scene(result: ResultData, *, max_faces: int = DEFAULT_MAX_FACES, heat_
             # symmetric mean surface distance, as the pipeline's shape distance (recomputed here)
             scene["shape_distance_mm"][stage] = float(0.5 * (d.mean() + back.mean()) * 1000.0)
     scene["extent_x"] = extent
+    colors = correspondence_colors(result, scan_v)
+    if colors is not None:
+        scene["corr_colors"] = {k: b64(np.round(np.clip(c, 0, 1) * 255), "u1") for k, c in colors.items()}
     last = scene["stages"][-1] if scene["stages"] else None
     if heat_max_mm is None:
         heat_max_mm = nice_ceiling(scene["heat_stats"][last]["p95"]) if last in scene["heat_stats"] else 10.0

@@ -28,7 +28,9 @@ SCAN_RGB = (0.78, 0.78, 0.80)
 def _frame(result: ResultData):
     from bodycorr.render import frame_from_landmarks
 
-    lm = result.landmarks if result.landmarks is not None else result.ground_truth
+    from .payload import frame_landmarks
+
+    lm = frame_landmarks(result)
     if lm is not None:
         return frame_from_landmarks(lm)
     base = result.scan or next(iter(result.stages.values()))

@@ -17,7 +17,10 @@ show; what is missing or unreadable becomes a warning shown in the page, never a
     The predicted landmarks, landmark-file format ``{"units", "landmarks": {name: [x, y, z]},
     "options": [{"landmarks", "score", "flip"}, ...]}`` (see ``data_schema.landmark_io``).
 ``correspondence.npz``
-    Only its array names and shapes are listed in the panel (the maps themselves are not needed to draw).
+    Its array names and shapes are listed in the panel; ``scan_to_template_face`` and
+    ``scan_to_template_bary`` (each scan vertex's point on the fitted template), when present and
+    as long as the scan, colour the scan by the template colour of that point (the "correspondence
+    colours" layer; without them the nearest fitted vertex is used).
 ``fit.png``
     Not read (the static picture of ``bodycorr fit``); its presence is noted.
 a scan file
@@ -88,6 +91,7 @@ class ResultData:
     ground_truth: np.ndarray | None        # (14, 3)
     files: dict             # file name -> short description of what was found
     warnings: list = field(default_factory=list)
+    correspondence: dict | None = None     # scan_to_template_face (k,), scan_to_template_bary (k, 3)
 
     @property
     def title(self) -> str:
@@ -320,10 +324,16 @@ def read_result(folder: str | Path, ground_truth: str | Path | None = None,
             if options:
                 files[LANDMARKS] += f", {len(options)} options"
 
+    corr = None
     if (folder / CORRESPONDENCE).is_file():
         try:
             with np.load(folder / CORRESPONDENCE, allow_pickle=False) as z:
                 files[CORRESPONDENCE] = ", ".join(f"{k} {tuple(z[k].shape)}" for k in z.files)
+                if "scan_to_template_face" in z.files and "scan_to_template_bary" in z.files:
+                    face = np.asarray(z["scan_to_template_face"], dtype=np.int64)
+                    bary = np.asarray(z["scan_to_template_bary"], dtype=float)
+                    if face.ndim == 1 and bary.shape == (len(face), 3):
+                        corr = {"scan_to_template_face": face, "scan_to_template_bary": bary}
         except Exception as e:  # a broken npz must not stop the viewer
             warnings.append(f"{CORRESPONDENCE} could not be read ({type(e).__name__})")
     if (folder / FIT_PNG).is_file():
@@ -338,7 +348,8 @@ def read_result(folder: str | Path, ground_truth: str | Path | None = None,
         files[Path(ground_truth).name] = "ground-truth landmarks"
 
     return ResultData(folder=folder, report=report, units=units, scan=scan_mesh, stages=stages,
-                      landmarks=landmarks, options=options, ground_truth=gt, files=files, warnings=warnings)
+                      landmarks=landmarks, options=options, ground_truth=gt, files=files, warnings=warnings,
+                      correspondence=corr)
 
 
 # ----------------------------------------------------------------------------------------------

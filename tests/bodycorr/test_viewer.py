@@ -182,6 +182,13 @@ def test_heat_map_measures_the_known_displacement(result_page):
     # landmark errors: predicted = ground truth + 1 cm Gaussian noise per axis
     err = np.array(scene["landmarks"]["errors_mm"])
     assert err.shape == (14,) and 5 < err.mean() < 30
+    # correspondence colours: the scan's first 6890 vertices are the registration's, so each takes the
+    # colour of the same fitted vertex (nearest vertex: the fit has no template topology here)
+    fit_rgb = np.frombuffer(base64.b64decode(scene["corr_colors"]["fit"]), dtype=np.uint8).reshape(-1, 3)
+    scan_rgb = np.frombuffer(base64.b64decode(scene["corr_colors"]["scan"]), dtype=np.uint8).reshape(-1, 3)
+    assert fit_rgb.shape == (6890, 3) and scan_rgb.shape == (10000, 3)
+    same = (np.abs(scan_rgb[:6890].astype(int) - fit_rgb.astype(int)).max(axis=1) <= 2).mean()
+    assert same > 0.9, same
     keys = [row[0] for row in scene["figures"]]
     assert keys[:3] == ["flagged", "confidence", "shape_distance"]  # priority order
     assert any(t["title"] == "options" and len(t["rows"]) == 8 for t in scene["tables"])
@@ -272,8 +279,8 @@ def test_mouse_and_panel_controls_work_in_chromium(result_page):
     assert run.errors == "" and run.title == "bodycorr-viewer-ok", (run.errors, run.console[-5:])
     result = run.status.get("data-selftest", "")
     assert result.startswith("ok "), result
-    # 6 layer boxes (scan, fit, heat, landmarks, ground truth, names) clicked twice, 4 radios once
-    assert "clicks=16" in result, result
+    # 7 layer boxes (scan, fit, heat, correspondence, landmarks, ground truth, names) twice, 4 radios once
+    assert "clicks=18" in result, result
 
 
 @needs_faust
@@ -424,7 +431,8 @@ def test_real_fit_output_of_the_demo_scan_in_chromium(tmp_path):
     if not scan.is_file() or not lm.is_file():
         pytest.fail(f"the bundled demo scan or its landmarks are missing ({scan}, {lm})")
     out = tmp_path / "fit"
-    assert main(["fit", str(scan), "--landmarks", str(lm), "--out", str(out), "-q", "--no-png"]) == 0
+    # few shape rounds: the test is about what fit writes, not about how well it fits
+    assert main(["fit", str(scan), "--landmarks", str(lm), "--out", str(out), "-q", "--no-png", "--max-rounds", "6"]) == 0
     r = read_result(out, ground_truth=lm)
     assert r.warnings == [] and r.landmarks is None, r.warnings  # fit writes no landmarks.json
     assert r.scan is not None and list(r.stages) == ["posture", "shape"]
@@ -438,6 +446,15 @@ def test_real_fit_output_of_the_demo_scan_in_chromium(tmp_path):
     rep = json.loads((out / "report.json").read_text())
     # our symmetric point-to-surface figure is below the report's vertex-to-vertex shape distance
     assert scene["shape_distance_mm"]["shape"] <= 1000 * rep["shape_distance"] + 0.5
+    # correspondence colours through correspondence.npz (scan vertex -> template face + barycentric)
+    from bodycorr.viewer.payload import correspondence_colors
+    assert r.correspondence is not None and len(r.correspondence["scan_to_template_face"]) == len(r.scan.vertices)
+    cc = correspondence_colors(r, r.scan.vertices)
+    from scipy.spatial import cKDTree
+    nearest = cc["fit"][cKDTree(r.stages["shape"].vertices).query(r.scan.vertices)[1]]
+    assert np.median(np.abs(cc["scan"] - nearest).max(axis=1)) < 0.05  # same colours, smoothly interpolated
     run = load_page(page, chromium=exe)
     assert run.title == "bodycorr-viewer-ok" and run.errors == "", (run.errors, run.console[-5:])
     assert "height_m" in run.dom and "correspondence.npz" in run.dom
+    run = load_page(page, fragment="corr=1&heat=0", chromium=exe)
+    assert run.title == "bodycorr-viewer-ok" and float(run.status["data-nonblank"]) > 0.05

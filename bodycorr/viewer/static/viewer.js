@@ -204,7 +204,7 @@
     this.meshes = {};
     this.state = {
       stage: scene.stages.length ? scene.stages[scene.stages.length - 1] : null,
-      layers: { scan: true, fit: true, heat: !!scene.meshes.scan && scene.stages.length > 0,
+      layers: { scan: true, fit: true, heat: !!scene.meshes.scan && scene.stages.length > 0, corr: false,
                 landmarks: true, ground_truth: true, labels: false },
       layout: "beside", fitAlpha: 1.0, heatMax: scene.heat_max_mm || 10, option: -1
     };
@@ -238,6 +238,13 @@
     });
     if (sc.meshes.scan) {
       Object.keys(sc.heat).forEach(function (stage) { self.meshes.scan.heat[stage] = decode(sc.heat[stage], Float32Array); });
+    }
+    // correspondence colours: template parts on the fit (every stage: same topology) and carried to the scan
+    function rgb(b64) { var u = decode(b64, Uint8Array), f = new Float32Array(u.length); for (var i = 0; i < u.length; i++) f[i] = u[i] / 255; return f; }
+    if (sc.corr_colors) {
+      var fitRgb = sc.corr_colors.fit ? rgb(sc.corr_colors.fit) : null;
+      sc.stages.forEach(function (st) { if (fitRgb && self.meshes[st].nv * 3 === fitRgb.length) self.meshes[st].corr = fitRgb; });
+      if (sc.corr_colors.scan && self.meshes.scan) self.meshes.scan.corr = rgb(sc.corr_colors.scan);
     }
     this.bbMin = bbMin; this.bbMax = bbMax;
     // "beside" layout: the fit stands to the scan's right (the viewer's +x), one body width apart
@@ -354,20 +361,31 @@
   // ------------------------------------------------------------------------------------------
   // state changes
 
-  /** Recompute the scan's vertex colours: heat map of the current stage, or plain grey. */
+  /** Recompute vertex colours. Scan: correspondence colours, else the heat map of the current stage,
+   *  else grey. Fits: correspondence colours, else plain orange. */
   Viewer.prototype.updateScanColors = function () {
+    var gl = this.gl, L = this.state.layers, self = this;
+    function upload(m, col) { gl.bindBuffer(gl.ARRAY_BUFFER, m.colBuf); gl.bufferData(gl.ARRAY_BUFFER, col, gl.DYNAMIC_DRAW); }
+    function plain(m, c) { var col = new Float32Array(m.nv * 3); for (var v = 0; v < m.nv; v++) col.set(c, 3 * v); return col; }
     var m = this.meshes.scan;
-    if (!m) return;
-    var heat = this.state.layers.heat && m.heat[this.state.stage], lut = this.scene.colormap, col = new Float32Array(m.nv * 3);
-    for (var v = 0; v < m.nv; v++) col.set(heat ? lutColor(lut, heat[v] / this.state.heatMax) : SCAN_GREY, 3 * v);
-    var gl = this.gl;
-    gl.bindBuffer(gl.ARRAY_BUFFER, m.colBuf);
-    gl.bufferData(gl.ARRAY_BUFFER, col, gl.DYNAMIC_DRAW);
+    if (m) {
+      var heat = L.heat && m.heat[this.state.stage], lut = this.scene.colormap, col;
+      if (L.corr && m.corr) col = m.corr;
+      else if (heat) {
+        col = new Float32Array(m.nv * 3);
+        for (var v = 0; v < m.nv; v++) col.set(lutColor(lut, heat[v] / this.state.heatMax), 3 * v);
+      } else col = plain(m, SCAN_GREY);
+      upload(m, col);
+    }
+    this.scene.stages.forEach(function (st) {
+      var f = self.meshes[st];
+      upload(f, L.corr && f.corr ? f.corr : plain(f, FIT_COLOR));
+    });
     this.requestDraw();
   };
   Viewer.prototype.set = function (key, value) {
     if (key in this.state.layers) this.state.layers[key] = value; else this.state[key] = value;
-    if (key === "heat" || key === "stage" || key === "heatMax") this.updateScanColors();
+    if (key === "heat" || key === "corr" || key === "stage" || key === "heatMax") this.updateScanColors();
     if (key === "layout") { this._initCamera(); }
     this.requestDraw();
     if (this.onchange) this.onchange(key, value);
@@ -564,6 +582,7 @@
     var layerBoxes = [
       checkbox(viewer, "scan", "scan", hasScan), checkbox(viewer, "fit", "fitted template", sc.stages.length > 0),
       checkbox(viewer, "heat", "heat map on the scan", hasScan && sc.stages.length > 0),
+      checkbox(viewer, "corr", "correspondence colours (template parts, carried to the scan)", !!sc.corr_colors),
       checkbox(viewer, "landmarks", "predicted landmarks (red)", !!lm.predicted),
       checkbox(viewer, "ground_truth", "ground-truth landmarks (green)", !!lm.ground_truth),
       checkbox(viewer, "labels", "landmark names", !!(lm.predicted || lm.ground_truth))];
@@ -592,7 +611,8 @@
     var files = Object.keys(sc.files || {}).map(function (k) { return [k, sc.files[k]]; });
     if (files.length) parts.push(section("Files read", [table(["file", "what"], files, "compact")]));
     parts.push(el("p", { class: "help", text: "Drag to orbit, shift- or right-drag to pan, wheel to zoom, double-click to reset. " +
-      "Keys: 1/2 stage, s scan, f fit, h heat map, l landmarks, n names, b beside/overlay, r reset." }));
+      "Keys: 1/2 stage, s scan, f fit, h heat map, c correspondence colours, l landmarks, g ground truth, n names, " +
+      "b beside/overlay, r reset." }));
     parts.forEach(function (p) { panel.appendChild(p); });
   }
 
@@ -633,7 +653,7 @@
   function bindKeys(viewer) {
     window.addEventListener("keydown", function (e) {
       if (e.target && (e.target.tagName === "INPUT" || e.target.tagName === "SELECT")) return;
-      var L = viewer.state.layers, toggles = { s: "scan", f: "fit", h: "heat", l: "landmarks", g: "ground_truth", n: "labels" };
+      var L = viewer.state.layers, toggles = { s: "scan", f: "fit", h: "heat", c: "corr", l: "landmarks", g: "ground_truth", n: "labels" };
       if (toggles[e.key]) {
         var k = toggles[e.key]; viewer.set(k, !L[k]);
         var box = document.getElementById("layer-" + k); if (box) box.checked = L[k];
