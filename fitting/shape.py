@@ -138,7 +138,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
               normal_angle: float = 110.0, landmark_ids: np.ndarray | None = None,
               landmarks: np.ndarray | None = None, gamma: float = 1.0, length_unit: float = 0.01,
               alpha_scan: float = 1.0, method: str = "direct", lbfgs_maxeval: int = 200,
-              progress: bool = False) -> ShapeFit:
+              target: str = "point", area_weighted: bool = False, progress: bool = False) -> ShapeFit:
     """Fit the posed template's detailed shape to a scan.
 
     Parameters
@@ -159,14 +159,34 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
         makes the template cover the whole scan instead of only the parts nearest to it; 0 gives
         the paper's energy.
     method : ``"direct"`` (exact sparse solve per round) or ``"lbfgs"`` (NLopt LD_LBFGS per round).
+    target : ``"point"`` (default, the paper: each vertex pulled to its nearest scan vertex) or
+        ``"plane"`` (beyond the paper: pulled to the foot of its perpendicular on the tangent plane of
+        that scan vertex, i.e. point-to-plane with the targets fixed per round). Point targets snap
+        template vertices onto the (noisy, coarser) scan vertices and fold some triangles (9% of them
+        flipped on the 10k-vertex demo scan, seen as slits in pictures); plane targets only move
+        vertices along the scan's normal (2% flipped) and look smoother, for the same correspondence
+        error (1.42 vs 1.44 cm on the demo scan) but a larger vertex-to-vertex shape distance (5.9 vs
+        3.0 mm: the paper's measure rewards landing on scan vertices) and about twice the rounds.
+    area_weighted : weight each vertex's data term by its share of the surface (barycentric area
+        over the mean) so densely meshed parts do not dominate; it did not reduce the folds above.
     lbfgs_maxeval : evaluations per round for ``"lbfgs"``.
     """
     if method not in ("direct", "lbfgs"):
         raise ValueError(f"method must be 'direct' or 'lbfgs', got {method!r}")
+    if target not in ("point", "plane"):
+        raise ValueError(f"target must be 'point' or 'plane', got {target!r}")
+    plane = target == "plane"
     t_start = time.perf_counter()
     pv = np.asarray(posed_vertices, float)
     f = np.asarray(faces, np.int64)
     sv, sn = _scan_arrays(scan)
+    w_area = 1.0
+    if area_weighted:
+        # Each template vertex pulls with the share of the surface it stands for (its barycentric
+        # area over the mean), so densely meshed parts (head, hands) do not outweigh the rest.
+        fa = 0.5 * np.linalg.norm(np.cross(pv[f[:, 1]] - pv[f[:, 0]], pv[f[:, 2]] - pv[f[:, 0]]), axis=1)
+        va = np.bincount(f.ravel(), weights=np.repeat(fa / 3.0, 3), minlength=len(pv))
+        w_area = va / va.mean()
     n = len(pv)
     center = pv.mean(axis=0)
     u = float(length_unit)
@@ -195,11 +215,17 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
         cn = vertex_normals(cur, f)
         _, nn = tree.query(cur)
         g = (np.einsum("ij,ij->i", cn, sn[nn]) >= cos_gate).astype(float)
-        terms = [(np.arange(n), alpha * g, svu[nn])]
+        tgt = svu[nn]
+        if plane:
+            tgt = cur - sn[nn] * np.einsum("ij,ij->i", cur - tgt, sn[nn])[:, None]
+        terms = [(np.arange(n), alpha * g * w_area, tgt)]
         if alpha_scan > 0:  # scan -> template: every scan point pulls its nearest template vertex
             _, back = cKDTree(cur).query(svu)
             gb = (np.einsum("ij,ij->i", cn[back], sn) >= cos_gate).astype(float)
-            terms.append((back, alpha * alpha_scan * (n / len(svu)) * gb, svu))
+            btgt = svu
+            if plane:
+                btgt = cur[back] - sn * np.einsum("ij,ij->i", cur[back] - svu, sn)[:, None]
+            terms.append((back, alpha * alpha_scan * (n / len(svu)) * gb, btgt))
         if lm_idx is not None:
             terms.append((lm_idx, np.full(len(lm_idx), gamma), lm_t))
         system = ShapeSystem(vh, lap, beta, terms)
