@@ -304,3 +304,155 @@ def test_dask_local_cluster_matches_local_workers(mixed, mixed_run, tmp_path):
             b = trimesh.load(mixed_run[1] / e["id"] / "fitted.ply", process=False)
             assert np.array_equal(a.vertices, b.vertices)
     assert summary.exit_code == 1 and not list(out.glob("*.tmp-*"))
+
+
+# --------------------------------------------------------------------------------------------------
+# Kill the whole batch (SIGKILL to its process group) mid-run, then resume
+# --------------------------------------------------------------------------------------------------
+
+#: Settings that keep the real pipeline quick in tests (the best-ranked of the 8 options, 3 shape rounds):
+PIPELINE_FAST = ["--max-options", "1", "--option", 'shape={"max_rounds": 3}']
+
+
+def pipeline_model_args(tmp_path_factory) -> list[str]:
+    """``[]`` when bodycorr ships its default landmark model; else a small model trained here on FAUST
+    subjects 0-3 (research data, in a scratch folder only) and passed with ``--model``, so that the
+    batch machinery is tested on the real pipeline either way."""
+    from bodycorr.model_assets import default_model_path
+
+    if default_model_path().is_file():
+        return []
+    from data_schema.database import shared_database
+    from lmnet import FeatureParams, LandmarkModel
+
+    faust = shared_database("faust_dev/registrations")
+    train = faust.subset(lambda it: it.meta["subject"] != "faust4" and int(it.id[-1]) % 2 == 0)
+    model = LandmarkModel(graph="paper", features=FeatureParams(n_samples=250, max_vertices=3000), n_candidates=40)
+    path = tmp_path_factory.mktemp("model") / "faust_test.lmnet.npz"
+    model.fit(train).save(path)
+    return ["--model", str(path)]
+
+
+def _env():
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    env["PYTHONPATH"] = os.pathsep.join([str(HERE), str(REPO), env.get("PYTHONPATH", "")])
+    return env
+
+
+def _result_dirs(out: Path) -> list[Path]:
+    return sorted(p for p in out.iterdir() if p.is_dir() and ".tmp-" not in p.name)
+
+
+def kill_and_resume(scans: list[Path], out: Path, extra: list[str], deadline_s: float):
+    """Start ``bodycorr batch`` in its own process group, SIGKILL the group once a scan is done and
+    another is in flight, check what is on disk, then ``--resume``. Returns (state after kill, resumed manifest)."""
+    cmd = [sys.executable, "-m", "bodycorr", "batch", *map(str, scans), "--out", str(out), "--workers", "2", "-q",
+           *extra]
+    proc = subprocess.Popen(cmd, env=_env(), start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE)
+    t0 = time.monotonic()
+    try:
+        while True:
+            doc = batch.read_manifest(out) if out.exists() else None
+            if doc and doc["counts"]["done"] >= 1:
+                break
+            assert proc.poll() is None, proc.stderr.read().decode()
+            assert time.monotonic() - t0 < deadline_s, "no scan finished in time"
+            time.sleep(0.1)
+        in_flight = [p.name for p in out.glob("*.tmp-*")]
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    time.sleep(0.5)  # workers die with the group (and by PR_SET_PDEATHSIG)
+    after_kill = {"manifest": batch.read_manifest(out), "in_flight": in_flight,
+                  "results": {p.name: batch.validate_result(p) for p in _result_dirs(out)}}
+    resumed = subprocess.run(cmd + ["--resume"], env=_env(), capture_output=True, text=True, timeout=deadline_s)
+    assert resumed.returncode == 0, resumed.stderr
+    assert "Traceback" not in resumed.stderr
+    return after_kill, batch.read_manifest(out)
+
+
+def check_killed_and_resumed(scans, out, after_kill, resumed):
+    ids = [Path(s).stem for s in scans]
+    man = after_kill["manifest"]
+    assert man is not None  # the manifest is never half-written
+    done_before = {e["id"] for e in man["scans"] if e["status"] == "done"}
+    assert 1 <= len(done_before) < len(scans)
+    assert after_kill["in_flight"], "the kill should have caught a scan in flight"
+    # Whatever folder looks like a result after the kill is a complete one.
+    assert all(why is None for why in after_kill["results"].values()), after_kill["results"]
+    assert done_before <= set(after_kill["results"])
+    # After --resume: exactly one complete result per scan, nothing half-done, manifest consistent.
+    assert [e["id"] for e in resumed["scans"]] == ids
+    by = {e["id"]: e for e in resumed["scans"]}
+    for i in ids:
+        assert by[i]["status"] == ("skipped" if i in done_before else "done"), by[i]
+        assert batch.validate_result(out / i) is None
+    assert [p.name for p in _result_dirs(out)] == sorted(ids)
+    assert not list(out.glob("*.tmp-*"))
+    assert resumed["counts"]["failed"] == 0 and resumed["counts"]["pending"] == 0
+
+
+def test_kill_and_resume_stand_in_job(bodies, tmp_path):
+    """The mechanics, quickly: scans that take 2-4 s each in the stand-in job."""
+    scans = []
+    for k, b in enumerate(bodies[:3]):
+        p = tmp_path / "in" / f"slow_{k}.ply"
+        p.parent.mkdir(exist_ok=True)
+        shutil.copy(b, p)
+        scans.append(p)
+    out = tmp_path / "out"
+    after_kill, resumed = kill_and_resume(scans, out, ["--job", "test_batch:quick_job", "--option", "slow_s=3"], 120)
+    check_killed_and_resumed(scans, out, after_kill, resumed)
+
+
+# --------------------------------------------------------------------------------------------------
+# The real pipeline: kill-and-resume, and the same batch on a Dask LocalCluster
+# --------------------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def pipeline_kill_resume(shared_data, tmp_path_factory):
+    d = tmp_path_factory.mktemp("pipeline")
+    scans = []
+    for k in (4, 15, 26):
+        p = d / "in" / f"tr_reg_{k:03d}.ply"
+        p.parent.mkdir(exist_ok=True)
+        shutil.copy(shared_data / "faust_dev" / "registrations" / p.name, p)
+        scans.append(p)
+    out = d / "out"
+    model = pipeline_model_args(tmp_path_factory)
+    after_kill, resumed = kill_and_resume(scans, out, PIPELINE_FAST + model, 900)
+    return scans, out, after_kill, resumed, model
+
+
+@pytest.mark.slow
+def test_kill_and_resume_real_pipeline(pipeline_kill_resume, default_template):
+    scans, out, after_kill, resumed, _ = pipeline_kill_resume
+    check_killed_and_resumed(scans, out, after_kill, resumed)
+    for e in resumed["scans"]:
+        report = json.loads((out / e["id"] / "report.json").read_text())
+        assert e["shape_distance_m"] == report["shape_distance_m"] and e["confidence"] == report["confidence"]
+        assert e["flagged"] == report["flagged"]
+        assert report["shape_distance_mm"] < 20  # a FAUST body is fitted, not merely "done"
+        fitted = trimesh.load(out / e["id"] / "fitted.ply", process=False)
+        assert len(fitted.vertices) == len(default_template.vertices)
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_real_pipeline_same_results(pipeline_kill_resume, tmp_path, capsys):
+    """Two workers of a real Dask LocalCluster give the results of the local workers."""
+    pytest.importorskip("distributed")
+    scans, local_out, _, resumed, model = pipeline_kill_resume
+    out = tmp_path / "dask"
+    code = cli_main(["batch", *map(str, scans[:2]), "--out", str(out), "--dask-local", "2", *PIPELINE_FAST, *model])
+    assert code == 0, capsys.readouterr()
+    assert "Dask (LocalCluster(2 workers), 2 workers)" in capsys.readouterr().out
+    doc = batch.read_manifest(out)
+    assert doc["engine"]["backend"] == "dask" and doc["engine"]["dask_workers"] == 2
+    local = {e["id"]: e for e in resumed["scans"]}
+    for e in doc["scans"]:
+        assert e["status"] == "done"
+        assert e["shape_distance_m"] == pytest.approx(local[e["id"]]["shape_distance_m"], rel=1e-6)
+        a = trimesh.load(out / e["id"] / "fitted.ply", process=False).vertices
+        b = trimesh.load(local_out / e["id"] / "fitted.ply", process=False).vertices
+        assert np.allclose(a, b, atol=1e-6)
