@@ -161,7 +161,7 @@ def make_item(spec: ItemSpec, seed: int, out: str | Path | None, asset_path: str
 
 def _posture_values(p: pl.Posture) -> dict:
     return {f: getattr(p, f) for f in ("lower_back", "upper_back", "head", "l_clav", "r_clav", "l_arm", "r_arm",
-                                       "l_leg", "r_leg", "l_ankle", "r_ankle")}
+                                       "l_leg", "r_leg", "l_ankle", "r_ankle", "l_rot", "r_rot")}
 
 
 def _rounded(x, nd: int = 6):

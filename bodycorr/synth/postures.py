@@ -19,8 +19,8 @@ A posture is a small set of anatomical degrees of freedom (degrees), in the temp
 Limbs are posed like two-link chains: the upper segment turns from its rest direction to the
 requested one, twisted about its own axis so that the elbow (knee) hinge bends the lower segment
 onto the requested direction; the elbow angle is the angle between the two directions. Limits:
-elbow and knee angles in [0, 150] degrees, the humerus twist within +-100 degrees and the femur
-twist within +-50 degrees of the untwisted swing, trunk and head angles within
+elbow and knee angles in [0, 150] degrees, the humerus twist within +-150 degrees and the femur
+twist within +-45 degrees of the untwisted swing, trunk and head angles within
 :data:`ANGLE_LIMITS`. Random perturbation adds Gaussian noise to every degree of freedom and
 then applies the limits.
 
@@ -47,10 +47,11 @@ ANGLE_LIMITS = {
 CLAV_LIMITS = ((-10.0, 30.0), (-20.0, 25.0))
 ANKLE_LIMITS = (-30.0, 50.0)
 HINGE_LIMITS = (0.0, 150.0)
-TWIST_LIMITS = {"arm": 100.0, "leg": 50.0}
+TWIST_LIMITS = {"arm": 150.0, "leg": 45.0}
 
 #: Standard deviations (degrees) of the random perturbation of each kind of degree of freedom.
-PERTURB_SD = {"trunk": 4.0, "head": 7.0, "clav": 3.0, "limb_e": 7.0, "limb_p": 10.0, "ankle": 5.0}
+PERTURB_SD = {"trunk": 4.0, "head": 7.0, "clav": 3.0, "limb_e": 7.0, "limb_p": 10.0, "ankle": 5.0,
+              "arm_rot": 8.0, "leg_rot": 4.0}
 
 
 @dataclass(frozen=True)
@@ -71,6 +72,8 @@ class Posture:
     l_ankle: float = 0.0
     r_ankle: float = 0.0
     symmetric: bool = field(default=True)
+    l_rot: tuple = (0.0, 0.0)
+    r_rot: tuple = (0.0, 0.0)
 
     def mirrored(self) -> "Posture":
         """The left/right mirror image (sides swapped, lateral bends and twists negated)."""
@@ -78,7 +81,7 @@ class Posture:
             return (a[0], -a[1], -a[2])
         return Posture(self.name, self.description, neg(self.lower_back), neg(self.upper_back), neg(self.head),
                        self.r_clav, self.l_clav, self.r_arm, self.l_arm, self.r_leg, self.l_leg,
-                       self.r_ankle, self.l_ankle, self.symmetric)
+                       self.r_ankle, self.l_ankle, self.symmetric, self.r_rot, self.l_rot)
 
 
 def _both(**kw):
@@ -122,7 +125,7 @@ POSTURES: dict[str, Posture] = {p.name: p for p in [
        l_arm=((38.0, 75.0), (105.0, 160.0)), r_arm=((28.0, 65.0), (84.0, 165.0))),
     _p("hands_on_hips", "hands on the hips, elbows out", arm=((55.0, -35.0), (55.0, 175.0)), leg=((5.0, 0.0), (5.0, 0.0))),
     _p("hands_on_head", "hands on top of the head, elbows out", arm=((120.0, 15.0), (130.0, 180.0)), leg=STAND),
-    _p("hands_behind_head", "hands behind the head, elbows back", arm=((110.0, -25.0), (95.0, -155.0)), leg=STAND),
+    _p("hands_behind_head", "hands behind the head, elbows back", arm=((115.0, -10.0), (110.0, -175.0)), leg=STAND),
     _p("hands_clasped_front", "hands together in front of the belly", arm=((22.0, 55.0), (75.0, 122.0)), leg=STAND),
     _p("boxing_guard", "fists up in front of the chin", arm=((30.0, 55.0), (150.0, 120.0)),
        leg=((8.0, 0.0), (8.0, 0.0)), lower_back=(5.0, 0.0, 0.0)),
@@ -264,10 +267,19 @@ def _smoothstep(x: float, a: float, b: float) -> float:
     return float(t * t * (3 - 2 * t))
 
 
-def limb_rotations(rest: LimbRest, upper_dir: np.ndarray, lower_dir: np.ndarray, kind: str) -> tuple[np.ndarray, np.ndarray, dict]:
+#: Hinge angles (degrees) over which the twist implied by the lower segment fades in: a nearly
+#: straight limb's hinge axis is ill-defined (noise would spin the limb about its axis).
+TWIST_FADE = {"arm": (15.0, 35.0), "leg": (20.0, 45.0)}
+
+
+def limb_rotations(rest: LimbRest, upper_dir: np.ndarray, lower_dir: np.ndarray, kind: str,
+                   extra_twist: float = 0.0) -> tuple[np.ndarray, np.ndarray, dict]:
     """Local rotations (upper segment relative to its parent, lower relative to upper) of a left limb.
 
-    Returns the two rotations and the resulting joint values (hinge angle, twist), after limits.
+    The twist about the upper segment that puts the hinge where the lower direction asks fades in
+    with the hinge angle (:data:`TWIST_FADE`); ``extra_twist`` (humeral / femoral rotation,
+    degrees) is added. Returns the two rotations and the joint values (hinge angle, twist), after
+    limits.
     """
     u = upper_dir / np.linalg.norm(upper_dir)
     f = lower_dir / np.linalg.norm(lower_dir)
@@ -277,7 +289,8 @@ def limb_rotations(rest: LimbRest, upper_dir: np.ndarray, lower_dir: np.ndarray,
     c = np.cross(u, f)
     twist = 0.0
     if np.linalg.norm(c) > 1e-6:
-        twist = _signed_angle(h_def, c / np.linalg.norm(c), u) * _smoothstep(ang, 6.0, 20.0)
+        twist = _signed_angle(h_def, c / np.linalg.norm(c), u) * _smoothstep(ang, *TWIST_FADE[kind])
+    twist += extra_twist
     lim = TWIST_LIMITS[kind]
     twist = float(np.clip(twist, -lim, lim))
     ang = float(np.clip(ang, *HINGE_LIMITS))
@@ -305,6 +318,8 @@ def perturb(posture: Posture, rng: np.random.Generator, scale: float = 1.0) -> P
         limb(posture.l_arm), limb(posture.r_arm), limb(posture.l_leg), limb(posture.r_leg),
         float(posture.l_ankle + rng.normal(0.0, sd["ankle"])), float(posture.r_ankle + rng.normal(0.0, sd["ankle"])),
         posture.symmetric,
+        tuple(float(x) for x in np.asarray(posture.l_rot) + rng.normal(0.0, [sd["arm_rot"], sd["leg_rot"]])),
+        tuple(float(x) for x in np.asarray(posture.r_rot) + rng.normal(0.0, [sd["arm_rot"], sd["leg_rot"]])),
     )
 
 
@@ -312,9 +327,10 @@ def blend(a: Posture, b: Posture, t: float) -> Posture:
     """``(1 - t) a + t b`` on every angle (used to repair a posture towards a safe one)."""
     def mix(x, y):
         return tuple(mix(xx, yy) for xx, yy in zip(x, y)) if isinstance(x, tuple) else (1 - t) * x + t * y
-    return Posture(a.name, a.description, *(mix(getattr(a, f), getattr(b, f)) for f in (
-        "lower_back", "upper_back", "head", "l_clav", "r_clav", "l_arm", "r_arm", "l_leg", "r_leg",
-        "l_ankle", "r_ankle")), a.symmetric)
+    f1 = ("lower_back", "upper_back", "head", "l_clav", "r_clav", "l_arm", "r_arm", "l_leg", "r_leg",
+          "l_ankle", "r_ankle")
+    return Posture(a.name, a.description, *(mix(getattr(a, f), getattr(b, f)) for f in f1), a.symmetric,
+                   mix(a.l_rot, b.l_rot), mix(a.r_rot, b.r_rot))
 
 
 def local_rotations(posture: Posture, joints: np.ndarray) -> tuple[np.ndarray, dict]:
@@ -343,7 +359,8 @@ def local_rotations(posture: Posture, joints: np.ndarray) -> tuple[np.ndarray, d
             rest = limb_rest(J, kind)
             (e1, p1), (e2, p2) = getattr(posture, f"{side}_{kind}")
             e1, e2 = float(np.clip(e1, 0.0, 180.0)), float(np.clip(e2, 0.0, 180.0))
-            R_up, R_lo, vals = limb_rotations(rest, direction(e1, p1), direction(e2, p2), kind)
+            extra = getattr(posture, f"{side}_rot")[0 if kind == "arm" else 1]
+            R_up, R_lo, vals = limb_rotations(rest, direction(e1, p1), direction(e2, p2), kind, extra)
             R[B[f"{side}_{b_up}"]] = M @ R_up @ M
             R[B[f"{side}_{b_lo}"]] = M @ R_lo @ M
             used[f"{side}_{kind}"] = {"upper": [e1, p1], "lower": [e2, p2], **vals}
