@@ -832,7 +832,9 @@ def _run_dask(todo: list[BatchInput], out_dir: Path, spec: JobSpec, timeout: flo
             info["scheduler"] = f"LocalCluster({dask_local} workers)"
         info["dask_workers"] = len(client.scheduler_info().get("workers", {}))
         token = f"{os.getpid()}-{time.monotonic_ns()}"
-        futures = {client.submit(_dask_task, spec, item, str(out_dir), timeout, pure=False,
+        # Workers may run elsewhere (another cwd, another machine on a shared file system): absolute paths.
+        futures = {client.submit(_dask_task, spec, BatchInput(item.id, str(Path(item.path).resolve())),
+                                 str(out_dir.resolve()), timeout, pure=False,
                                  key=f"bodycorr-scan-{item.id}-{token}"): item for item in todo}
         for fut in distributed.as_completed(list(futures)):
             item = futures[fut]

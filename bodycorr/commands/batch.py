@@ -92,9 +92,22 @@ def job_options(args, extra: dict) -> dict:
         opts = dataclasses.replace(opts, **mine)
     except TypeError as e:
         raise InputError(f"--option: {e}") from None
+    if not 1 <= int(opts.max_options) <= 8:
+        raise InputError(f"max_options must be 1-8, got {opts.max_options}")
     for k in ("template", "model", "scan_path", "out_dir", "progress"):
         if k in rest:
             raise InputError(f"--option {k}=... is not allowed here" + (f" (use --{k})" if k in ("template", "model") else ""))
+    import inspect
+
+    from bodycorr.pipeline import correspond_file
+
+    params = inspect.signature(correspond_file).parameters
+    if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        unknown = sorted(set(rest) - set(params))
+        if unknown:
+            raise InputError(f"--option {unknown[0]}: not a setting of the pipeline", hint="one of: " + ", ".join(
+                sorted({f.name for f in dataclasses.fields(opts)} | (set(params) - {"scan_path", "out_dir", "template",
+                                                                                   "model", "progress", "options"}))))
     return {"units": args.units, "options": opts, "picture": not args.no_picture, **rest}
 
 

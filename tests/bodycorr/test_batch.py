@@ -456,3 +456,28 @@ def test_dask_local_cluster_real_pipeline_same_results(pipeline_kill_resume, tmp
         a = trimesh.load(out / e["id"] / "fitted.ply", process=False).vertices
         b = trimesh.load(local_out / e["id"] / "fitted.ply", process=False).vertices
         assert np.allclose(a, b, atol=1e-6)
+
+
+def failing_setup(**_):
+    from data_schema.errors import MissingFileError
+    raise MissingFileError("no such landmark model", path="/nowhere/model.npz")
+
+
+def test_a_job_that_cannot_be_set_up_is_a_bad_argument(bodies, tmp_path):
+    spec = batch.JobSpec(function=quick_job, setup=failing_setup)
+    with pytest.raises(errors.InputError, match="could not be set up.*/nowhere/model.npz: no such landmark model"):
+        batch.run_batch(batch.collect_inputs(bodies[:2]), tmp_path / "out", spec, workers=1, progress=False)
+    doc = batch.read_manifest(tmp_path / "out")
+    assert doc["counts"]["pending"] == 2  # nothing was lost or marked done
+
+
+def test_cli_option_errors_are_exit_code_2(bodies, tmp_path, capsys):
+    base = ["batch", str(bodies[0]), "--out", str(tmp_path / "o")]
+    assert cli_main(base + ["--option", "not a pair"]) == 2
+    assert cli_main(base + ["--option", "no_such_setting=1"]) == 2
+    assert cli_main(base + ["--option", "max_options=9"]) == 2
+    assert cli_main(base + ["--template", str(tmp_path / "none.template.npz")]) == 2
+    assert cli_main(base + ["--units", "furlong"]) == 2
+    err = capsys.readouterr().err
+    assert "KEY=VALUE" in err and "template file not found" in err and "unknown units" in err
+    assert "no_such_setting: not a setting of the pipeline" in err and "prune_ratio" in err
