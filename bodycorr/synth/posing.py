@@ -3,13 +3,16 @@
 The skinning is ``fitting``'s linear blend skinning with the template's weights; here we only
 turn a :class:`~bodycorr.synth.postures.Posture` into its 72 parameters, and check the result.
 
-Self-intersection test (cheap, measured in ``benchmarks/bench_synth.py``): vertices of body parts
-that are not neighbours in the skeleton (bone-tree distance > 2; e.g. forearm vs. trunk, hand vs.
-head, thigh vs. the other thigh) that lie within 3 cm of each other are paired with a kd-tree;
-a vertex ``p`` is *inside* the other part by ``-(p - q) . n_q`` for its neighbour ``q`` with
-normal ``n_q``. The posture is rejected when more than a few vertices are inside by more than
-the tolerance (default 6 mm). Thigh-thigh contact is measured relative to the body's own rest
-pose (heavy bodies touch there already standing).
+Self-intersection test (cheap: 0.05-0.15 s, see ``benchmarks/RESULTS.md``). Body parts are the
+vertices' dominant bones. For every vertex ``p`` of a part, ``q`` is its nearest vertex (within
+3 cm) among the parts that are not neighbours in the skeleton (bone-tree distance > 2: forearm vs.
+trunk, hand vs. head, thigh vs. the other thigh...), found with one kd-tree per part; ``p`` is
+*inside* by ``-(p - q) . n_q`` (``n_q`` the outward normal at ``q``). Depths are taken relative to
+the same body in its rest pose, where distant parts already meet (the crotch, heavy thighs). A
+posture fails when more than 5 vertices are inside by more than the tolerance (default 6 mm);
+it is then redrawn, and finally repaired by blending towards the A-pose
+(:func:`pose_without_intersection`). Known blind spot: a part that passes entirely through another
+one (deeper than 3 cm everywhere) is not seen; the limb limits make that rare.
 """
 from __future__ import annotations
 

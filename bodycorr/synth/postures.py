@@ -14,7 +14,8 @@ A posture is a small set of anatomical degrees of freedom (degrees), in the temp
     in the trunk (arm) or pelvis (leg) frame, each as ``(e, p)``: ``e`` the angle from straight
     down (0 hanging, 90 horizontal, 180 straight up) and ``p`` the azimuth of the horizontal part,
     0 lateral (away from the body), 90 forward, 180 medial (across the body), -90 backward;
-  - ``ankle``: plantar flexion (toes down) relative to the shin.
+  - ``ankle``: plantar flexion (toes down) relative to the shin;
+  - ``rot = (humeral, femoral)``: extra rotation of the upper arm / thigh about its own axis.
 
 Limbs are posed like two-link chains: the upper segment turns from its rest direction to the
 requested one, twisted about its own axis so that the elbow (knee) hinge bends the lower segment
