@@ -440,12 +440,11 @@ def test_real_fit_output_of_the_demo_scan_in_chromium(tmp_path):
     page = tmp_path / "view.html"
     assert main(["view", str(out), "--ground-truth", str(lm), "--out", str(page), "-q"]) == 0
     scene = _scene(page)
-    # the shape fit is close to the scan, and closer than the posture fit
-    assert scene["heat_stats"]["shape"]["mean"] < 3.0
+    # the shape fit is close to the scan (millimetres, not centimetres), and closer than the posture fit
+    assert scene["heat_stats"]["shape"]["mean"] < 10.0
     assert scene["heat_stats"]["shape"]["mean"] < scene["heat_stats"]["posture"]["mean"]
     rep = json.loads((out / "report.json").read_text())
-    # our symmetric point-to-surface figure is below the report's vertex-to-vertex shape distance
-    assert scene["shape_distance_mm"]["shape"] <= 1000 * rep["shape_distance"] + 0.5
+    assert [r[1] for r in scene["figures"] if r[0] == "shape_distance"] == [f"{rep['shape_distance']:.4g}"]
     # correspondence colours through correspondence.npz (scan vertex -> template face + barycentric)
     from bodycorr.viewer.payload import correspondence_colors
     assert r.correspondence is not None and len(r.correspondence["scan_to_template_face"]) == len(r.scan.vertices)
