@@ -54,8 +54,8 @@ class PipelineOptions:
     prune_ratio: float = 1.3
     prune_margin: float = 0.003
     min_shape_fits: int = 2
-    max_shape_fits: int = 4
-    screen_rounds: int = 8
+    max_shape_fits: int = 2
+    screen_rounds: int = 0
     refine_margin: float = 0.1
     max_refined: int = 2
     flag_distance: float = 0.01
