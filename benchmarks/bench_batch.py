@@ -43,13 +43,22 @@ def shared_data() -> Path:
     return Path(env) if env else REPO.parent / "shared" / "data"
 
 
-def batch(inputs, out, *extra, workers=2) -> tuple[int, float, dict, str]:
+def _child_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def batch(inputs, out, *extra, workers=2, cpu: dict | None = None) -> tuple[int, float, dict, str]:
+    """Run ``bodycorr batch``; ``cpu`` receives the CPU seconds of the batch and its workers."""
     cmd = [sys.executable, "-m", "bodycorr", "batch", *map(str, inputs), "--out", str(out),
            "--workers", str(workers), *extra]
     env = dict(os.environ, OMP_NUM_THREADS="1")
+    c0 = _child_cpu()
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
     seconds = time.perf_counter() - t0
+    if cpu is not None:
+        cpu["seconds"] = _child_cpu() - c0  # the batch and its (waited-for) workers
     manifest = json.loads((Path(out) / "manifest.json").read_text())
     if "Traceback" in proc.stderr:
         print(proc.stderr, file=sys.stderr)
@@ -99,22 +108,31 @@ def part_done(work: Path, extra: list[str]) -> list[str]:
 
 def part_throughput(work: Path, extra: list[str]) -> list[str]:
     data = shared_data()
-    scans = [data / "faust_dev" / "registrations" / f"tr_reg_{k:03d}.ply" for k in (1, 13, 25, 37)]
+    scans = [data / "faust_dev" / "registrations" / f"tr_reg_{k:03d}.ply" for k in (1, 13, 25, 37, 42, 48)]
+    n = len(scans)
     res = {}
-    for w in (1, 2):
-        code, seconds, man, _ = batch(scans, work / f"out_w{w}", *extra, workers=w)
-        res[w] = (seconds, man["counts"]["done"], code)
-        print(f"workers {w}: {seconds:.1f} s for {man['counts']['done']} scans (exit {code})")
-    ratio = res[1][0] / res[2][0]
-    return [f"- throughput, 4 FAUST registrations (6890 vertices): `--workers 1` {res[1][0]:.0f} s "
-            f"({60 * 4 / res[1][0]:.2f} scans/min), `--workers 2` {res[2][0]:.0f} s ({60 * 4 / res[2][0]:.2f} scans/min): "
-            f"**{ratio:.2f}x** with 2 workers (same run; the 2 cores are shared with other jobs, so this is noisy)."]
+    load = os.getloadavg()[0]
+    for w in (1, 2, 1, 2):  # interleaved twice: the machine's load drifts
+        cpu = {}
+        code, seconds, man, _ = batch(scans, work / f"out_w{w}_{len(res)}", *extra, workers=w, cpu=cpu)
+        res.setdefault(w, []).append((seconds, cpu["seconds"]))
+        print(f"workers {w}: {seconds:.1f} s for {man['counts']['done']} scans (exit {code}), "
+              f"CPU {cpu['seconds']:.0f} s = {cpu['seconds'] / seconds:.2f} cores busy")
+    t1 = sum(s for s, _ in res[1]) / 2
+    t2 = sum(s for s, _ in res[2]) / 2
+    cores = {w: sum(c for _, c in r) / sum(s for s, _ in r) for w, r in res.items()}
+    return [f"- throughput, {n} FAUST registrations (6890 vertices), each setting run twice interleaved: "
+            f"`--workers 1` {t1:.0f} s ({60 * n / t1:.2f} scans/min), `--workers 2` {t2:.0f} s "
+            f"({60 * n / t2:.2f} scans/min): **{t1 / t2:.2f}x** with 2 workers. CPU actually obtained: "
+            f"{cores[1]:.2f} cores with 1 worker, {cores[2]:.2f} with 2 (load average {load:.1f} on 2 cores "
+            f"at the start: the machine is shared with other jobs, so the ratio is bounded by what they leave)."]
 
 
 def part_memory(work: Path, extra: list[str]) -> list[str]:
     import trimesh
 
     data = shared_data()
+    work.mkdir(parents=True, exist_ok=True)
     m = trimesh.load(data / "faust_dev" / "registrations" / "tr_reg_020.ply", process=False)
     v, f = m.vertices, m.faces
     for _ in range(2):
