@@ -481,3 +481,14 @@ def test_cli_option_errors_are_exit_code_2(bodies, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "KEY=VALUE" in err and "template file not found" in err and "unknown units" in err
     assert "no_such_setting: not a setting of the pipeline" in err and "prune_ratio" in err
+
+
+def test_scheduler_address_of_a_running_cluster(bodies, tmp_path):
+    """``--scheduler tcp://...``: a cluster started elsewhere (here: in this test) runs the scans."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        rel = Path(os.path.relpath(tmp_path / "out"))  # relative paths are made absolute for remote workers
+        summary = batch.run_batch(batch.collect_inputs(bodies[:2]), rel, quick_spec(),
+                                  scheduler=cluster.scheduler_address, progress=False)
+    assert summary.engine["scheduler"].startswith("tcp://") and summary.counts["done"] == 2
+    assert all(batch.validate_result(tmp_path / "out" / e["id"]) is None for e in summary.entries)
