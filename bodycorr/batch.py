@@ -42,9 +42,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import dataclasses
 import datetime
-import fnmatch
 import glob
 import importlib
 import json
