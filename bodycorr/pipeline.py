@@ -264,6 +264,8 @@ def correspond(scan: Scan, template: Template | None = None, model=None,
     final = [o for o in outcomes if o.refined or (not screen and np.isfinite(o.shape_distance))]
     chosen = min(final, key=lambda o: o.shape_distance).index
     confidence, flags = assess(outcomes, chosen, opts)
+    # Warnings of the loader (e.g. a second large component: two people in one file) flag the result.
+    flags += [f"scan: {line[len('warning: '):]}" for line in scan.report if line.startswith("warning: ")]
     timings["total"] = time.perf_counter() - t0
     return PipelineResult(scan=scan, template=template, options=tuple(outcomes), chosen=chosen,
                           confidence=confidence, flags=tuple(flags), timings=timings)

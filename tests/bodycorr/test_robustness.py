@@ -203,8 +203,6 @@ def test_suite_non_human_shapes_are_refused_or_flagged(suite, case):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="bodycorr.pipeline does not flag a scan whose load report warns of a second "
-                   "large component (it fits the larger body and reports status ok); remove this mark once it does")
 def test_suite_two_bodies_in_one_file(suite):
     """Two people in one file: refused, or flagged (one of them fitted and the other dropped)."""
     _, out, by, _ = suite
