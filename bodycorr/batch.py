@@ -823,6 +823,10 @@ def _run_dask(todo: list[BatchInput], out_dir: Path, spec: JobSpec, timeout: flo
                                  hint="check the address (tcp://host:8786) and that the scheduler is running") from None
             info["scheduler"] = scheduler
         else:
+            # Dask's own rule for dying workers applies: the scans that were on a worker that died are
+            # retried (distributed.scheduler.allowed-failures, default 3), so a scan that crashes its
+            # worker costs a few worker restarts before it is recorded as failed, and the scans that
+            # happened to share that worker are not blamed for it.
             cluster = stack.enter_context(distributed.LocalCluster(
                 n_workers=int(dask_local), threads_per_worker=1, processes=True, dashboard_address=None,
                 silence_logs=logging.ERROR))
@@ -840,7 +844,12 @@ def _run_dask(todo: list[BatchInput], out_dir: Path, spec: JobSpec, timeout: flo
                 entry = fut.result()
             except Exception as e:  # KilledWorker, CancelledError, a lost connection...
                 reason, etype = _describe_error(e)
-                reason = f"the Dask task failed ({reason})"
+                if etype == "KilledWorker":
+                    etype = "WorkerDied"
+                    reason = (f"the Dask worker running this scan died, on every retry (out of memory or a crash "
+                              f"in native code; {reason})")
+                else:
+                    reason = f"the Dask task failed ({reason})"
                 with contextlib.suppress(OSError):
                     _write_failure(out_dir, item.id, f"{item.path}\n{reason}\n")
                 entry = {"id": item.id, "input": item.path, "status": "failed", "reason": reason,

@@ -297,7 +297,7 @@ def test_dask_local_cluster_matches_local_workers(mixed, mixed_run, tmp_path):
     assert summary.engine["backend"] == "dask" and summary.engine["dask_workers"] == 2
     for e in summary.entries:
         assert e["status"] == local[e["id"]]["status"], e
-        assert e.get("error_type") == local[e["id"]].get("error_type")
+        assert e.get("error_type") == local[e["id"]].get("error_type"), e
         if e["status"] == "done":
             assert e["shape_distance_m"] == local[e["id"]]["shape_distance_m"]
             a = trimesh.load(out / e["id"] / "fitted.ply", process=False)
