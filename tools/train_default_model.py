@@ -50,6 +50,7 @@ def main() -> int:
     ap.add_argument("--train-samples", type=int, default=300,
                     help="sample size for the training meshes (prediction keeps the model default)")
     ap.add_argument("--cache", help="feature cache folder")
+    ap.add_argument("--limit", type=int, help="train on the first N items only")
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
 
@@ -57,6 +58,8 @@ def main() -> int:
     from lmnet import FeatureCache, FeatureParams, LandmarkModel
 
     db = open_database(args.database)
+    if args.limit:
+        db = db.subset(db.ids[: args.limit])
     check_synthetic(db)
     manifest = json.loads((Path(args.database) / "manifest.json").read_text())
     t = time.perf_counter()
