@@ -40,19 +40,22 @@ def main() -> None:
         model, origin = LandmarkModel().fit(train), "trained on FAUST subjects 0-2 (in memory)"
     db = shared_database("faust_dev/remeshed_10k")
     items = [db[k] for k in range(0, len(db), max(1, len(db) // args.n))][: args.n]
-    times, n_vertices = [], []
+    times, cpu, n_vertices = [], [], []
     for item in items:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         scan = load_scan(item.mesh)
         model.predict(scan)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
         n_vertices.append(scan.n_vertices)
-        print(f"{item.id}: {scan.n_vertices} vertices, {times[-1]:.2f} s")
+        print(f"{item.id}: {scan.n_vertices} vertices, {times[-1]:.2f} s wall, {cpu[-1]:.2f} s CPU")
     load = os.getloadavg()[0]
     print(f"machine: {platform.machine()}, {os.cpu_count()} cpu, load average {load:.1f}; model: {origin}; "
           f"samples {model.features.n_samples}, K {model.k_}, graph {model.graph.name}")
-    print(f"landmark prediction (load + predict, 8 options): median {statistics.median(times):.2f} s, "
-          f"max {max(times):.2f} s over {len(times)} scans of ~{int(statistics.mean(n_vertices))} vertices")
+    print(f"landmark prediction (load + predict, 8 options): median {statistics.median(times):.2f} s wall "
+          f"(max {max(times):.2f}), median {statistics.median(cpu):.2f} s CPU (max {max(cpu):.2f}) over "
+          f"{len(times)} scans of ~{int(statistics.mean(n_vertices))} vertices")
+    print("(CPU time is what one free core would take; wall time includes waiting for the shared cores)")
 
 
 if __name__ == "__main__":
