@@ -15,7 +15,13 @@ def closest_points_on_mesh(vertices: np.ndarray, faces: np.ndarray, points: np.n
     p = np.asarray(points, float)
     closest, dist, tri = trimesh.proximity.closest_point(mesh, p)
     tri = np.asarray(tri, np.int64)
-    bary = trimesh.triangles.points_to_barycentric(mesh.vertices[mesh.faces[tri]], closest)
+    corners = mesh.vertices[mesh.faces[tri]]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        bary = trimesh.triangles.points_to_barycentric(corners, closest)
+    bad = ~np.all(np.isfinite(bary), axis=1)
+    if bad.any():  # degenerate (zero-area) triangles: all weight on the corner nearest the point
+        near = np.argmin(np.linalg.norm(corners[bad] - closest[bad, None, :], axis=2), axis=1)
+        bary[bad] = np.eye(3)[near]
     bary = np.clip(bary, 0.0, None)
     bary /= np.maximum(bary.sum(axis=1, keepdims=True), 1e-300)
     return closest, tri, bary, np.asarray(dist, float)

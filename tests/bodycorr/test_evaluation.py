@@ -40,3 +40,14 @@ def test_map_error_on_a_known_map():
     assert d.max() < 1e-6
     assert map_correspondence_error(m.vertices, m.faces, pts, f, bary).max() < 1e-6
     assert np.allclose(map_correspondence_error(m.vertices + [0, 0.02, 0], m.faces, pts, f, bary), 0.02)
+
+
+def test_degenerate_fitted_triangles_give_finite_maps():
+    """A shape fit can collapse triangles; the maps through them must stay finite (no NaN weights)."""
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [2, 0, 0], [2, 0, 0.0]])
+    f = np.array([[0, 1, 2], [1, 3, 4]])
+    face, bary, d = closest_surface_points(v, f, np.array([[2.1, 0, 0], [0.2, 0.2, 0.1]]))
+    assert np.all(np.isfinite(bary)) and np.allclose(bary.sum(axis=1), 1)
+    assert np.allclose(d, 0.1)
+    e = pair_correspondence_error(v, v, f, np.array([[2.1, 0, 0]]), np.array([[2.0, 0, 0]]))
+    assert np.allclose(e, 0.0)
