@@ -47,6 +47,10 @@ class PipelineOptions:
     flag_distance : a chosen shape distance above this (meters) flags the result.
     mirror_margin : the chosen option must beat the best differently-oriented option by this
         relative margin of shape distance, else the result is flagged as an ambiguous mirror choice.
+    repair_crossed_limbs : when a posture fit crosses a pair of limbs (the knees, or elbows, in the
+        opposite left/right order from the hips, or shoulders: the landmark model put those labels on
+        the wrong sides), refit with the offending labels exchanged and keep the refit unless its
+        posture distance exceeds ``repair_tolerance`` times the crossed one.
     posture, shape : extra keyword arguments for ``fitting.fit_posture`` / ``fitting.fit_shape``.
     """
 
@@ -60,6 +64,8 @@ class PipelineOptions:
     max_refined: int = 2
     flag_distance: float = 0.01
     mirror_margin: float = 0.05
+    repair_crossed_limbs: bool = True
+    repair_tolerance: float = 1.25
     posture: dict = field(default_factory=dict)
     shape: dict = field(default_factory=dict)
 
@@ -215,6 +221,9 @@ def correspond(scan: Scan, template: Template | None = None, model=None,
                                       landmarks=np.asarray(posture.vertices)[template.landmark_ids],
                                       posture=posture, posture_distance=float(d),
                                       seconds=time.perf_counter() - ts))
+    if opts.repair_crossed_limbs:
+        for k, o in enumerate(outcomes):
+            outcomes[k] = repair_crossed_limbs(o, template, scan, opts)
     timings["posture"] = time.perf_counter() - t1
 
     # Prune hopeless options before shape fitting.
@@ -246,7 +255,7 @@ def correspond(scan: Scan, template: Template | None = None, model=None,
         d = fitting.shape_distance(shape.vertices, scan.vertices)
         outcomes[o.index] = replace(o, shape=shape, shape_distance=float(d), screen_distance=float(d),
                                     seconds=o.seconds + time.perf_counter() - ts,
-                                    note="screened" if screen else "")
+                                    note=", ".join(x for x in (o.note, "screened" if screen else "") if x))
     if screen:
         ranked = sorted((o for o in outcomes if np.isfinite(o.shape_distance)), key=lambda o: o.shape_distance)
         best_screen = ranked[0].shape_distance
@@ -256,7 +265,7 @@ def correspond(scan: Scan, template: Template | None = None, model=None,
             shape = fitting.fit_shape(o.posture.vertices, template.faces, scan, **opts.shape)
             d = fitting.shape_distance(shape.vertices, scan.vertices)
             outcomes[o.index] = replace(o, shape=shape, shape_distance=float(d), refined=True,
-                                        seconds=o.seconds + time.perf_counter() - ts, note="screened, refined")
+                                        seconds=o.seconds + time.perf_counter() - ts, note=o.note + ", refined")
     timings["shape"] = time.perf_counter() - t2
 
     # The choice: the least shape distance among fully fitted options (screened-only ones are not
@@ -271,6 +280,69 @@ def correspond(scan: Scan, template: Template | None = None, model=None,
                           confidence=confidence, flags=tuple(flags), timings=timings)
 
 
+#: (root joints, middle joints, end joints, landmarks of the middle, landmarks below it) per limb pair.
+_LIMB_PAIRS = (
+    (("r_hip", "l_hip"), ("r_knee", "l_knee"), ("r_ankle", "l_ankle"), ("r_knee", "l_knee"),
+     (("r_heel", "l_heel"), ("r_toe", "l_toe"))),
+    (("r_shoulder", "l_shoulder"), ("r_elbow", "l_elbow"), ("r_hand", "l_hand"), ("r_elbow", "l_elbow"),
+     (("r_hand", "l_hand"),)),
+)
+
+
+def crossed_limbs(joints: np.ndarray) -> list[tuple[str, str]]:
+    """Limb pairs of a posed skeleton (18, 3) whose left and right cross over below their roots.
+
+    Along the left/right axis of the limbs' roots (hips, shoulders), the middle joints (knees, elbows)
+    lie in the opposite order: the thighs (upper arms) cross. If the end joints (ankles, hands) are
+    back in order the limbs form an X (only the middle labels were swapped); otherwise everything from
+    the middle down sits on the wrong side (the whole limb's labels were swapped). Returns the landmark
+    pairs to exchange.
+    """
+    from data_schema.skeleton import JOINT_INDEX as J
+
+    out = []
+    for (ra, la), (rm, lm), (re, le), middle_pair, below in _LIMB_PAIRS:
+        axis = joints[J[la]] - joints[J[ra]]
+        n = np.linalg.norm(axis)
+        if n == 0:
+            continue
+        axis /= n
+        middle = np.dot(joints[J[lm]] - joints[J[rm]], axis)
+        end = np.dot(joints[J[le]] - joints[J[re]], axis)
+        if middle < 0:
+            out.append(middle_pair)
+            if end < 0:
+                out.extend(below)
+    return out
+
+
+def repair_crossed_limbs(o: OptionOutcome, template: Template, scan: Scan, opts: PipelineOptions) -> OptionOutcome:
+    """Refit an option whose posture crosses limbs in an X with the offending labels exchanged."""
+    from data_schema.landmarks import LANDMARK_INDEX
+
+    pairs = crossed_limbs(np.asarray(o.posture.joints))
+    if not pairs:
+        return o
+    ts = time.perf_counter()
+    pts = np.array(o.predicted, float)
+    for a, b in pairs:
+        ia, ib = LANDMARK_INDEX[a], LANDMARK_INDEX[b]
+        pts[[ia, ib]] = pts[[ib, ia]]
+    posture = fitting.fit_posture(template, scan, pts, **opts.posture)
+    d = float(fitting.shape_distance(posture.vertices, scan.vertices))
+    names = ", ".join(f"{a}/{b}" for a, b in pairs)
+    # Crossed limbs are not a human posture, so the uncrossed refit is kept unless it fits clearly
+    # worse (on FAUST a crossed fit can score a slightly smaller distance: 16.7 vs 17.3 mm).
+    if d < o.posture_distance * opts.repair_tolerance and not crossed_limbs(np.asarray(posture.joints)):
+        log.info("option %d: limbs crossed; exchanged %s (posture distance %.1f -> %.1f mm)",
+                 o.index, names, 1000 * o.posture_distance, 1000 * d)
+        return replace(o, predicted=pts, landmarks=np.asarray(posture.vertices)[template.landmark_ids],
+                       posture=posture, posture_distance=d, seconds=o.seconds + time.perf_counter() - ts,
+                       note=f"repaired: the posture crossed limbs; labels {names} exchanged")
+    return replace(o, seconds=o.seconds + time.perf_counter() - ts,
+                   note=f"posture crosses limbs ({names}); exchanging the labels did not help")
+
+
 def assess(outcomes: list[OptionOutcome], chosen: int, opts: PipelineOptions) -> tuple[float, list[str]]:
     """Confidence in [0, 1] and failure flags of the chosen option."""
     best = outcomes[chosen]
@@ -278,6 +350,8 @@ def assess(outcomes: list[OptionOutcome], chosen: int, opts: PipelineOptions) ->
     if not np.isfinite(best.shape_distance) or best.shape_distance > opts.flag_distance:
         flags.append(f"large shape distance ({1000 * best.shape_distance:.1f} mm > {1000 * opts.flag_distance:.0f} mm): "
                      "the fit is likely wrong or the scan is not a whole human body")
+    if best.posture is not None and crossed_limbs(np.asarray(best.posture.joints)):
+        flags.append("the fitted posture crosses a pair of limbs (likely swapped left/right landmark labels)")
     active = getattr(best.posture, "active_constraints", ()) or ()
     for name in active:
         flags.append(f"posture limit active: {name}")

@@ -97,3 +97,19 @@ def test_assess_flags_an_ambiguous_mirror_and_a_bad_fit():
     bad = [_outcome(0, 1, 0.03, 0.025), _outcome(1, -1, 0.06)]
     conf, flags = assess(bad, 0, opts)
     assert any("large shape distance" in f for f in flags) and conf <= 0.1
+
+
+def test_crossed_legs_are_detected_on_a_skeleton(default_template):
+    """Knee (and below) labels on the wrong sides cross the legs; the rest skeleton does not."""
+    from bodycorr.pipeline import crossed_limbs
+    from data_schema.skeleton import JOINT_INDEX as J
+
+    j = np.array(default_template.joints)
+    assert crossed_limbs(j) == []
+    x = j.copy()
+    for a in ("knee", "ankle", "toe"):
+        x[[J["r_" + a], J["l_" + a]]] = x[[J["l_" + a], J["r_" + a]]]
+    assert crossed_limbs(x) == [("r_knee", "l_knee"), ("r_heel", "l_heel"), ("r_toe", "l_toe")]
+    y = j.copy()
+    y[[J["r_elbow"], J["l_elbow"]]] = y[[J["l_elbow"], J["r_elbow"]]]
+    assert crossed_limbs(y) == [("r_elbow", "l_elbow")]
