@@ -113,3 +113,24 @@ def test_crossed_legs_are_detected_on_a_skeleton(default_template):
     y = j.copy()
     y[[J["r_elbow"], J["l_elbow"]]] = y[[J["l_elbow"], J["r_elbow"]]]
     assert crossed_limbs(y) == [("r_elbow", "l_elbow")]
+
+
+def test_the_demo_result_opens_in_the_viewer(demo_result):
+    """`bodycorr view` on the real correspond output: one offline HTML page that draws in Chromium."""
+    import os
+
+    from bodycorr.viewer.browser import find_chromium, load_page
+
+    out, *_ = demo_result
+    assert main(["view", str(out), "-q"]) == 0
+    page = out / "view.html"
+    html = page.read_text()
+    assert "http://" not in html.split("<script", 1)[0] and "src=\"http" not in html
+    exe = find_chromium()
+    if exe is None:
+        if os.environ.get("CI"):
+            pytest.fail("chromium is not installed in CI: .ci/run must apt-get install it")
+        pytest.skip("chromium not installed (apt-get install -y --no-install-recommends chromium)")
+    run = load_page(page, chromium=exe)
+    assert run.title == "bodycorr-viewer-ok" and run.errors == "", (run.errors, run.console[-5:])
+    assert float(run.status["data-nonblank"]) > 0.05
