@@ -128,22 +128,11 @@ TIMEOUT_S = 600
 
 
 def pipeline_model_args(tmp_path_factory) -> list[str]:
-    """``[]`` when bodycorr ships its default landmark model; else a small model trained here on FAUST
-    subjects 0-3 (research data, in a scratch folder only) and passed with ``--model``, so that the
-    batch machinery is tested on the real pipeline either way."""
+    """The pipeline runs with the shipped default landmark model (which must be present)."""
     from bodycorr.model_assets import default_model_path
 
-    if default_model_path().is_file():
-        return []
-    from data_schema.database import shared_database
-    from lmnet import FeatureParams, LandmarkModel
-
-    faust = shared_database("faust_dev/registrations")
-    train = faust.subset(lambda it: it.meta["subject"] != "faust4" and int(it.id[-1]) % 2 == 0)
-    model = LandmarkModel(graph="paper", features=FeatureParams(n_samples=250, max_vertices=3000), n_candidates=40)
-    path = tmp_path_factory.mktemp("model") / "faust_test.lmnet.npz"
-    model.fit(train).save(path)
-    return ["--model", str(path)]
+    assert default_model_path().is_file(), "bodycorr ships a default landmark model"
+    return []
 
 
 @pytest.fixture(scope="module")
