@@ -200,7 +200,7 @@ def main(argv=None):
         out["faust"] = s
         print(json.dumps({k: v for k, v in s.items() if k != "per_scan_shape_distance_mm"}, indent=1), flush=True)
         if args.render:
-            from bodycorr.commands.fit import draw_fit
+            from bodycorr.outputs import draw_fit
             Path(args.render).mkdir(parents=True, exist_ok=True)
             worst = sorted(res["sd"], key=res["sd"].get)
             for k in [worst[0], worst[len(worst) // 2], worst[-1]]:

@@ -43,31 +43,10 @@ def add_arguments(p):
     p.add_argument("--no-png", action="store_true", help="do not draw fit.png")
 
 
-def _write_ply(path: Path, vertices, faces) -> None:
-    import trimesh
-
-    tmp = path.with_name(path.name + ".tmp.ply")
-    trimesh.Trimesh(vertices, faces, process=False).export(str(tmp))
-    tmp.replace(path)
-
-
-def draw_fit(path, scan, landmarks, template_faces, posed, fitted, title: str = "") -> Path:
-    """Scan with landmarks, posture fit and shape fit side by side (the paper's Figure 4)."""
-    from ..render import MeshLayer, Panel, PointLayer, frame_from_landmarks, render_panels
-
-    up, front = frame_from_landmarks(landmarks)
-    pts = PointLayer(landmarks, color=(0.1, 0.7, 0.1), size=25)
-    panels = [
-        Panel((MeshLayer(scan.vertices, scan.faces, (0.75, 0.75, 0.8)), pts), title="scan + landmarks",
-              up=up, front=front),
-        Panel((MeshLayer(posed, template_faces, (0.85, 0.7, 0.55)), pts), title="posture fit", up=up, front=front),
-        Panel((MeshLayer(fitted, template_faces, (0.55, 0.7, 0.85)),), title="shape fit", up=up, front=front),
-    ]
-    return render_panels(panels, path, title=title or None)
-
-
 def run(args) -> int:
     import numpy as np
+
+    from ..outputs import draw_fit, write_ply  # shared with correspond
 
     import fitting
     from data_schema.errors import InputError
@@ -109,8 +88,8 @@ def run(args) -> int:
     corr = fitting.correspondence(shape.vertices, template.faces, scan,
                                   meta={"scan": str(args.scan), "template": template.name})
     dist = fitting.shape_distance(shape.vertices, scan.vertices)
-    _write_ply(out / "fitted.ply", scan.to_file_units(shape.vertices), template.faces)
-    _write_ply(out / "posture.ply", scan.to_file_units(posture.vertices), template.faces)
+    write_ply(out / "fitted.ply", scan.to_file_units(shape.vertices), template.faces)
+    write_ply(out / "posture.ply", scan.to_file_units(posture.vertices), template.faces)
     timings = {"posture_" + k: v for k, v in posture.timings.items()}
     timings.update({"shape_" + k: v for k, v in shape.timings.items()})
     timings["correspondence"] = time.perf_counter() - t1
