@@ -102,7 +102,7 @@ def run(args) -> int:
         "limits": {"height_m": [hmin, hmax], "forbid_head_backward": limits.forbid_head_backward,
                    "max_head_angle_deg": limits.max_head_angle},
         "height_m": posture.height, "head_angle_deg": posture.head_angle,
-        "shape_distance": dist / scan.scale,
+        "shape_distance": dist / scan.scale, "shape_distance_m": dist, "shape_distance_mm": 1000 * dist,
         "posture_distance": fitting.shape_distance(posture.vertices, scan.vertices) / scan.scale,
         "params": posture.params, "status": posture.status, "nevals": posture.nevals,
         "shape_method": shape.method, "scan_report": list(scan.report),
