@@ -64,6 +64,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from data_schema.errors import InputError, MissingFileError
+from data_schema.result import jsonable
 
 log = logging.getLogger(__name__)
 
@@ -255,7 +256,7 @@ class JobSpec:
         def name(r):
             return r if isinstance(r, str) or r is None else f"{r.__module__}:{r.__qualname__}"
         return {"function": name(self.function), "setup": name(self.setup),
-                "options": _jsonable(self.options), "setup_options": _jsonable(self.setup_options)}
+                "options": jsonable(self.options), "setup_options": jsonable(self.setup_options)}
 
 
 def load_pipeline_assets(template=None, model=None) -> dict:
@@ -383,28 +384,10 @@ def _tmp_dirs(out_dir: Path, scan_id: str | None = None) -> list[Path]:
     return [p for p in out_dir.glob(pat) if p.is_dir()]
 
 
-def _jsonable(x):
-    import numpy as np
-
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, float) and not np.isfinite(x):
-        return None
-    if x is None or isinstance(x, (str, int, float, bool)):
-        return x
-    return str(x)
-
-
 def _key_figures(report: dict) -> dict:
-    out = {k: _jsonable(report[k]) for k in KEY_FIGURES if k in report and k != "result"}
+    out = {k: jsonable(report[k]) for k in KEY_FIGURES if k in report and k != "result"}
     if "status" in report:
-        out["result"] = _jsonable(report["status"])
+        out["result"] = jsonable(report["status"])
     out.setdefault("flagged", bool(report.get("flags")))
     out.setdefault("flags", [])
     return out
@@ -463,7 +446,7 @@ def run_scan(spec: JobSpec, item: BatchInput, out_dir: str | os.PathLike, contex
         if not (tmp / "report.json").exists():
             if not isinstance(report, dict):
                 raise RuntimeError("the job wrote no report.json and returned no report")
-            _atomic_write_json(tmp / "report.json", _jsonable(report))
+            _atomic_write_json(tmp / "report.json", jsonable(report))
         report_on_disk = json.loads((tmp / "report.json").read_text())
         why = validate_result(tmp, spec.outputs)
         if why:
@@ -472,7 +455,7 @@ def run_scan(spec: JobSpec, item: BatchInput, out_dir: str | os.PathLike, contex
         _rmtree(container)
         entry.update(status="done", **_key_figures(report_on_disk))
         entry["timings"] = {"total_s": round(time.perf_counter() - t0, 3),
-                            "job": _jsonable(report_on_disk.get("timings") or {})}
+                            "job": jsonable(report_on_disk.get("timings") or {})}
     except BaseException as e:  # noqa: BLE001 - every failure of one scan is recorded, none escapes
         if isinstance(e, (KeyboardInterrupt, SystemExit)) and not isinstance(e, ScanTimeout):
             _rmtree(container)
@@ -615,7 +598,7 @@ class _Manifest:
         doc["scans"] = [self.entries[i] for i in self.order]
         if self.extra:
             doc["other_scans"] = self.extra
-        _atomic_write_json(self.path, _jsonable(doc))
+        _atomic_write_json(self.path, jsonable(doc))
 
 
 # --------------------------------------------------------------------------------------------------
@@ -991,7 +974,7 @@ def run_batch(inputs: Sequence[BatchInput], out_dir: str | os.PathLike, spec: Jo
             if resume and not overwrite and why is None:
                 report = json.loads((out / item.id / "report.json").read_text())
                 e.update(status="skipped", reason="already done (result validated)", **_key_figures(report))
-                e["timings"] = (old or {}).get("timings") or {"job": _jsonable(report.get("timings") or {})}
+                e["timings"] = (old or {}).get("timings") or {"job": jsonable(report.get("timings") or {})}
                 for k in ("started", "finished", "worker"):
                     if old and k in old:
                         e[k] = old[k]

@@ -147,24 +147,26 @@ def write_result(out_dir: str | Path, corr: Correspondence, report: dict) -> tup
     tmp.replace(npz)
     rep = {"format": REPORT_FORMAT, "version": RESULT_VERSION, "units": corr.units, **report}
     rj = out / "report.json"
-    _atomic_write_bytes(rj, lambda p: p.write_text(json.dumps(_jsonable(rep), indent=1)))
+    _atomic_write_bytes(rj, lambda p: p.write_text(json.dumps(jsonable(rep), indent=1)))
     return npz, rj
 
 
-def _jsonable(o):
+def jsonable(o):
+    """``o`` with numpy arrays and scalars as lists and numbers, non-finite floats as None and any
+    other object as its ``str`` (for JSON reports and manifests)."""
     if isinstance(o, dict):
-        return {str(k): _jsonable(v) for k, v in o.items()}
+        return {str(k): jsonable(v) for k, v in o.items()}
     if isinstance(o, (list, tuple)):
-        return [_jsonable(v) for v in o]
+        return [jsonable(v) for v in o]
     if isinstance(o, np.ndarray):
-        return _jsonable(o.tolist())
-    if isinstance(o, (np.floating,)):
-        return float(o)
-    if isinstance(o, (np.integer,)):
-        return int(o)
+        return jsonable(o.tolist())
+    if isinstance(o, np.generic):
+        return jsonable(o.item())
     if isinstance(o, float) and not np.isfinite(o):
         return None
-    return o
+    if o is None or isinstance(o, (str, int, float, bool)):
+        return o
+    return str(o)
 
 
 def read_result(out_dir: str | Path) -> tuple[Correspondence, dict]:
@@ -196,4 +198,4 @@ def read_result(out_dir: str | Path) -> tuple[Correspondence, dict]:
     return corr, report
 
 
-__all__ = ["Correspondence", "write_result", "read_result", "RESULT_FORMAT", "REPORT_FORMAT"]
+__all__ = ["Correspondence", "jsonable", "write_result", "read_result", "RESULT_FORMAT", "REPORT_FORMAT"]
