@@ -48,7 +48,9 @@ def run(args) -> int:
         e = map_correspondence_error(fitted, default_template().faces, scan.vertices, z["face"][src], z["bary"][src])
         summary = ErrorSummary.of(e).as_dict()
         report["demo_truth"] = {"correspondence_error": summary}
-        (out / "report.json").write_text(json.dumps(report, indent=1))
+        tmp = out / "report.json.tmp"
+        tmp.write_text(json.dumps(report, indent=1))
+        tmp.replace(out / "report.json")
         if not args.quiet:
             print(f"correspondence error against the demo scan's known truth: {summary['mean_cm']:.2f} cm mean, "
                   f"{100 * summary['under_5cm']:.0f}% under 5 cm")

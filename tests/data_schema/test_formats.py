@@ -121,7 +121,7 @@ def test_shared_databases_present_the_sets_without_copying():
     reg = shared_database("faust_dev/registrations")
     assert np.allclose(reg["tr_reg_011"].landmarks, faust["tr_reg_011"].landmarks, atol=1e-6)
     # TOSCA heights in cm.
-    h = np.ptp(tosca[0].landmarks[:, 2]) if False else np.linalg.norm(tosca[0].landmarks[0] - tosca[0].landmarks[9])
+    h = np.linalg.norm(tosca[0].landmarks[0] - tosca[0].landmarks[9])  # head to right heel, cm
     assert 100 < h < 220
     sub = faust.subset(lambda it: it.meta["subject"] in ("faust3", "faust4"))
     assert len(sub) == 20
