@@ -375,7 +375,9 @@ def check_killed_and_resumed(scans, out, after_kill, resumed):
     assert [e["id"] for e in resumed["scans"]] == ids
     by = {e["id"]: e for e in resumed["scans"]}
     for i in ids:
-        assert by[i]["status"] == ("skipped" if i in done_before else "done"), by[i]
+        # A scan may finish between the manifest read and the kill: its complete folder is on disk but
+        # not yet in the manifest, and --resume must then skip it too (it validates).
+        assert by[i]["status"] == ("skipped" if i in after_kill["results"] else "done"), by[i]
         assert batch.validate_result(out / i) is None
     assert [p.name for p in _result_dirs(out)] == sorted(ids)
     assert not list(out.glob("*.tmp-*"))
