@@ -224,9 +224,10 @@ class ShapeModel:
 
         Gender is bimodal (45% near female, 45% near male, 10% anywhere); age uniform over
         25-74 years; muscle Beta(1.5, 1.5) and weight Beta(1.5, 1.3) (slightly skewed to heavier)
-        over [0.02, 0.98] (MakeHuman's extremes are moderate, so they are drawn often); proportions uniform on [0.25, 1]; race weights Dirichlet(1, 1, 1); stature
-        normal around 1.63 m (female) to 1.77 m (male), sd 7.5 cm, truncated to 2 cm inside
-        ``height_range``.
+        over [0.02, 0.98] (MakeHuman's extremes are moderate, so they are drawn often); proportions
+        uniform on [0.25, 1]; race weights Dirichlet(1, 1, 1); stature: for 80% of bodies normal
+        around 1.63 m (female) to 1.77 m (male), sd 8 cm, for 20% uniform over the whole range
+        (so that 1.45-2.05 m is covered, not only its middle), always 2 cm inside ``height_range``.
         """
         u = rng.random()
         if u < 0.45:
@@ -241,8 +242,10 @@ class ShapeModel:
         proportions = rng.uniform(0.25, 1.0)
         race = tuple(float(r) for r in rng.dirichlet([1.0, 1.0, 1.0]))
         lo, hi = height_range[0] + 0.02, height_range[1] - 0.02
-        mean = 1.63 + 0.14 * gender
-        stature = float(np.clip(rng.normal(mean, 0.075), lo, hi))
+        if rng.random() < 0.2:   # a fifth spread evenly, so the tall and short ends are covered
+            stature = float(rng.uniform(lo, hi))
+        else:
+            stature = float(np.clip(rng.normal(1.63 + 0.14 * gender, 0.08), lo, hi))
         p = ShapeParams(gender=float(gender), age=float(age), muscle=float(muscle), weight=float(weight),
                         height=0.5, proportions=float(proportions), race=race)
         p = self.with_stature(p, stature)

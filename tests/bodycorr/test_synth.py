@@ -84,6 +84,9 @@ def test_sampled_heights_and_joints(model):
     h = np.array([s[1] for s in samples])
     assert h.min() >= 1.45 and h.max() <= 2.05
     assert h.std() > 0.05
+    # the whole adult range is reached, not only its middle
+    more = np.array([model.sample(rng)[1] for _ in range(160)] + list(h))
+    assert more.min() < 1.52 and more.max() > 1.98, (more.min(), more.max())
     g = np.array([s[0].gender for s in samples])
     assert h[g > 0.7].mean() > h[g < 0.3].mean() + 0.05       # men taller on average
     tpl = model.template
