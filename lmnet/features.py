@@ -7,6 +7,11 @@ sample point the area of its geodesic discs at several radii. Optionally the sam
 extra query points (the known landmarks of a training mesh): their canonical coordinates by
 Nystrom extension and their descriptors from one more heat solve each.
 
+For sub-sample refinement the features also keep every working-mesh vertex: its canonical
+coordinates (Nystrom extension from the same distance rows, so at no extra solve), its outward
+normal, and the sample point nearest to it geodesically (its Voronoi cell, whose descriptor it
+borrows).
+
 Descriptor: for radius ``r = c * sqrt(A)`` (A the surface area), the disc area divided by
 ``pi r^2``; dimensionless, so bodies of different sizes compare.
 """
@@ -57,6 +62,15 @@ class ScanFeatures:
     query_coords, query_descriptors, query_points : canonical coordinates (Q, 3), descriptors
         (Q, R) and snapped positions (Q, 3) of the query points (empty if none were given).
     sample_working : (N,) the sample's vertex ids in the working mesh (for :func:`add_queries`).
+    query_normals : (Q, 3) outward unit normals of the input mesh at the query points, or None
+        (features cached by older versions).
+    vertex_ids : (V,) the working-mesh vertices as indices into the input mesh, or None (then the
+        ``vertex_*`` fields are None too and prediction stays on the sample).
+    vertex_points : (V, 3) their positions, meters (input frame).
+    vertex_coords : (V, 3) canonical coordinates of every working-mesh vertex (same frame as
+        ``canonical.coords``).
+    vertex_normals : (V, 3) outward unit normals there.
+    vertex_cell : (V,) index of the geodesically nearest sample point.
     """
 
     sample_points: np.ndarray
@@ -69,6 +83,12 @@ class ScanFeatures:
     query_descriptors: np.ndarray
     query_points: np.ndarray
     sample_working: np.ndarray | None = None
+    query_normals: np.ndarray | None = None
+    vertex_ids: np.ndarray | None = None
+    vertex_points: np.ndarray | None = None
+    vertex_coords: np.ndarray | None = None
+    vertex_normals: np.ndarray | None = None
+    vertex_cell: np.ndarray | None = None
 
 
 def disc_descriptors(dist_rows: np.ndarray, vertex_area: np.ndarray, radii_m: np.ndarray) -> np.ndarray:
@@ -110,16 +130,20 @@ def compute_features(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarra
     radii_m = np.asarray(params.radii) * scale
     desc = disc_descriptors(rows, wm.vertex_area, radii_m)
     sv = wm.to_scan[sample]
+    normals = np.asarray(normals, float)
     ft = ScanFeatures(sample_points=v[sv], sample_vertex=sv, canonical=canon, descriptors=desc,
-                      normals=np.asarray(normals, float)[sv], scale=scale, query_coords=np.zeros((0, 3)),
+                      normals=normals[sv], scale=scale, query_coords=np.zeros((0, 3)),
                       query_descriptors=np.zeros((0, len(params.radii))), query_points=np.zeros((0, 3)),
-                      sample_working=sample)
+                      sample_working=sample, vertex_ids=wm.to_scan.copy(), vertex_points=v[wm.to_scan],
+                      vertex_coords=canon.extend(rows), vertex_normals=normals[wm.to_scan],
+                      vertex_cell=np.argmin(rows, axis=0))
     if query_points is not None and len(query_points):
-        ft = _with_queries(ft, wm, solver, query_points, params)
+        ft = _with_queries(ft, wm, solver, query_points, params, normals)
     return ft
 
 
-def _with_queries(ft: ScanFeatures, wm, solver, query_points, params: FeatureParams) -> ScanFeatures:
+def _with_queries(ft: ScanFeatures, wm, solver, query_points, params: FeatureParams,
+                  normals: np.ndarray | None = None) -> ScanFeatures:
     from dataclasses import replace
 
     q = np.asarray(query_points, float)
@@ -129,24 +153,30 @@ def _with_queries(ft: ScanFeatures, wm, solver, query_points, params: FeaturePar
     # their rows read at the sample vertices (no need to keep the sample's own rows).
     qcoords = ft.canonical.extend(qrows[:, ft.sample_working].T)
     qdesc = disc_descriptors(qrows, wm.vertex_area, np.asarray(params.radii) * ft.scale)
-    return replace(ft, query_coords=qcoords, query_descriptors=qdesc, query_points=wm.vertices[qv])
+    qn = None if normals is None else np.asarray(normals, float)[wm.to_scan[qv]]
+    return replace(ft, query_coords=qcoords, query_descriptors=qdesc, query_points=wm.vertices[qv],
+                   query_normals=qn)
 
 
 def add_queries(ft: ScanFeatures, vertices: np.ndarray, faces: np.ndarray, query_points: np.ndarray,
-                params: FeatureParams = FeatureParams()) -> ScanFeatures:
+                params: FeatureParams = FeatureParams(), normals: np.ndarray | None = None) -> ScanFeatures:
     """``ft`` (from :func:`compute_features` on the same mesh and ``params``) plus query points.
 
     Rebuilds the working mesh (deterministic) and runs one heat solve per query point: much
     cheaper than recomputing everything, so sample features can be cached before the landmarks
-    are known.
+    are known. ``normals``: the input mesh's vertex normals (computed if None).
     """
+    from data_schema.scan import vertex_normals
+
     if ft.sample_working is None:
         raise ValueError("these features have no working-mesh sample ids; recompute them")
     wm = working_mesh(np.asarray(vertices, float), np.asarray(faces, np.int64), params.max_vertices)
     if ft.sample_working.max() >= len(wm.vertices) or not np.allclose(
             np.asarray(vertices, float)[wm.to_scan[ft.sample_working]], ft.sample_points):
         raise ValueError("features do not belong to this mesh")
-    return _with_queries(ft, wm, GeodesicSolver(wm.vertices, wm.faces), query_points, params)
+    if normals is None:
+        normals = vertex_normals(np.asarray(vertices, float), np.asarray(faces, np.int64))
+    return _with_queries(ft, wm, GeodesicSolver(wm.vertices, wm.faces), query_points, params, normals)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -161,6 +191,12 @@ def features_to_arrays(ft: ScanFeatures) -> dict[str, np.ndarray]:
     out = {k: getattr(ft, k) for k in _FIELDS}
     if ft.sample_working is not None:
         out["sample_working"] = ft.sample_working
+    for k in ("query_normals", "vertex_ids", "vertex_points", "vertex_coords", "vertex_normals",
+              "vertex_cell"):
+        val = getattr(ft, k)
+        if val is not None:
+            # per-vertex floats as float32: enough for positions, coordinates and normals, half the size
+            out[k] = val.astype(np.float32) if k in ("vertex_points", "vertex_coords", "vertex_normals") else val
     out.update(c_coords=c.coords, c_eigvals=c.eigvals, c_eigvecs=c.eigvecs, c_sq_mean=c.sq_mean,
                scale=np.array(ft.scale))
     return out
@@ -170,8 +206,12 @@ def features_from_arrays(a) -> ScanFeatures:
     scale = float(a["scale"])
     canon = CanonicalForm(coords=a["c_coords"], eigvals=a["c_eigvals"], eigvecs=a["c_eigvecs"],
                           sq_mean=a["c_sq_mean"], scale=scale)
-    sw = np.asarray(a["sample_working"]) if "sample_working" in getattr(a, "files", a) else None
-    return ScanFeatures(canonical=canon, scale=scale, sample_working=sw, **{k: np.asarray(a[k]) for k in _FIELDS})
+    names = getattr(a, "files", a)
+    sw = np.asarray(a["sample_working"]) if "sample_working" in names else None
+    opt = {k: np.asarray(a[k]) for k in ("query_normals", "vertex_ids", "vertex_points", "vertex_coords",
+                                         "vertex_normals", "vertex_cell") if k in names}
+    return ScanFeatures(canonical=canon, scale=scale, sample_working=sw, **opt,
+                        **{k: np.asarray(a[k]) for k in _FIELDS})
 
 
 class FeatureCache:
@@ -192,7 +232,8 @@ class FeatureCache:
         p = Path(mesh_path)
         st = p.stat()
         h = hashlib.sha1()
-        h.update(json.dumps([str(p.resolve()), st.st_size, int(st.st_mtime), params.key()]).encode())
+        # "f2": the feature layout (normals at the queries, per-vertex fields) of this version.
+        h.update(json.dumps([str(p.resolve()), st.st_size, int(st.st_mtime), params.key(), "f2"]).encode())
         if query_points is not None:
             h.update(np.round(np.asarray(query_points, float), 6).tobytes())
         return h.hexdigest()[:20]

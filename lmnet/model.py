@@ -7,12 +7,21 @@ reflections allowed):
 * each landmark's mean location and spread (restricts the candidates, weak location term);
 * for each graph edge a Gaussian on the offset between its two landmarks (edge potential);
 * for each landmark a Gaussian on its geodesic-area descriptor (node potential);
+* for each landmark a Gaussian on its outward normal in the body frame (left, up, front) of
+  the landmarks (:mod:`lmnet.orientation`; node potential of the second pass);
 * a reference cloud (the pooled aligned canonical samples) to align a new canonical form to.
 
 ``predict(scan)`` computes the scan's canonical form, and for each of the 8 axis flips aligns it
 to the reference cloud (trimmed ICP, proper rotations only), takes the K sample points nearest to
 each mean location as candidates, solves the exact MAP, re-aligns by Procrustes on the predicted
-landmarks and solves again while that improves the MAP value. The 8 options are ranked by
+landmarks and solves again while that improves the MAP value. A second pass then adds the
+oriented-normal term, in the body frame of each option's own landmarks, which puts the head,
+crotch and shoulders on the correct side (front or back) of the body, and re-solves (twice,
+re-deriving the frame). Finally each option is refined below the sample spacing: every
+landmark's candidates become the K working-mesh vertices nearest (in the canonical form) to its
+sample point, scored with the same potentials (vertex canonical coordinates from the Nystrom
+extension, the descriptor of the vertex's nearest sample, the vertex normal), and the MAP is
+solved once more. The 8 options are ranked by
 ``score = map_score + chirality_weight * chirality`` where ``chirality`` (see
 :mod:`lmnet.chirality`) tells the body from its mirror image using the surface's orientation.
 """
@@ -34,12 +43,15 @@ from .canonical import FLIPS
 from .chirality import chirality
 from .features import FeatureCache, FeatureParams, ScanFeatures, add_queries, compute_features
 from .graph import LandmarkGraph, graph_from_edges, load_graph
+from .orientation import MIRROR_SIGNS, body_frame, oriented_normals
 from .inference import elimination_width, map_max_sum, map_pgmpy, min_fill_order
 
 log = logging.getLogger(__name__)
 
 MODEL_FORMAT = "lmnet-model"
-MODEL_VERSION = 1
+MODEL_VERSION = 2
+#: Model versions :meth:`LandmarkModel.load` reads (version 1 has no oriented-normal term).
+READABLE_VERSIONS = (1, 2)
 #: Largest clique table the MAP solver may build (entries); K is lowered for wide graphs.
 MAX_TABLE = 2_000_000
 
@@ -95,6 +107,19 @@ class _Gauss:
         return self._norm - 0.5 * np.einsum("...i,ij,...j->...", d, self._prec, d)
 
 
+#: Variance floor of the oriented-normal Gaussians (unit vectors: a std of at least ~0.15).
+ORIENT_FLOOR = 0.02
+
+
+def _with_query_normals(ft: ScanFeatures, item) -> ScanFeatures:
+    """``ft`` with the item's mesh normals at its query points (features cached without them)."""
+    from dataclasses import replace
+
+    scan = item.load_scan()
+    _, idx = cKDTree(scan.vertices).query(ft.query_points)
+    return replace(ft, query_normals=np.asarray(scan.normals, float)[idx])
+
+
 def _fit_gauss(x: np.ndarray, floor: float, shrink: float = 0.1) -> _Gauss:
     x = np.asarray(x, float)
     mean = x.mean(axis=0)
@@ -118,6 +143,8 @@ class LandmarkModel:
     features : :class:`FeatureParams` (sample size, descriptor radii, working-mesh size).
     chirality_weight : weight of the handedness term in the ranking score.
     loc_weight, desc_weight, edge_weight : weights of the location, descriptor and edge terms.
+    orient_weight : weight of the oriented-normal term (second pass; 0 switches it off).
+    dense_candidates : candidates per landmark of the sub-sample refinement (0 switches it off).
     refine : maximum Procrustes re-alignment rounds per option.
     refine_options : how many of the 8 options (the best after the first pass) are refined.
     mirror_augment : also train on the mirror image of every training body.
@@ -135,6 +162,8 @@ class LandmarkModel:
     loc_weight: float = 1.0
     desc_weight: float = 1.0
     edge_weight: float = 1.0
+    orient_weight: float = 1.0
+    dense_candidates: int = 60
     refine: int = 2
     refine_options: int = 4
     mirror_augment: bool = True
@@ -145,6 +174,7 @@ class LandmarkModel:
     def __post_init__(self):
         self.graph = load_graph(self.graph)
         self.info_: dict = {}
+        self.orient_: list[_Gauss] | None = None
 
     # ------------------------------------------------------------------ training
     def item_features(self, item, cache: FeatureCache | None = None, landmarks: bool = True,
@@ -174,7 +204,7 @@ class LandmarkModel:
                 scan = load()
                 return compute_features(scan.vertices, scan.faces, scan.normals, params, query_points=q)
             scan = load()
-            return add_queries(base, scan.vertices, scan.faces, q, params)
+            return add_queries(base, scan.vertices, scan.faces, q, params, normals=scan.normals)
 
         return cache.get(item.mesh, params, compute_with_queries, query_points=q)
 
@@ -188,6 +218,7 @@ class LandmarkModel:
         params = self.train_features or self.features
         feats = [self.item_features(it, cache, params=params) for it in tqdm(items, desc="training features", disable=not progress,
                                                              unit="mesh")]
+        feats = [ft if ft.query_normals is not None else _with_query_normals(ft, it) for ft, it in zip(feats, items)]
         self.info_ = {"n_train": len(items), "database": getattr(database, "name", ""),
                       "train_n_samples": params.n_samples}
         return self.fit_features(feats)
@@ -199,10 +230,20 @@ class LandmarkModel:
         clouds = [f.canonical.coords for f in feats]
         if lms.shape[1] != N_LANDMARKS:
             raise InputError("training features must have the 14 landmarks as query points")
+        if any(f.query_normals is None for f in feats):
+            raise InputError("training features lack the normals at the landmarks",
+                             hint="recompute them (compute_features with normals, or LandmarkModel.fit)")
+        orient = []
+        for f in feats:
+            frame = body_frame(f.query_points)
+            if frame is not None:
+                orient.append(oriented_normals(f.query_normals, frame))
+        orient = np.stack(orient)                                   # (M', 14, 3)
         if self.mirror_augment:
             refl = np.array([-1.0, 1.0, 1.0])
             lms = np.concatenate([lms, lms[:, MIRROR_PERMUTATION] * refl])
             descs = np.concatenate([descs, descs[:, MIRROR_PERMUTATION]])
+            orient = np.concatenate([orient, orient[:, MIRROR_PERMUTATION] * MIRROR_SIGNS])
             clouds = clouds + [c * refl for c in clouds]
         # Generalised Procrustes (rigid, reflections allowed) of the landmark sets.
         ref = lms[0]
@@ -227,6 +268,7 @@ class LandmarkModel:
         self.loc_ = [_fit_gauss(aligned[:, l], floor_loc) for l in range(N_LANDMARKS)]
         self.desc_ = [_fit_gauss(descs[:, l], 2e-3) for l in range(N_LANDMARKS)]
         self.edge_ = [_fit_gauss(aligned[:, j] - aligned[:, i], floor_loc) for i, j in self.graph.edges]
+        self.orient_ = [_fit_gauss(orient[:, l], ORIENT_FLOOR) for l in range(N_LANDMARKS)]
         rng = np.random.default_rng(self.seed)
         pooled = np.concatenate([((c @ r + t) - c0) @ rot for c, (r, t) in zip(clouds, transforms)])
         take = rng.choice(len(pooled), size=min(4000, len(pooled)), replace=False)
@@ -266,6 +308,7 @@ class LandmarkModel:
             chosen, value = self._solve(x, ft.descriptors)
             first.append((flip, x, chosen, value))
         ranked = sorted(range(len(first)), key=lambda k: -self._score(ft, *first[k][2:]))
+        dense_tree = cKDTree(ft.vertex_coords) if self.dense_candidates > 0 and ft.vertex_coords is not None else None
         options = []
         for rank, k in enumerate(ranked):
             flip, x, chosen, value = first[k]
@@ -276,40 +319,100 @@ class LandmarkModel:
                 if v2 <= value + 1e-9:
                     break
                 x, chosen, value = x2, c2, v2
-            pts = ft.sample_points[chosen]
-            chi = chirality(pts, ft.normals[chosen])
+            if self.orient_weight > 0 and self.orient_ is not None:
+                x, chosen, value = self._orient_pass(ft, x, chosen)
+            pts, normals, vids = ft.sample_points[chosen], ft.normals[chosen], ft.sample_vertex[chosen]
+            if dense_tree is not None:
+                pts, normals, vids, value = self._dense_pass(ft, y, x, chosen, dense_tree)
+            chi = chirality(pts, normals)
             options.append(LandmarkOption(points=pts.copy(), score=float(value + self.chirality_weight * chi),
-                                          flip=flip.copy(), vertex_ids=ft.sample_vertex[chosen].copy(),
+                                          flip=flip.copy(), vertex_ids=vids.copy(),
                                           map_score=float(value), chirality=chi))
         options.sort(key=lambda o: -o.score)
         return options
 
+    def _orient_pass(self, ft: ScanFeatures, x: np.ndarray, chosen: np.ndarray):
+        """Second pass: re-solve with the oriented-normal term in the frame of ``chosen``."""
+        value = -np.inf
+        for it in range(2):
+            frame = body_frame(ft.sample_points[chosen])
+            if frame is None:
+                break
+            x2 = x
+            if it:
+                r2, t2 = procrustes(x[chosen], self.mean_)
+                x2 = x @ r2 + t2
+            c2, v2 = self._solve(x2, ft.descriptors, oriented_normals(ft.normals, frame))
+            if it and v2 <= value + 1e-9:
+                break
+            x, chosen, value = x2, c2, v2
+        if not np.isfinite(value):
+            value = self._solve(x, ft.descriptors)[1]
+        return x, chosen, value
+
+    def _dense_pass(self, ft: ScanFeatures, y: np.ndarray, x: np.ndarray, chosen: np.ndarray, tree: cKDTree):
+        """Sub-sample refinement of one option (see the module docstring).
+
+        ``y``: the sample's canonical coordinates, ``x``: the option's aligned ones (a rigid motion,
+        possibly with a reflection, of ``y``), ``tree``: a KD-tree of ``ft.vertex_coords``.
+        Returns (points, normals, input-mesh vertex ids, MAP value).
+        """
+        r, t = procrustes(y, x, allow_reflection=True)
+        k = min(self.dense_candidates, self.k_, len(ft.vertex_coords))   # k_: the table-size cap
+        _, cand = tree.query(y[chosen], k=k)               # rigid motions keep nearest neighbours
+        cand = np.asarray(cand).reshape(N_LANDMARKS, k)
+        xv = ft.vertex_coords[cand] @ r + t                 # (14, k, 3)
+        dv = ft.descriptors[ft.vertex_cell[cand]]           # (14, k, R)
+        frame = body_frame(ft.sample_points[chosen])
+        use_orient = self.orient_weight > 0 and self.orient_ is not None and frame is not None
+        unary = []
+        for l in range(N_LANDMARKS):
+            u = self.desc_weight * self.desc_[l].logpdf(dv[l]) + self.loc_weight * self.loc_[l].logpdf(xv[l])
+            if use_orient:
+                u = u + self.orient_weight * self.orient_[l].logpdf(oriented_normals(ft.vertex_normals[cand[l]], frame))
+            unary.append(u)
+        pairwise = {(i, j): self.edge_weight * self.edge_[e].logpdf(xv[j][None, :, :] - xv[i][:, None, :])
+                    for e, (i, j) in enumerate(self.graph.edges)}
+        a, value = self._map(unary, pairwise)
+        w = cand[np.arange(N_LANDMARKS), a]
+        vids = ft.vertex_ids[w]
+        return ft.vertex_points[w], ft.vertex_normals[w], vids, float(value)
+
     def _score(self, ft: ScanFeatures, chosen: np.ndarray, value: float) -> float:
         return value + self.chirality_weight * chirality(ft.sample_points[chosen], ft.normals[chosen])
 
-    def potentials(self, x: np.ndarray, desc: np.ndarray):
-        """Candidates (14, K) and log-potential tables for canonical coordinates ``x`` (N, 3)."""
+    def potentials(self, x: np.ndarray, desc: np.ndarray, orient: np.ndarray | None = None):
+        """Candidates (14, K) and log-potential tables for canonical coordinates ``x`` (N, 3).
+
+        ``orient``: (N, 3) oriented normals of the sample (adds the oriented-normal term).
+        """
         tree = cKDTree(x)
         k = min(self.k_, len(x))
         _, cand = tree.query(self.mean_, k=k)
         cand = np.asarray(cand).reshape(N_LANDMARKS, k)
         unary = [self.desc_weight * self.desc_[l].logpdf(desc[cand[l]])
                  + self.loc_weight * self.loc_[l].logpdf(x[cand[l]]) for l in range(N_LANDMARKS)]
+        if orient is not None:
+            unary = [u + self.orient_weight * self.orient_[l].logpdf(orient[cand[l]]) for l, u in enumerate(unary)]
         pairwise = {}
         for e, (i, j) in enumerate(self.graph.edges):
             off = x[cand[j]][None, :, :] - x[cand[i]][:, None, :]
             pairwise[(i, j)] = self.edge_weight * self.edge_[e].logpdf(off)
         return cand, unary, pairwise
 
-    def _solve(self, x: np.ndarray, desc: np.ndarray) -> tuple[np.ndarray, float]:
-        cand, unary, pairwise = self.potentials(x, desc)
+    def _solve(self, x: np.ndarray, desc: np.ndarray, orient: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+        cand, unary, pairwise = self.potentials(x, desc, orient)
+        a, value = self._map(unary, pairwise)
+        return cand[np.arange(N_LANDMARKS), a], float(value)
+
+    def _map(self, unary, pairwise) -> tuple[np.ndarray, float]:
+        """Exact MAP assignment and its value with the configured solver."""
         if self.inference == "pgmpy":
             from .inference import energy
             a = map_pgmpy(unary, pairwise, self._order)
-            value = energy(a, unary, pairwise)
-        else:
-            a, value = map_max_sum(unary, pairwise, self._order)
-        return cand[np.arange(N_LANDMARKS), a], float(value)
+            return a, float(energy(a, unary, pairwise))
+        a, value = map_max_sum(unary, pairwise, self._order)
+        return a, float(value)
 
     # ------------------------------------------------------------------ persistence
     def _header(self) -> dict:
@@ -318,7 +421,8 @@ class LandmarkModel:
                 "features": {"n_samples": self.features.n_samples, "radii": list(self.features.radii),
                              "max_vertices": self.features.max_vertices},
                 "chirality_weight": self.chirality_weight, "loc_weight": self.loc_weight,
-                "desc_weight": self.desc_weight, "edge_weight": self.edge_weight, "refine": self.refine, "refine_options": self.refine_options,
+                "desc_weight": self.desc_weight, "edge_weight": self.edge_weight,
+                "orient_weight": self.orient_weight if self.orient_ is not None else 0.0, "refine": self.refine, "refine_options": self.refine_options,
                 "mirror_augment": self.mirror_augment, "seed": self.seed, "info": self.info_,
                 "landmark_order": list(LANDMARK_NAMES)}
 
@@ -334,6 +438,9 @@ class LandmarkModel:
             "edge_mean": np.stack([g.mean for g in self.edge_]), "edge_cov": np.stack([g.cov for g in self.edge_]),
             "ref_cloud": self.ref_cloud_.astype(np.float32),
         }
+        if self.orient_ is not None:
+            arrays["orient_mean"] = np.stack([g.mean for g in self.orient_])
+            arrays["orient_cov"] = np.stack([g.cov for g in self.orient_])
         tmp = path.with_name(path.name + ".tmp.npz")
         np.savez_compressed(tmp, **arrays)
         tmp.replace(path)
@@ -354,7 +461,7 @@ class LandmarkModel:
             raise CorruptFileError(f"not a landmark model ({type(e).__name__}: {e})", path=path) from None
         if header.get("format") != MODEL_FORMAT:
             raise SchemaError(f"not a landmark model (format {header.get('format')!r})", path=path)
-        if header.get("version") != MODEL_VERSION:
+        if header.get("version") not in READABLE_VERSIONS:
             raise SchemaError(f"landmark model version {header.get('version')} is not supported "
                               f"(this bodycorr reads version {MODEL_VERSION})", path=path,
                               hint="retrain it with 'bodycorr train'")
@@ -365,7 +472,8 @@ class LandmarkModel:
                 features=FeatureParams(n_samples=fp["n_samples"], radii=tuple(fp["radii"]),
                                        max_vertices=fp["max_vertices"]),
                 chirality_weight=header["chirality_weight"], loc_weight=header["loc_weight"],
-                desc_weight=header["desc_weight"], edge_weight=header["edge_weight"], refine=header["refine"], refine_options=header.get("refine_options", 4),
+                desc_weight=header["desc_weight"], edge_weight=header["edge_weight"],
+                orient_weight=header.get("orient_weight", 0.0), refine=header["refine"], refine_options=header.get("refine_options", 4),
                 mirror_augment=header["mirror_augment"], seed=header["seed"])
         m.info_ = header.get("info", {})
         m.mean_ = arr["mean"]
@@ -375,5 +483,7 @@ class LandmarkModel:
         if len(m.edge_) != len(m.graph.edges):
             raise SchemaError("landmark model: edge tables do not match its graph", path=path)
         m.ref_cloud_ = arr["ref_cloud"]
+        if "orient_mean" in arr:
+            m.orient_ = [_Gauss(mu, c) for mu, c in zip(arr["orient_mean"], arr["orient_cov"])]
         m._prepare()
         return m

@@ -79,7 +79,7 @@ def test_pgmpy_inference_gives_the_same_options(trained, faust, feature_cache):
     ref = trained.predict_features(ft)
     other = LandmarkModel(graph=trained.graph, features=trained.features, n_candidates=trained.n_candidates,
                           inference="pgmpy")
-    for k in ("mean_", "loc_", "desc_", "edge_", "ref_cloud_"):
+    for k in ("mean_", "loc_", "desc_", "edge_", "orient_", "ref_cloud_"):
         setattr(other, k, getattr(trained, k))
     other._prepare()
     got = other.predict_features(ft)

@@ -1,0 +1,47 @@
+"""Oriented surface normals: the outward normal expressed in a body frame built from landmarks.
+
+Geodesic descriptors and canonical forms are intrinsic: they cannot tell the front of the head
+from its back, or the front of the shoulder from its top, because the surface there is nearly
+symmetric. The outward normal can, once the body's own axes are known. A labelled option gives
+them: ``up`` from the crotch to the head, ``front`` = ``front_direction`` (out of the chest for a
+correctly labelled body), ``left`` = ``up x front`` (towards the body's left). The normal's
+components along (left, up, front) are then a posture-tolerant local feature for the torso landmarks (and a weak
+one for the limbs, whose orientation varies with the posture).
+
+Under the mirror image of a body (points reflected, left and right labels swapped), ``up`` and
+``front`` are reflected with the body while ``left`` changes sign relative to it: the mirrored
+feature is the original one with its first component negated (see :data:`MIRROR_SIGNS`).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from data_schema.landmarks import LANDMARK_INDEX, front_direction
+
+#: Sign change of the (left, up, front) components under a mirror image with labels swapped.
+MIRROR_SIGNS = np.array([-1.0, 1.0, 1.0])
+
+
+def body_frame(points: np.ndarray) -> np.ndarray | None:
+    """(3, 3) rows (left, up, front) of the body frame of a (14, 3) labelled landmark set.
+
+    Returns None when the landmarks are degenerate (head on the crotch, shoulders on the torso axis).
+    """
+    p = np.asarray(points, float)
+    up = p[LANDMARK_INDEX["head"]] - p[LANDMARK_INDEX["crotch"]]
+    n = np.linalg.norm(up)
+    f = front_direction(p)
+    if n == 0 or not np.any(f):
+        return None
+    up = up / n
+    f = f - up * (f @ up)
+    nf = np.linalg.norm(f)
+    if nf < 1e-9:
+        return None
+    f = f / nf
+    return np.stack([np.cross(up, f), up, f])
+
+
+def oriented_normals(normals: np.ndarray, frame: np.ndarray) -> np.ndarray:
+    """Normals (N, 3) expressed in ``frame`` (rows left, up, front)."""
+    return np.asarray(normals, float) @ np.asarray(frame, float).T
