@@ -1,7 +1,7 @@
 """Benchmark: landmark prediction time on 10k-vertex real scans (goal: at most 5 s per scan).
 
 Times ``load_scan`` + ``LandmarkModel.predict`` (geodesics, canonical form, descriptors, 8 options
-with exact MAP) on FAUST remeshed_10k scans, one at a time, and prints the figures.
+with exact MAP, the oriented-normal pass and the sub-sample refinement) on FAUST remeshed_10k scans, one at a time, and prints the figures.
 
     python benchmarks/bench_landmarks.py [--model MODEL] [--n 5]
 
@@ -51,7 +51,9 @@ def main() -> None:
         print(f"{item.id}: {scan.n_vertices} vertices, {times[-1]:.2f} s wall, {cpu[-1]:.2f} s CPU")
     load = os.getloadavg()[0]
     print(f"machine: {platform.machine()}, {os.cpu_count()} cpu, load average {load:.1f}; model: {origin}; "
-          f"samples {model.features.n_samples}, K {model.k_}, graph {model.graph.name}")
+          f"samples {model.features.n_samples}, K {model.k_}, graph {model.graph.name}, "
+          f"oriented normals {'on' if model.orient_ is not None and model.orient_weight > 0 else 'off'}, "
+          f"refinement K {model.dense_candidates}")
     print(f"landmark prediction (load + predict, 8 options): median {statistics.median(times):.2f} s wall "
           f"(max {max(times):.2f}), median {statistics.median(cpu):.2f} s CPU (max {max(cpu):.2f}) over "
           f"{len(times)} scans of ~{int(statistics.mean(n_vertices))} vertices")

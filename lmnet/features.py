@@ -232,24 +232,30 @@ class FeatureCache:
         p = Path(mesh_path)
         st = p.stat()
         h = hashlib.sha1()
-        # "f2": the feature layout (normals at the queries, per-vertex fields) of this version.
-        h.update(json.dumps([str(p.resolve()), st.st_size, int(st.st_mtime), params.key(), "f2"]).encode())
+        h.update(json.dumps([str(p.resolve()), st.st_size, int(st.st_mtime), params.key()]).encode())
         if query_points is not None:
             h.update(np.round(np.asarray(query_points, float), 6).tobytes())
         return h.hexdigest()[:20]
 
-    def get(self, mesh_path, params: FeatureParams, compute, query_points=None) -> ScanFeatures:
-        """Cached features of ``mesh_path``; ``compute()`` makes them when missing."""
+    def get(self, mesh_path, params: FeatureParams, compute, query_points=None,
+            need: tuple[str, ...] = ()) -> ScanFeatures:
+        """Cached features of ``mesh_path``; ``compute()`` makes them when missing.
+
+        ``need``: optional fields (e.g. ``vertex_coords``) the caller requires; an entry written by
+        an older version without them is recomputed and replaced.
+        """
         k = self.key(mesh_path, params, query_points)
-        if k in self._mem:
+        if k in self._mem and all(getattr(self._mem[k], n) is not None for n in need):
             return self._mem[k]
         file = self.directory / f"{k}.npz" if self.directory else None
         if file is not None and file.is_file():
             try:
                 with np.load(file) as a:
                     ft = features_from_arrays(a)
-                self._mem[k] = ft
-                return ft
+                if all(getattr(ft, n) is not None for n in need):
+                    self._mem[k] = ft
+                    return ft
+                log.debug("cache entry %s lacks %s: recomputing", file, need)
             except (OSError, KeyError, ValueError):
                 log.warning("ignoring unreadable cache file %s", file)
         ft = compute()

@@ -181,6 +181,8 @@ class LandmarkModel:
                       params: FeatureParams | None = None) -> ScanFeatures:
         """Features of a database item (with its landmarks as query points), cached if a cache is given."""
         params = params or self.features
+        # Prediction with the sub-sample refinement needs the per-vertex fields (older caches lack them).
+        need = ("vertex_coords",) if params == self.features and self.dense_candidates > 0 else ()
 
         def load():
             return item.load_scan()
@@ -190,7 +192,7 @@ class LandmarkModel:
             return compute_features(scan.vertices, scan.faces, scan.normals, params)
 
         if not landmarks:
-            return compute_base() if cache is None else cache.get(item.mesh, params, compute_base)
+            return compute_base() if cache is None else cache.get(item.mesh, params, compute_base, need=need)
         q = item.landmarks_m
         if cache is None:
             scan = load()
@@ -199,14 +201,14 @@ class LandmarkModel:
         def compute_with_queries():
             # Sample features are cached on their own (shared with prediction-only runs); the
             # landmarks only add one heat solve each.
-            base = cache.get(item.mesh, params, compute_base)
+            base = cache.get(item.mesh, params, compute_base, need=need)
             if base.sample_working is None:
                 scan = load()
                 return compute_features(scan.vertices, scan.faces, scan.normals, params, query_points=q)
             scan = load()
             return add_queries(base, scan.vertices, scan.faces, q, params, normals=scan.normals)
 
-        return cache.get(item.mesh, params, compute_with_queries, query_points=q)
+        return cache.get(item.mesh, params, compute_with_queries, query_points=q, need=need)
 
     def fit(self, database, cache: FeatureCache | None = None, progress: bool = False) -> "LandmarkModel":
         """Learn from a :class:`~data_schema.database.LandmarkDatabase` (or any iterable of items)."""

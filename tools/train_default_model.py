@@ -5,7 +5,9 @@ The shipped model must be trained on synthetic data only (``bodycorr synth``): r
 live in, or point into, the shared research data, or whose items say they come from it.
 
     bodycorr synth --n 250 --out /tmp/synth_db --seed 1
-    python tools/train_default_model.py /tmp/synth_db [--out bodycorr/assets/default.lmnet.npz]
+    python tools/train_default_model.py /tmp/synth_db [/tmp/more_synth ...] [--out bodycorr/assets/default.lmnet.npz]
+
+Several synth folders are joined (e.g. two populations made with different seeds).
 """
 from __future__ import annotations
 
@@ -44,7 +46,7 @@ def check_synthetic(db) -> None:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("database", help="folder written by 'bodycorr synth'")
+    ap.add_argument("database", nargs="+", help="folder(s) written by 'bodycorr synth'")
     ap.add_argument("--out", default=str(REPO / "bodycorr" / "assets" / "default.lmnet.npz"))
     ap.add_argument("--graph", default="paper")
     ap.add_argument("--train-samples", type=int, default=300,
@@ -57,15 +59,23 @@ def main() -> int:
     from data_schema.database import open_database
     from lmnet import FeatureCache, FeatureParams, LandmarkModel
 
-    db = open_database(args.database)
+    from dataclasses import replace
+
+    db = []      # a list of items: folders made with different seeds reuse the same ids
+    synth_info = []
+    for folder in args.database:
+        d = open_database(folder)
+        prefix = f"{Path(folder).name}:" if len(args.database) > 1 else ""
+        db += [replace(it, id=prefix + it.id) for it in d]
+        manifest = json.loads((Path(folder) / "manifest.json").read_text())
+        synth_info.append({"folder": Path(folder).name, **{k: v for k, v in manifest.items() if k != "items"}})
     if args.limit:
-        db = db.subset(db.ids[: args.limit])
+        db = db[: args.limit]
     check_synthetic(db)
-    manifest = json.loads((Path(args.database) / "manifest.json").read_text())
     t = time.perf_counter()
     model = LandmarkModel(graph=args.graph, train_features=FeatureParams(n_samples=args.train_samples))
     model.fit(db, cache=FeatureCache(args.cache) if args.cache else None, progress=True)
-    model.info_.update({"database": "bodycorr synth", "synth": {k: v for k, v in manifest.items() if k != "items"},
+    model.info_.update({"database": "bodycorr synth", "synth": synth_info[0] if len(synth_info) == 1 else synth_info,
                         "trained_by": "tools/train_default_model.py", "seconds": round(time.perf_counter() - t)})
     path = model.save(args.out)
     print(f"trained on {len(db)} synthetic bodies in {time.perf_counter() - t:.0f} s; wrote {path} "
