@@ -14,6 +14,7 @@ This package never imports ``lmnet``.
 from .correspondence import correspondence, closest_points_on_mesh
 from .posture import (InitialSkeleton, PostureFit, PostureLimits, fit_posture, head_angle, initial_skeleton,
                       joint_regressor, skin_template)
+from .remesh import remesh_template
 from .rig import rig, template_from_mesh
 from .shape import ShapeFit, fit_shape, shape_distance
 from .skeleton import forward_kinematics, identity_params, skin, skin_energy_gradient, skin_jacobian
@@ -22,5 +23,5 @@ __all__ = [
     "InitialSkeleton", "PostureFit", "PostureLimits", "ShapeFit", "closest_points_on_mesh", "correspondence",
     "fit_posture", "fit_shape", "forward_kinematics", "head_angle", "identity_params", "initial_skeleton",
     "joint_regressor", "rig", "shape_distance", "skin", "skin_energy_gradient", "skin_jacobian", "skin_template",
-    "template_from_mesh",
+    "remesh_template", "template_from_mesh",
 ]

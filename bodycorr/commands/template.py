@@ -15,9 +15,18 @@ landmark-file format that every bodycorr command reads) and DIR/template.png (fr
 views with the landmarks and the 17-bone skeleton). Without --template this is the default
 template shipped with bodycorr (the MakeHuman CC0 body).
 
+With --edge-length MM the template is first remeshed evenly (edges of about MM millimetres,
+shorter where the body curves; skinning weights carried over, landmarks moved to the nearest new
+vertex) and also written as DIR/template.template.npz, ready for --template of every command.
+The default template has MakeHuman's uneven mesh (dense face and hands, 2 cm edges on the legs);
+an even one covers a scan more uniformly, e.g. 16 mm gives ~8.4k vertices, fits faster and
+lowers the shape distance on FAUST from ~3.1 to ~2.4 mm (benchmarks/RESULTS.md).
+
 example:
   bodycorr template --out /tmp/template
   bodycorr template --out /tmp/mine --template my.template.npz
+  bodycorr template --out /tmp/even --edge-length 16
+  bodycorr fit scan.ply --landmarks scan.json --template /tmp/even/template.template.npz --out /tmp/fit
 """
 ORDER = 90
 
@@ -28,6 +37,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder (created if needed)")
     parser.add_argument("--template", type=Path, default=None, metavar="PATH",
                         help="a *.template.npz written by bodycorr (default: the template shipped with bodycorr)")
+    parser.add_argument("--edge-length", type=float, default=None, metavar="MM",
+                        help="remesh the template evenly with edges of about MM millimetres (e.g. 16) and also "
+                             "write DIR/template.template.npz")
 
 
 def export_template(template, out: Path) -> dict[str, Path]:
@@ -82,6 +94,20 @@ def run(args) -> int:
         raise InputError("--out is an existing file, not a folder", path=args.out,
                          hint="give a folder (it is created if needed)")
     template = load_template(args.template) if args.template is not None else default_template()
+    if args.edge_length is not None:
+        from data_schema.template import save_template
+        from fitting import remesh_template
+
+        if not 1.0 <= args.edge_length <= 100.0:
+            raise InputError(f"--edge-length {args.edge_length:g} mm is outside 1-100 mm",
+                             hint="give millimetres, e.g. --edge-length 16")
+        template = remesh_template(template, args.edge_length / 1000.0)
+        args.out.mkdir(parents=True, exist_ok=True)
+        npz = args.out / "template.template.npz"
+        tmp = args.out / "template.tmp.template.npz"
+        save_template(template, tmp)
+        tmp.replace(npz)
+        log.info("wrote template: %s (%d vertices)", npz, len(template.vertices))
     paths = export_template(template, args.out)
     for kind, p in paths.items():
         log.info("wrote %s: %s", kind, p)

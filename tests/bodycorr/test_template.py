@@ -216,3 +216,16 @@ def test_template_command_writes_mesh_landmarks_and_picture(tmp_path):
     assert main(["template", "--out", str(tmp_path / "u"), "--template", str(default_template_path()), "-q"]) == 0
     assert main(["template", "--out", str(tmp_path / "v"), "--template", str(tmp_path / "nope.npz"), "-q"]) == 2
     assert main(["template", "--out", str(out / "template.ply"), "-q"]) == 2  # --out is a file
+
+
+def test_template_command_remeshes_evenly(tmp_path):
+    out = tmp_path / "even"
+    assert main(["template", "--out", str(out), "--edge-length", "20", "-q"]) == 0
+    even = load_template(out / "template.template.npz")
+    t = load_template(default_template_path())
+    assert len(even.vertices) < len(t.vertices)
+    m = trimesh.load(out / "template.ply", process=False)
+    assert len(m.vertices) == len(even.vertices)
+    doc = json.loads((out / "landmarks.json").read_text())
+    assert np.allclose([doc["landmarks"][n] for n in LANDMARK_NAMES], even.landmarks)
+    assert main(["template", "--out", str(tmp_path / "bad"), "--edge-length", "0.016", "-q"]) == 2  # meters given

@@ -1,0 +1,56 @@
+"""fitting.remesh_template: an evenly meshed default template covers a real scan better."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+
+@pytest.fixture(scope="module")
+def templates():
+    from bodycorr.assets import default_template
+    from fitting import remesh_template
+
+    t = default_template()
+    return t, remesh_template(t, 0.016)
+
+
+def test_remeshed_template_keeps_the_body_and_its_rig(templates):
+    import trimesh
+
+    t, e = templates
+    assert 6000 < len(e.vertices) < len(t.vertices)
+    assert trimesh.Trimesh(e.vertices, e.faces, process=False).is_watertight
+    np.testing.assert_allclose(e.weights.sum(axis=1), 1.0, atol=1e-9)
+    assert np.array_equal(e.joints, t.joints)
+    # every landmark within a centimetre of the original's
+    assert np.linalg.norm(e.landmarks - t.landmarks, axis=1).max() < 0.01
+    # the weights agree with the original's where both have a vertex (nearest original vertex)
+    _, near = cKDTree(t.vertices).query(e.vertices)
+    assert np.mean(e.dominant_bone == t.dominant_bone[near]) > 0.95
+    # vertices evenly spread: a random surface point is nearer to a vertex than on the original
+    pts = trimesh.sample.sample_surface_even(trimesh.Trimesh(t.vertices, t.faces, process=False), 5000)[0]
+    d_orig = cKDTree(t.vertices).query(pts)[0].mean()
+    d_even = cKDTree(e.vertices).query(pts)[0].mean()
+    assert d_even < 0.75 * d_orig, (d_even, d_orig)
+    assert e.meta["remeshed_from"]["template"] == t.name
+
+
+def test_even_template_fits_a_real_scan_within_3mm(templates, faust_scan, faust_ids):
+    """Posture + shape with the ground-truth landmarks of a FAUST scan (subject 1, pose 5)."""
+    from fitting import fit_posture, fit_shape, shape_distance
+
+    _, e = templates
+    lm = faust_scan.vertices[faust_ids]
+    post = fit_posture(e, faust_scan, lm)
+    shp = fit_shape(post.vertices, e.faces, faust_scan, landmark_ids=e.landmark_ids, landmarks=lm)
+    assert shape_distance(shp.vertices, faust_scan.vertices) < 0.003
+    # and the landmarks of the fitted template sit near the scan's
+    assert np.linalg.norm(shp.vertices[e.landmark_ids] - lm, axis=1).mean() < 0.02
+
+
+def test_edge_length_in_meters_is_checked(templates):
+    from fitting import remesh_template
+
+    with pytest.raises(ValueError, match="meters"):
+        remesh_template(templates[0], 16)
