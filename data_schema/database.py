@@ -110,6 +110,14 @@ class LandmarkDatabase:
             items = [it for it in self.items if it.id in wanted]
         return LandmarkDatabase(items, self.units, self.root, name or self.name)
 
+    def spread(self, limit: int | None) -> "LandmarkDatabase":
+        """``limit`` items taken evenly over the database (every k-th, so subjects and poses stay
+        mixed), or the whole database when ``limit`` is None or not smaller than it."""
+        if not limit or limit >= len(self):
+            return self
+        step = len(self) / limit
+        return self.subset([self.items[int(k * step)].id for k in range(limit)])
+
     def __add__(self, other: "LandmarkDatabase") -> "LandmarkDatabase":
         """Concatenate two databases (landmarks of both are kept in their own units per item)."""
         return LandmarkDatabase(self.items + other.items, self.units, self.root, f"{self.name}+{other.name}")

@@ -37,10 +37,7 @@ def run(args) -> int:
     from bodycorr.evaluation import evaluate_database
     from data_schema.database import open_database
 
-    db = open_database(args.db)
-    if args.limit and args.limit < len(db):
-        step = len(db) / args.limit
-        db = db.subset([db[int(k * step)].id for k in range(args.limit)])
+    db = open_database(args.db).spread(args.limit)
     from .correspond import pipeline_options
     metrics = evaluate_database(db, Path(args.out), template=args.template, model=args.model, units=args.units,
                                 options=pipeline_options(args), workers=args.workers, gt_stride=args.gt_stride,
