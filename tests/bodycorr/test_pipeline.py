@@ -134,3 +134,25 @@ def test_the_demo_result_opens_in_the_viewer(demo_result):
     run = load_page(page, chromium=exe)
     assert run.title == "bodycorr-viewer-ok" and run.errors == "", (run.errors, run.console[-5:])
     assert float(run.status["data-nonblank"]) > 0.05
+
+
+def test_screening_ranks_short_fits_and_refines_the_best(default_template):
+    """The optional screening path (screen_rounds > 0): every surviving option gets a short shape fit,
+    only the best is fitted in full, and the choice is among the fully fitted ones."""
+    from bodycorr.assets import demo_scan_paths
+    from bodycorr.pipeline import correspond
+
+    scan_path, _ = demo_scan_paths()
+    scan = load_scan(scan_path)
+    opts = PipelineOptions(max_options=3, max_shape_fits=3, min_shape_fits=2, screen_rounds=2, max_refined=1,
+                           refine_margin=0.0, posture={"nn_rounds": 3})
+    res = correspond(scan, default_template, options=opts)
+    screened = [o for o in res.options if "screened" in o.note]
+    refined = [o for o in res.options if o.refined]
+    assert len(screened) >= 2 and len(refined) == 1
+    assert res.chosen == refined[0].index
+    # the refined option was the best screened one, and its full fit improved on its short one
+    best_short = min(screened, key=lambda o: o.screen_distance)
+    assert best_short.index == res.chosen
+    assert res.best.shape_distance < res.best.screen_distance
+    assert res.best.shape_distance < 0.006
