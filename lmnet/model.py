@@ -16,8 +16,8 @@ to the reference cloud (trimmed ICP, proper rotations only), takes the K sample 
 each mean location as candidates, solves the exact MAP, re-aligns by Procrustes on the predicted
 landmarks and solves again while that improves the MAP value. A second pass then adds the
 oriented-normal term, in the body frame of each option's own landmarks, which puts the head,
-crotch and shoulders on the correct side (front or back) of the body, and re-solves (twice,
-re-deriving the frame). Finally each option is refined below the sample spacing: every
+crotch and shoulders on the correct side (front or back) of the body, and re-solves
+(``orient_rounds`` times, re-deriving the frame each time). Finally each option is refined below the sample spacing: every
 landmark's candidates become the K working-mesh vertices nearest (in the canonical form) to its
 sample point, scored with the same potentials (vertex canonical coordinates from the Nystrom
 extension, the descriptor of the vertex's nearest sample, the vertex normal), and the MAP is
@@ -99,12 +99,14 @@ class _Gauss:
 
     def __post_init__(self):
         c = np.linalg.cholesky(self.cov)
-        object.__setattr__(self, "_prec", np.linalg.inv(self.cov))
+        # Whitening: |d @ W|^2 = d^T cov^-1 d with W = (c^-1)^T (c lower-triangular, cov = c c^T);
+        # one small matrix product per call, faster than an einsum with the precision matrix.
+        object.__setattr__(self, "_white", np.linalg.inv(c).T)
         object.__setattr__(self, "_norm", -np.sum(np.log(np.diag(c))) - 0.5 * len(self.mean) * np.log(2 * np.pi))
 
     def logpdf(self, x: np.ndarray) -> np.ndarray:
-        d = np.asarray(x, float) - self.mean
-        return self._norm - 0.5 * np.einsum("...i,ij,...j->...", d, self._prec, d)
+        z = (np.asarray(x, float) - self.mean) @ self._white
+        return self._norm - 0.5 * np.sum(z * z, axis=-1)
 
 
 #: Variance floor of the oriented-normal Gaussians (unit vectors: a std of at least ~0.15).
@@ -145,6 +147,7 @@ class LandmarkModel:
     loc_weight, desc_weight, edge_weight : weights of the location, descriptor and edge terms.
     orient_weight : weight of the oriented-normal term (second pass; 0 switches it off).
     dense_candidates : candidates per landmark of the sub-sample refinement (0 switches it off).
+    orient_rounds : solves of the oriented-normal pass per option (the frame re-derived each time).
     refine : maximum Procrustes re-alignment rounds per option.
     refine_options : how many of the 8 options (the best after the first pass) are refined.
     mirror_augment : also train on the mirror image of every training body.
@@ -164,6 +167,7 @@ class LandmarkModel:
     edge_weight: float = 1.0
     orient_weight: float = 1.0
     dense_candidates: int = 60
+    orient_rounds: int = 1
     refine: int = 2
     refine_options: int = 4
     mirror_augment: bool = True
@@ -178,11 +182,15 @@ class LandmarkModel:
 
     # ------------------------------------------------------------------ training
     def item_features(self, item, cache: FeatureCache | None = None, landmarks: bool = True,
-                      params: FeatureParams | None = None) -> ScanFeatures:
-        """Features of a database item (with its landmarks as query points), cached if a cache is given."""
+                      params: FeatureParams | None = None, for_prediction: bool = True) -> ScanFeatures:
+        """Features of a database item (with its landmarks as query points), cached if a cache is given.
+
+        ``for_prediction``: the features will be predicted on, so cached entries of older versions
+        without the per-vertex fields of the sub-sample refinement are recomputed (training does
+        not need them).
+        """
         params = params or self.features
-        # Prediction with the sub-sample refinement needs the per-vertex fields (older caches lack them).
-        need = ("vertex_coords",) if params == self.features and self.dense_candidates > 0 else ()
+        need = ("vertex_coords",) if for_prediction and self.dense_candidates > 0 else ()
 
         def load():
             return item.load_scan()
@@ -218,7 +226,7 @@ class LandmarkModel:
         if len(items) < 2:
             raise InputError(f"a landmark model needs at least 2 training meshes, got {len(items)}")
         params = self.train_features or self.features
-        feats = [self.item_features(it, cache, params=params) for it in tqdm(items, desc="training features", disable=not progress,
+        feats = [self.item_features(it, cache, params=params, for_prediction=False) for it in tqdm(items, desc="training features", disable=not progress,
                                                              unit="mesh")]
         feats = [ft if ft.query_normals is not None else _with_query_normals(ft, it) for ft, it in zip(feats, items)]
         self.info_ = {"n_train": len(items), "database": getattr(database, "name", ""),
@@ -336,7 +344,7 @@ class LandmarkModel:
     def _orient_pass(self, ft: ScanFeatures, x: np.ndarray, chosen: np.ndarray):
         """Second pass: re-solve with the oriented-normal term in the frame of ``chosen``."""
         value = -np.inf
-        for it in range(2):
+        for it in range(self.orient_rounds):
             frame = body_frame(ft.sample_points[chosen])
             if frame is None:
                 break
@@ -424,7 +432,8 @@ class LandmarkModel:
                              "max_vertices": self.features.max_vertices},
                 "chirality_weight": self.chirality_weight, "loc_weight": self.loc_weight,
                 "desc_weight": self.desc_weight, "edge_weight": self.edge_weight,
-                "orient_weight": self.orient_weight if self.orient_ is not None else 0.0, "refine": self.refine, "refine_options": self.refine_options,
+                "orient_weight": self.orient_weight if self.orient_ is not None else 0.0,
+                "orient_rounds": self.orient_rounds, "dense_candidates": self.dense_candidates, "refine": self.refine, "refine_options": self.refine_options,
                 "mirror_augment": self.mirror_augment, "seed": self.seed, "info": self.info_,
                 "landmark_order": list(LANDMARK_NAMES)}
 
@@ -475,7 +484,8 @@ class LandmarkModel:
                                        max_vertices=fp["max_vertices"]),
                 chirality_weight=header["chirality_weight"], loc_weight=header["loc_weight"],
                 desc_weight=header["desc_weight"], edge_weight=header["edge_weight"],
-                orient_weight=header.get("orient_weight", 0.0), refine=header["refine"], refine_options=header.get("refine_options", 4),
+                orient_weight=header.get("orient_weight", 0.0), orient_rounds=header.get("orient_rounds", 1),
+                dense_candidates=header.get("dense_candidates", 60), refine=header["refine"], refine_options=header.get("refine_options", 4),
                 mirror_augment=header["mirror_augment"], seed=header["seed"])
         m.info_ = header.get("info", {})
         m.mean_ = arr["mean"]
