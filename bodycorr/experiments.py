@@ -82,14 +82,15 @@ def training_sets(test_db, out: str | Path, *, n: int = 100, seed: int = 1, vari
     out.mkdir(parents=True, exist_ok=True)
     doc = {"experiment": "training-sets", "n": n, "seed": seed, "graph": graph,
            "test": getattr(test_db, "name", None), "results": results}
-    tmp = out / "training_sets.json.tmp"
-    tmp.write_text(json.dumps(doc, indent=1, default=float))
-    tmp.replace(out / "training_sets.json")
-    md = training_sets_markdown(results, test=str(doc["test"]), n=n, seed=seed)
-    tmp = out / "training_sets.md.tmp"
-    tmp.write_text(md)
-    tmp.replace(out / "training_sets.md")
+    _write_atomic(out / "training_sets.json", json.dumps(doc, indent=1, default=float))
+    _write_atomic(out / "training_sets.md", training_sets_markdown(results, test=str(doc["test"]), n=n, seed=seed))
     return results
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
 
 
 def _f(x, fmt):

@@ -103,10 +103,7 @@ def run(args) -> int:
                              hint="give millimetres, e.g. --edge-length 16")
         template = remesh_template(template, args.edge_length / 1000.0)
         args.out.mkdir(parents=True, exist_ok=True)
-        npz = args.out / "template.template.npz"
-        tmp = args.out / "template.tmp.template.npz"
-        save_template(template, tmp)
-        tmp.replace(npz)
+        npz = save_template(template, args.out / "template.template.npz")  # atomic itself
         log.info("wrote template: %s (%d vertices)", npz, len(template.vertices))
     paths = export_template(template, args.out)
     for kind, p in paths.items():
