@@ -77,6 +77,7 @@ def evaluate_model(model, database, cache=None, progress: bool = False) -> dict:
                      "best_index": best, "auto_is_best": best == 0,
                      "auto_mirrored": is_mirrored(options[0].points, truth),
                      "auto_flip": [int(s) for s in options[0].flip], "auto_chirality": options[0].chirality,
+                     "auto_landmarks_m": np.asarray(options[0].points, float).round(5).tolist(),
                      "scores": [o.score for o in options], "seconds": dt})
     return summarize(rows, getattr(database, "name", ""), model)
 

@@ -107,6 +107,12 @@ OUT = REPO / "bodycorr" / "assets" / "default.template.npz"
 
 #: Height of the knee landmark's slab above the knee joint, as a fraction of the thigh length.
 KNEE_RAISE = 0.10
+#: Backward tilt (degrees) of the lateral direction in which the knee landmark is the extreme vertex.
+KNEE_TILT = 15.0
+#: Height band (m) above the lowest midline vertex in which the crotch is the most anterior vertex.
+CROTCH_TOLERANCE = 0.005
+#: Forward tilt (degrees) of the direction in which the shoulder landmark is the extreme vertex.
+SHOULDER_TILT = 20.0
 
 #: Our joints as (MakeHuman bone, "head" | "tail") of the standard rig; "{s}" is L or R.
 JOINT_SOURCES: dict[str, tuple[str, str]] = {
@@ -364,18 +370,30 @@ def find_landmarks(vertices: np.ndarray, joints: np.ndarray, w_mh: dict, mid: np
     """The 14 landmarks as vertex ids, by geometric rules within MakeHuman's body parts.
 
     * head: the highest vertex of the midline (the vertices that ``hm08.mirror`` maps to themselves);
-    * crotch: the lowest midline vertex (between the legs, where the legs part);
+    * crotch: the front end of the perineum, where the pubic region begins to rise: of the midline
+      vertices within ``CROTCH_TOLERANCE`` (5 mm) of the lowest midline height, the most anterior
+      (the same vertex for 2-5 mm). The lowest midline vertex itself lies 55 mm further back, at the
+      back of MakeHuman's flat perineum; FAUST's and SCAPE's crotch landmarks sit at its front end
+      (their ground-truth crotch, carried onto the template by fitted correspondences, lands 32-48 mm
+      in front of the lowest vertex);
     * shoulder (acromion): in the shoulder region (clavicle/shoulder/upper-arm weight, within 3 cm
-      of the joint's depth), the upper-lateral corner: the extreme vertex in the direction 30 degrees
-      from vertical towards the side (the same vertex for 20-40 degrees). Biacromial breadth is
-      then 0.226 x height (FAUST's landmarks: 0.226-0.238, SCAPE 0.198; the highest point above the
-      joint would give 0.185, too medial);
+      of the joint's depth), the upper-lateral-front corner: the extreme vertex in the direction
+      30 degrees from vertical towards the side, tilted ``SHOULDER_TILT`` (20) degrees forwards (the
+      same vertex for 10-30 degrees). Biacromial breadth is then 0.222 x height (FAUST's landmarks:
+      0.214-0.242, SCAPE 0.18-0.20; the highest point above the joint would give 0.185, too medial),
+      and the landmark sits 61% of the shoulder's depth from its back (FAUST 49-73%, SCAPE 54-75%;
+      without the tilt 39%: 18 mm too far back);
     * elbow (lateral epicondyle) and knee (lateral): within 1.5 cm of the plane across the limb
       through the joint, the vertex furthest in the lateral direction (away from the body in the
       coronal plane, perpendicular to the limb). For the knee the plane is raised by
       ``KNEE_RAISE`` (10%) of the thigh length above MakeHuman's knee rotation centre, to the
       femoral epicondyle where FAUST and SCAPE put their knee landmarks (knee height / crotch height
-      0.61-0.69 there; 0.57 at the joint centre, 0.62 with the raise);
+      0.61-0.69 there; 0.57 at the joint centre, 0.62 with the raise). The knee's lateral side is a
+      flat stretch 5 cm deep, and its extreme vertex lies at its front; the lateral direction is
+      therefore tilted ``KNEE_TILT`` (15) degrees backwards (the same vertex for 10-20 degrees), to
+      the back of that stretch, slightly behind the middle of the knee's depth as the epicondyle is:
+      30 mm further back, its normal 0.25 backwards as FAUST's knee landmarks' normals are (0.3;
+      without the tilt 0.14 forwards). SCAPE marks the front of the knee instead;
     * hand: the middle-finger vertex furthest along the finger (knuckle -> fingertip joint);
     * heel: the most posterior (-z) foot vertex below the ankle;
     * toe: the most anterior (+z) vertex of the second toe.
@@ -385,15 +403,16 @@ def find_landmarks(vertices: np.ndarray, joints: np.ndarray, w_mh: dict, mid: np
     ids: dict[str, int] = {}
     v = vertices
     ids["head"] = int(mid[np.argmax(v[mid, 1])])
-    ids["crotch"] = int(mid[np.argmin(v[mid, 1])])
+    low = mid[v[mid, 1] < v[mid, 1].min() + CROTCH_TOLERANCE]
+    ids["crotch"] = int(low[np.argmax(v[low, 2])])
     for p, S, side in (("r_", "R", -1.0), ("l_", "L", 1.0)):
-        # shoulder (acromion): the upper-lateral corner of the shoulder above the gleno-humeral
-        # joint, i.e. the extreme vertex in the direction 30 degrees from vertical towards the side
-        # (the same vertex for any direction between 20 and 40 degrees)
+        # shoulder (acromion): the upper-lateral-front corner of the shoulder above the gleno-humeral
+        # joint (see the docstring for the direction)
         reg = _part(w_mh, [f"clavicle.{S}", f"shoulder01.{S}", f"upperarm01.{S}", f"upperarm02.{S}"], n, 0.3)
         sj = J[p + "shoulder"]
         reg = reg[np.abs(v[reg, 2] - sj[2]) < 0.03]
-        corner = np.array([side * np.sin(np.radians(30)), np.cos(np.radians(30)), 0.0])
+        t = np.radians(SHOULDER_TILT)
+        corner = np.array([side * np.sin(np.radians(30)) * np.cos(t), np.cos(np.radians(30)) * np.cos(t), np.sin(t)])
         ids[p + "shoulder"] = int(reg[np.argmax((v[reg] - sj) @ corner)])
         # elbow and knee: lateral extreme in a slab across the limb
         for lm, (a, j, b), bones, raise_ in (
@@ -405,6 +424,9 @@ def find_landmarks(vertices: np.ndarray, joints: np.ndarray, w_mh: dict, mid: np
             reg = _part(w_mh, [f"{x}.{S}" for x in bones], n, 0.5)
             slab = reg[np.abs((v[reg] - c) @ axis) < 0.015]
             lat = _lateral(axis, side)
+            if lm == "knee":
+                t = np.radians(KNEE_TILT)
+                lat = lat * np.cos(t) - np.array([0.0, 0.0, np.sin(t)])
             ids[p + lm] = int(slab[np.argmax((v[slab] - c) @ lat)])
         # hand: tip of the middle finger
         reg = _part(w_mh, [f"finger3-3.{S}"], n, 0.5)

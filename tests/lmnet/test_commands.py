@@ -46,6 +46,10 @@ def test_train_predict_evaluate(tiny_db, tmp_path, capsys):
     assert res["n_meshes"] == 6 and set(res["best"]) == set(res["auto"])
     assert res["summary"]["best_mean_mm"] <= res["summary"]["auto_mean_mm"] + 1e-9
     assert "| head |" in (ev / "landmark_eval.md").read_text()
+    # the automatic option's landmarks are kept, in meters, and reproduce its errors
+    row = next(r for r in res["items"] if r["id"] == "tr_reg_015")
+    err = np.linalg.norm(np.array(row["auto_landmarks_m"]) - truth / 100.0, axis=1) * 1000.0
+    assert np.allclose(err, row["auto_errors_mm"], atol=0.05)
 
 
 def test_landmarks_without_model(tiny_db, tmp_path, capsys):
