@@ -145,7 +145,10 @@ class LandmarkModel:
     features : :class:`FeatureParams` (sample size, descriptor radii, working-mesh size).
     chirality_weight : weight of the handedness term in the ranking score.
     loc_weight, desc_weight, edge_weight : weights of the location, descriptor and edge terms.
-    orient_weight : weight of the oriented-normal term (second pass; 0 switches it off).
+    orient_weight : weight of the oriented-normal term (second pass; 0 switches it off). 1.5 was
+        chosen on development data only (30 held-out synthetic bodies, seed 7, and SCAPE), never on
+        FAUST: best of 8 29.0 / 50.8 mm there vs 29.9 / 50.9 at 1.0 and 29.4 / 50.6 at 2.0, and
+        SCAPE's automatic choice 80.6 mm vs 100.0 (fewer wholly wrong options ranked first).
     dense_candidates : candidates per landmark of the sub-sample refinement (0 switches it off).
     orient_rounds : solves of the oriented-normal pass per option (the frame re-derived each time).
     refine : maximum Procrustes re-alignment rounds per option.
@@ -165,7 +168,7 @@ class LandmarkModel:
     loc_weight: float = 1.0
     desc_weight: float = 1.0
     edge_weight: float = 1.0
-    orient_weight: float = 1.0
+    orient_weight: float = 1.5
     dense_candidates: int = 60
     orient_rounds: int = 1
     refine: int = 2
