@@ -8,7 +8,9 @@ reflections allowed):
 * for each graph edge a Gaussian on the offset between its two landmarks (edge potential);
 * for each landmark a Gaussian on its geodesic-area descriptor (node potential);
 * for each landmark a Gaussian on its outward normal in the body frame (left, up, front) of
-  the landmarks (:mod:`lmnet.orientation`; node potential of the second pass);
+  the landmarks (:mod:`lmnet.orientation`; node potential of the second pass); for the
+  shoulders and knees (``LIMB_PARTNERS``) a Gaussian conditioned on the direction of the limb
+  segment that turns them (upper arm, shank), taken from each option's own first-pass landmarks;
 * a reference cloud (the pooled aligned canonical samples) to align a new canonical form to.
 
 ``predict(scan)`` computes the scan's canonical form, and for each of the 8 axis flips aligns it
@@ -36,22 +38,23 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from data_schema.errors import CorruptFileError, InputError, MissingFileError, SchemaError
-from data_schema.landmarks import LANDMARK_NAMES, MIRROR_PERMUTATION, N_LANDMARKS
+from data_schema.landmarks import LANDMARK_INDEX, LANDMARK_NAMES, MIRROR_PERMUTATION, N_LANDMARKS
 
 from .alignment import icp, procrustes
 from .canonical import FLIPS
 from .chirality import chirality
 from .features import FeatureCache, FeatureParams, ScanFeatures, add_queries, compute_features
 from .graph import LandmarkGraph, graph_from_edges, load_graph
-from .orientation import MIRROR_SIGNS, body_frame, oriented_normals
+from .orientation import LIMB_PARTNERS, MIRROR_SIGNS, body_frame, limb_directions, oriented_normals
 from .inference import elimination_width, map_max_sum, map_pgmpy, min_fill_order
 
 log = logging.getLogger(__name__)
 
 MODEL_FORMAT = "lmnet-model"
-MODEL_VERSION = 2
-#: Model versions :meth:`LandmarkModel.load` reads (version 1 has no oriented-normal term).
-READABLE_VERSIONS = (1, 2)
+MODEL_VERSION = 3
+#: Model versions :meth:`LandmarkModel.load` reads (version 1 has no oriented-normal term,
+#: version 2 no limb-conditioned one).
+READABLE_VERSIONS = (1, 2, 3)
 #: Largest clique table the MAP solver may build (entries); K is lowered for wide graphs.
 MAX_TABLE = 2_000_000
 
@@ -109,6 +112,29 @@ class _Gauss:
         return self._norm - 0.5 * np.sum(z * z, axis=-1)
 
 
+@dataclass(frozen=True, eq=False)
+class _CondGauss:
+    """A Gaussian on a normal ``n`` conditioned on a direction ``d``, from their joint Gaussian:
+    ``n | d ~ N(mean_n + gain (d - mean_d), cov)``."""
+
+    mean_n: np.ndarray
+    mean_d: np.ndarray
+    gain: np.ndarray
+    cov: np.ndarray
+
+    @classmethod
+    def fit(cls, n: np.ndarray, d: np.ndarray, floor: float, shrink: float = 0.1) -> "_CondGauss":
+        z = np.c_[n, d]
+        s = np.cov(z, rowvar=False)
+        s = (1 - shrink) * s + shrink * np.diag(np.diag(s))
+        snn, snd, sdd = s[:3, :3], s[:3, 3:], s[3:, 3:] + 1e-3 * np.eye(3)
+        gain = snd @ np.linalg.inv(sdd)
+        return cls(z[:, :3].mean(axis=0), z[:, 3:].mean(axis=0), gain, snn - gain @ snd.T + floor * np.eye(3))
+
+    def given(self, d: np.ndarray) -> _Gauss:
+        return _Gauss(self.mean_n + self.gain @ (np.asarray(d, float) - self.mean_d), self.cov)
+
+
 #: Variance floor of the oriented-normal Gaussians (unit vectors: a std of at least ~0.15).
 ORIENT_FLOOR = 0.02
 
@@ -145,6 +171,10 @@ class LandmarkModel:
     features : :class:`FeatureParams` (sample size, descriptor radii, working-mesh size).
     chirality_weight : weight of the handedness term in the ranking score.
     loc_weight, desc_weight, edge_weight : weights of the location, descriptor and edge terms.
+    orient_limbs : condition the shoulders' and knees' oriented-normal Gaussians on the upper arm's
+        and the shank's direction (``LIMB_PARTNERS``). Chosen on the development data (held-out
+        synthetic bodies, SCAPE): best of 8 29.2 / 50.4 mm vs 29.0 / 50.8, automatic 41.8 / 74.8
+        vs 41.7 / 80.6; shoulders on SCAPE 58.8 / 58.0 vs 62.8 / 62.2.
     orient_weight : weight of the oriented-normal term (second pass; 0 switches it off). 1.5 was
         chosen on development data only (30 held-out synthetic bodies, seed 7, and SCAPE), never on
         FAUST: best of 8 29.0 / 50.8 mm there vs 29.9 / 50.9 at 1.0 and 29.4 / 50.6 at 2.0, and
@@ -171,6 +201,7 @@ class LandmarkModel:
     orient_weight: float = 1.5
     dense_candidates: int = 60
     orient_rounds: int = 1
+    orient_limbs: bool = True
     refine: int = 2
     refine_options: int = 4
     mirror_augment: bool = True
@@ -181,6 +212,7 @@ class LandmarkModel:
     def __post_init__(self):
         self.graph = load_graph(self.graph)
         self.info_: dict = {}
+        self.orient_cond_: dict[int, _CondGauss] | None = None
         self.orient_: list[_Gauss] | None = None
 
     # ------------------------------------------------------------------ training
@@ -246,17 +278,20 @@ class LandmarkModel:
         if any(f.query_normals is None for f in feats):
             raise InputError("training features lack the normals at the landmarks",
                              hint="recompute them (compute_features with normals, or LandmarkModel.fit)")
-        orient = []
+        partners = {LANDMARK_INDEX[a]: LANDMARK_INDEX[b] for a, b in LIMB_PARTNERS.items()}
+        orient, limbs = [], []
         for f in feats:
             frame = body_frame(f.query_points)
             if frame is not None:
                 orient.append(oriented_normals(f.query_normals, frame))
-        orient = np.stack(orient)                                   # (M', 14, 3)
+                limbs.append(limb_directions(f.query_points, frame, partners))
+        orient, limbs = np.stack(orient), np.stack(limbs)           # (M', 14, 3) each
         if self.mirror_augment:
             refl = np.array([-1.0, 1.0, 1.0])
             lms = np.concatenate([lms, lms[:, MIRROR_PERMUTATION] * refl])
             descs = np.concatenate([descs, descs[:, MIRROR_PERMUTATION]])
             orient = np.concatenate([orient, orient[:, MIRROR_PERMUTATION] * MIRROR_SIGNS])
+            limbs = np.concatenate([limbs, limbs[:, MIRROR_PERMUTATION] * MIRROR_SIGNS])
             clouds = clouds + [c * refl for c in clouds]
         # Generalised Procrustes (rigid, reflections allowed) of the landmark sets.
         ref = lms[0]
@@ -282,6 +317,8 @@ class LandmarkModel:
         self.desc_ = [_fit_gauss(descs[:, l], 2e-3) for l in range(N_LANDMARKS)]
         self.edge_ = [_fit_gauss(aligned[:, j] - aligned[:, i], floor_loc) for i, j in self.graph.edges]
         self.orient_ = [_fit_gauss(orient[:, l], ORIENT_FLOOR) for l in range(N_LANDMARKS)]
+        self.orient_cond_ = ({l: _CondGauss.fit(orient[:, l], limbs[:, l], ORIENT_FLOOR) for l in partners}
+                             if self.orient_limbs and len(orient) > 3 else None)
         rng = np.random.default_rng(self.seed)
         pooled = np.concatenate([((c @ r + t) - c0) @ rot for c, (r, t) in zip(clouds, transforms)])
         take = rng.choice(len(pooled), size=min(4000, len(pooled)), replace=False)
@@ -332,11 +369,12 @@ class LandmarkModel:
                 if v2 <= value + 1e-9:
                     break
                 x, chosen, value = x2, c2, v2
-            if self.orient_weight > 0 and self.orient_ is not None:
-                x, chosen, value = self._orient_pass(ft, x, chosen)
+            orient_g = self._option_orient(ft.sample_points[chosen])
+            if self.orient_weight > 0 and orient_g is not None:
+                x, chosen, value = self._orient_pass(ft, x, chosen, orient_g)
             pts, normals, vids = ft.sample_points[chosen], ft.normals[chosen], ft.sample_vertex[chosen]
             if dense_tree is not None:
-                pts, normals, vids, value = self._dense_pass(ft, y, x, chosen, dense_tree)
+                pts, normals, vids, value = self._dense_pass(ft, y, x, chosen, dense_tree, orient_g)
             chi = chirality(pts, normals)
             options.append(LandmarkOption(points=pts.copy(), score=float(value + self.chirality_weight * chi),
                                           flip=flip.copy(), vertex_ids=vids.copy(),
@@ -344,8 +382,22 @@ class LandmarkModel:
         options.sort(key=lambda o: -o.score)
         return options
 
-    def _orient_pass(self, ft: ScanFeatures, x: np.ndarray, chosen: np.ndarray):
-        """Second pass: re-solve with the oriented-normal term in the frame of ``chosen``."""
+    def _option_orient(self, points: np.ndarray) -> list[_Gauss] | None:
+        """The oriented-normal Gaussians for an option whose first-pass landmarks are ``points``:
+        the trained ones, with the limb-conditioned ones (if any) given that option's limb directions."""
+        if self.orient_ is None:
+            return None
+        gauss = list(self.orient_)
+        frame = body_frame(points) if self.orient_cond_ else None
+        if frame is not None:
+            d = limb_directions(points, frame, {l: LANDMARK_INDEX[LIMB_PARTNERS[LANDMARK_NAMES[l]]]
+                                                for l in self.orient_cond_})
+            for l, cond in self.orient_cond_.items():
+                gauss[l] = cond.given(d[l])
+        return gauss
+
+    def _orient_pass(self, ft: ScanFeatures, x: np.ndarray, chosen: np.ndarray, orient_g: list[_Gauss]):
+        """Second pass: re-solve with the oriented-normal term (Gaussians ``orient_g``) in the frame of ``chosen``."""
         value = -np.inf
         for it in range(self.orient_rounds):
             frame = body_frame(ft.sample_points[chosen])
@@ -355,7 +407,7 @@ class LandmarkModel:
             if it:
                 r2, t2 = procrustes(x[chosen], self.mean_)
                 x2 = x @ r2 + t2
-            c2, v2 = self._solve(x2, ft.descriptors, oriented_normals(ft.normals, frame))
+            c2, v2 = self._solve(x2, ft.descriptors, oriented_normals(ft.normals, frame), orient_g)
             if it and v2 <= value + 1e-9:
                 break
             x, chosen, value = x2, c2, v2
@@ -363,7 +415,8 @@ class LandmarkModel:
             value = self._solve(x, ft.descriptors)[1]
         return x, chosen, value
 
-    def _dense_pass(self, ft: ScanFeatures, y: np.ndarray, x: np.ndarray, chosen: np.ndarray, tree: cKDTree):
+    def _dense_pass(self, ft: ScanFeatures, y: np.ndarray, x: np.ndarray, chosen: np.ndarray, tree: cKDTree,
+                    orient_g: list[_Gauss] | None = None):
         """Sub-sample refinement of one option (see the module docstring).
 
         ``y``: the sample's canonical coordinates, ``x``: the option's aligned ones (a rigid motion,
@@ -377,12 +430,12 @@ class LandmarkModel:
         xv = ft.vertex_coords[cand] @ r + t                 # (14, k, 3)
         dv = ft.descriptors[ft.vertex_cell[cand]]           # (14, k, R)
         frame = body_frame(ft.sample_points[chosen])
-        use_orient = self.orient_weight > 0 and self.orient_ is not None and frame is not None
+        use_orient = self.orient_weight > 0 and orient_g is not None and frame is not None
         unary = []
         for l in range(N_LANDMARKS):
             u = self.desc_weight * self.desc_[l].logpdf(dv[l]) + self.loc_weight * self.loc_[l].logpdf(xv[l])
             if use_orient:
-                u = u + self.orient_weight * self.orient_[l].logpdf(oriented_normals(ft.vertex_normals[cand[l]], frame))
+                u = u + self.orient_weight * orient_g[l].logpdf(oriented_normals(ft.vertex_normals[cand[l]], frame))
             unary.append(u)
         pairwise = {(i, j): self.edge_weight * self.edge_[e].logpdf(xv[j][None, :, :] - xv[i][:, None, :])
                     for e, (i, j) in enumerate(self.graph.edges)}
@@ -394,10 +447,12 @@ class LandmarkModel:
     def _score(self, ft: ScanFeatures, chosen: np.ndarray, value: float) -> float:
         return value + self.chirality_weight * chirality(ft.sample_points[chosen], ft.normals[chosen])
 
-    def potentials(self, x: np.ndarray, desc: np.ndarray, orient: np.ndarray | None = None):
+    def potentials(self, x: np.ndarray, desc: np.ndarray, orient: np.ndarray | None = None,
+                   orient_g: list[_Gauss] | None = None):
         """Candidates (14, K) and log-potential tables for canonical coordinates ``x`` (N, 3).
 
-        ``orient``: (N, 3) oriented normals of the sample (adds the oriented-normal term).
+        ``orient``: (N, 3) oriented normals of the sample (adds the oriented-normal term, with the
+        Gaussians ``orient_g``, default the trained unconditioned ones).
         """
         tree = cKDTree(x)
         k = min(self.k_, len(x))
@@ -406,15 +461,17 @@ class LandmarkModel:
         unary = [self.desc_weight * self.desc_[l].logpdf(desc[cand[l]])
                  + self.loc_weight * self.loc_[l].logpdf(x[cand[l]]) for l in range(N_LANDMARKS)]
         if orient is not None:
-            unary = [u + self.orient_weight * self.orient_[l].logpdf(orient[cand[l]]) for l, u in enumerate(unary)]
+            gauss = orient_g if orient_g is not None else self.orient_
+            unary = [u + self.orient_weight * gauss[l].logpdf(orient[cand[l]]) for l, u in enumerate(unary)]
         pairwise = {}
         for e, (i, j) in enumerate(self.graph.edges):
             off = x[cand[j]][None, :, :] - x[cand[i]][:, None, :]
             pairwise[(i, j)] = self.edge_weight * self.edge_[e].logpdf(off)
         return cand, unary, pairwise
 
-    def _solve(self, x: np.ndarray, desc: np.ndarray, orient: np.ndarray | None = None) -> tuple[np.ndarray, float]:
-        cand, unary, pairwise = self.potentials(x, desc, orient)
+    def _solve(self, x: np.ndarray, desc: np.ndarray, orient: np.ndarray | None = None,
+               orient_g: list[_Gauss] | None = None) -> tuple[np.ndarray, float]:
+        cand, unary, pairwise = self.potentials(x, desc, orient, orient_g)
         a, value = self._map(unary, pairwise)
         return cand[np.arange(N_LANDMARKS), a], float(value)
 
@@ -436,7 +493,8 @@ class LandmarkModel:
                 "chirality_weight": self.chirality_weight, "loc_weight": self.loc_weight,
                 "desc_weight": self.desc_weight, "edge_weight": self.edge_weight,
                 "orient_weight": self.orient_weight if self.orient_ is not None else 0.0,
-                "orient_rounds": self.orient_rounds, "dense_candidates": self.dense_candidates, "refine": self.refine, "refine_options": self.refine_options,
+                "orient_rounds": self.orient_rounds, "orient_limbs": self.orient_cond_ is not None,
+                "dense_candidates": self.dense_candidates, "refine": self.refine, "refine_options": self.refine_options,
                 "mirror_augment": self.mirror_augment, "seed": self.seed, "info": self.info_,
                 "landmark_order": list(LANDMARK_NAMES)}
 
@@ -455,6 +513,11 @@ class LandmarkModel:
         if self.orient_ is not None:
             arrays["orient_mean"] = np.stack([g.mean for g in self.orient_])
             arrays["orient_cov"] = np.stack([g.cov for g in self.orient_])
+        if self.orient_cond_:
+            conds = list(self.orient_cond_.items())
+            arrays["cond_landmark"] = np.array([l for l, _ in conds], dtype=np.int64)
+            for key in ("mean_n", "mean_d", "gain", "cov"):
+                arrays[f"cond_{key}"] = np.stack([getattr(c, key) for _, c in conds])
         tmp = path.with_name(path.name + ".tmp.npz")
         np.savez_compressed(tmp, **arrays)
         tmp.replace(path)
@@ -488,6 +551,7 @@ class LandmarkModel:
                 chirality_weight=header["chirality_weight"], loc_weight=header["loc_weight"],
                 desc_weight=header["desc_weight"], edge_weight=header["edge_weight"],
                 orient_weight=header.get("orient_weight", 0.0), orient_rounds=header.get("orient_rounds", 1),
+                orient_limbs=header.get("orient_limbs", False),
                 dense_candidates=header.get("dense_candidates", 60), refine=header["refine"], refine_options=header.get("refine_options", 4),
                 mirror_augment=header["mirror_augment"], seed=header["seed"])
         m.info_ = header.get("info", {})
@@ -500,5 +564,8 @@ class LandmarkModel:
         m.ref_cloud_ = arr["ref_cloud"]
         if "orient_mean" in arr:
             m.orient_ = [_Gauss(mu, c) for mu, c in zip(arr["orient_mean"], arr["orient_cov"])]
+        if "cond_landmark" in arr and m.orient_ is not None:
+            m.orient_cond_ = {int(l): _CondGauss(*(arr[f"cond_{k}"][i] for k in ("mean_n", "mean_d", "gain", "cov")))
+                              for i, l in enumerate(arr["cond_landmark"])}
         m._prepare()
         return m

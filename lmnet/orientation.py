@@ -45,3 +45,27 @@ def body_frame(points: np.ndarray) -> np.ndarray | None:
 def oriented_normals(normals: np.ndarray, frame: np.ndarray) -> np.ndarray:
     """Normals (N, 3) expressed in ``frame`` (rows left, up, front)."""
     return np.asarray(normals, float) @ np.asarray(frame, float).T
+
+
+#: Landmarks whose outward normal turns with a limb segment, and the landmark at that segment's
+#: other end: the acromion's normal follows the upper arm (it faces up with the arm down, and
+#: medially-up with the arm raised), the lateral knee's the shank. The model conditions these
+#: landmarks' oriented-normal Gaussians on the segment's direction in the body frame (see
+#: :func:`limb_directions`). Mirror-symmetric, so mirror augmentation keeps it consistent. (The
+#: elbow given the forearm was tried too: better on synthetic bodies, worse on SCAPE's and
+#: FAUST's real elbows, so it is not used.)
+LIMB_PARTNERS = {"r_shoulder": "r_elbow", "l_shoulder": "l_elbow", "r_knee": "r_heel", "l_knee": "l_heel"}
+
+
+def limb_directions(points: np.ndarray, frame: np.ndarray, partners: dict[int, int]) -> np.ndarray:
+    """(14, 3) unit directions, in ``frame``, from landmark ``l`` to ``partners[l]`` (zeros elsewhere).
+
+    Under the mirror image with labels swapped they change like oriented normals (``MIRROR_SIGNS``).
+    """
+    p = np.asarray(points, float)
+    d = np.zeros((len(p), 3))
+    for a, b in partners.items():
+        v = (p[b] - p[a]) @ np.asarray(frame, float).T
+        n = np.linalg.norm(v)
+        d[a] = v / n if n > 0 else 0.0
+    return d

@@ -6,8 +6,10 @@ import pytest
 from scipy.spatial import cKDTree
 
 from data_schema.errors import InputError, SchemaError
+from data_schema.landmarks import LANDMARK_INDEX
 from data_schema.scan import scan_from_arrays
 from lmnet import LandmarkModel, LandmarkOption
+from lmnet.orientation import LIMB_PARTNERS
 
 
 def _errors(option, truth):
@@ -64,6 +66,7 @@ def test_save_load_round_trip(trained, faust, feature_cache, tmp_path):
     assert loaded.graph == trained.graph
     assert loaded.features == trained.features
     assert loaded.k_ == trained.k_
+    assert set(loaded.orient_cond_) == set(trained.orient_cond_) == {LANDMARK_INDEX[n] for n in LIMB_PARTNERS}
     ft = trained.item_features(faust["tr_reg_041"], feature_cache)
     a, b = trained.predict_features(ft), loaded.predict_features(ft)
     for x, y in zip(a, b):
@@ -79,7 +82,7 @@ def test_pgmpy_inference_gives_the_same_options(trained, faust, feature_cache):
     ref = trained.predict_features(ft)
     other = LandmarkModel(graph=trained.graph, features=trained.features, n_candidates=trained.n_candidates,
                           inference="pgmpy")
-    for k in ("mean_", "loc_", "desc_", "edge_", "orient_", "ref_cloud_"):
+    for k in ("mean_", "loc_", "desc_", "edge_", "orient_", "orient_cond_", "ref_cloud_"):
         setattr(other, k, getattr(trained, k))
     other._prepare()
     got = other.predict_features(ft)

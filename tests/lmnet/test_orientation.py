@@ -7,7 +7,7 @@ from scipy.spatial import cKDTree
 from data_schema.database import shared_database
 from data_schema.landmarks import LANDMARK_INDEX, MIRROR_PERMUTATION
 from lmnet import LandmarkModel
-from lmnet.orientation import MIRROR_SIGNS, body_frame, oriented_normals
+from lmnet.orientation import LIMB_PARTNERS, MIRROR_SIGNS, body_frame, limb_directions, oriented_normals
 
 
 def test_body_frame_on_real_bodies_and_mirror_images():
@@ -43,7 +43,7 @@ def test_orientation_and_refinement_improve_the_held_out_subject(trained, faust,
     errors = {}
     for name, kw in variants.items():
         m = LandmarkModel(graph=trained.graph, features=trained.features, n_candidates=trained.n_candidates, **kw)
-        for k in ("mean_", "loc_", "desc_", "edge_", "orient_", "ref_cloud_"):
+        for k in ("mean_", "loc_", "desc_", "edge_", "orient_", "orient_cond_", "ref_cloud_"):
             setattr(m, k, getattr(trained, k))
         m._prepare()
         errs, off_sample = [], 0
@@ -73,6 +73,51 @@ def test_version_1_models_still_load(trained, faust, feature_cache, tmp_path):
     np.savez(tmp_path / "v1.npz", **arrays)
     old = LandmarkModel.load(tmp_path / "v1.npz")
     assert old.orient_ is None and old.orient_weight == 0.0
+    options = old.predict_features(trained.item_features(faust["tr_reg_043"], feature_cache))
+    assert len(options) == 8
+    assert np.linalg.norm(options[0].points - faust["tr_reg_043"].landmarks_m, axis=1).mean() < 0.08
+
+
+def test_limb_conditioned_normals(trained, faust):
+    """The shoulders' and knees' normals, conditioned on the upper arm / shank direction: narrower
+    than the unconditioned ones on real bodies, mirror-consistent, and moving with the limb."""
+    cond = trained.orient_cond_
+    assert set(cond) == {LANDMARK_INDEX[n] for n in LIMB_PARTNERS}
+    for name in ("r_shoulder", "l_shoulder"):
+        l = LANDMARK_INDEX[name]
+        assert np.trace(cond[l].cov) < 0.9 * np.trace(trained.orient_[l].cov)
+    # mirror images: the left shoulder given the mirrored arm is the mirrored right shoulder
+    r, l = LANDMARK_INDEX["r_shoulder"], LANDMARK_INDEX["l_shoulder"]
+    rng = np.random.default_rng(0)
+    for d in rng.normal(size=(5, 3)):
+        d /= np.linalg.norm(d)
+        assert np.allclose(cond[l].given(d * MIRROR_SIGNS).mean, cond[r].given(d).mean * MIRROR_SIGNS, atol=1e-9)
+    # on a real body, the arm's direction from its landmarks moves the expected shoulder normal
+    # towards the normal actually found there
+    item = faust["tr_reg_049"]
+    scan, lm = item.load_scan(), item.landmarks_m
+    frame = body_frame(lm)
+    _, vid = cKDTree(scan.vertices).query(lm)
+    o = oriented_normals(scan.normals[vid], frame)
+    d = limb_directions(lm, frame, {r: LANDMARK_INDEX["r_elbow"], l: LANDMARK_INDEX["l_elbow"]})
+    for k in (r, l):
+        assert np.allclose(np.linalg.norm(d[k]), 1.0)
+        here = cond[k].given(d[k]).logpdf(o[k])
+        assert here > trained.orient_[k].logpdf(o[k])           # better than ignoring the arm
+        assert here > cond[k].given(-d[k]).logpdf(o[k]) + 2.0   # and than a wrongly pointing arm
+
+
+def test_version_2_models_still_load(trained, faust, feature_cache, tmp_path):
+    path = trained.save(tmp_path / "m.npz")
+    with np.load(path) as a:
+        arrays = {k: a[k] for k in a.files if not k.startswith("cond_")}
+    header = json.loads(bytes(arrays["header"]).decode())
+    header["version"] = 2
+    del header["orient_limbs"]
+    arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
+    np.savez(tmp_path / "v2.npz", **arrays)
+    old = LandmarkModel.load(tmp_path / "v2.npz")
+    assert old.orient_ is not None and old.orient_cond_ is None
     options = old.predict_features(trained.item_features(faust["tr_reg_043"], feature_cache))
     assert len(options) == 8
     assert np.linalg.norm(options[0].points - faust["tr_reg_043"].landmarks_m, axis=1).mean() < 0.08
