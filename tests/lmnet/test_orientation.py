@@ -2,6 +2,7 @@
 import json
 
 import numpy as np
+import pytest
 from scipy.spatial import cKDTree
 
 from data_schema.database import shared_database
@@ -62,22 +63,6 @@ def test_orientation_and_refinement_improve_the_held_out_subject(trained, faust,
     assert errors["full"] < errors["plain"], errors
 
 
-def test_version_1_models_still_load(trained, faust, feature_cache, tmp_path):
-    path = trained.save(tmp_path / "m.npz")
-    with np.load(path) as a:
-        arrays = {k: a[k] for k in a.files if not k.startswith("orient_")}
-    header = json.loads(bytes(arrays["header"]).decode())
-    header["version"] = 1
-    del header["orient_weight"]
-    arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
-    np.savez(tmp_path / "v1.npz", **arrays)
-    old = LandmarkModel.load(tmp_path / "v1.npz")
-    assert old.orient_ is None and old.orient_weight == 0.0
-    options = old.predict_features(trained.item_features(faust["tr_reg_043"], feature_cache))
-    assert len(options) == 8
-    assert np.linalg.norm(options[0].points - faust["tr_reg_043"].landmarks_m, axis=1).mean() < 0.08
-
-
 def test_limb_conditioned_normals(trained, faust):
     """The shoulders' and knees' normals, conditioned on the upper arm / shank direction: narrower
     than the unconditioned ones on real bodies, mirror-consistent, and moving with the limb."""
@@ -107,17 +92,23 @@ def test_limb_conditioned_normals(trained, faust):
         assert here > cond[k].given(-d[k]).logpdf(o[k]) + 2.0   # and than a wrongly pointing arm
 
 
-def test_version_2_models_still_load(trained, faust, feature_cache, tmp_path):
+@pytest.mark.parametrize("version", [1, 2])
+def test_older_model_versions_still_load(version, trained, faust, feature_cache, tmp_path):
+    """Version 1 had no oriented-normal term, version 2 no limb-conditioned one."""
+    dropped = {1: ("orient_", "cond_"), 2: ("cond_",)}[version]
     path = trained.save(tmp_path / "m.npz")
     with np.load(path) as a:
-        arrays = {k: a[k] for k in a.files if not k.startswith("cond_")}
+        arrays = {k: a[k] for k in a.files if not k.startswith(dropped)}
     header = json.loads(bytes(arrays["header"]).decode())
-    header["version"] = 2
+    header["version"] = version
     del header["orient_limbs"]
+    if version == 1:
+        del header["orient_weight"]
     arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
-    np.savez(tmp_path / "v2.npz", **arrays)
-    old = LandmarkModel.load(tmp_path / "v2.npz")
-    assert old.orient_ is not None and old.orient_cond_ is None
+    np.savez(tmp_path / "old.npz", **arrays)
+    old = LandmarkModel.load(tmp_path / "old.npz")
+    assert old.orient_cond_ is None
+    assert (old.orient_ is None and old.orient_weight == 0.0) if version == 1 else old.orient_ is not None
     options = old.predict_features(trained.item_features(faust["tr_reg_043"], feature_cache))
     assert len(options) == 8
     assert np.linalg.norm(options[0].points - faust["tr_reg_043"].landmarks_m, axis=1).mean() < 0.08
