@@ -63,6 +63,7 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from data_schema.atomic import write_json
 from data_schema.errors import InputError, MissingFileError
 from data_schema.result import jsonable
 
@@ -446,7 +447,7 @@ def run_scan(spec: JobSpec, item: BatchInput, out_dir: str | os.PathLike, contex
         if not (tmp / "report.json").exists():
             if not isinstance(report, dict):
                 raise RuntimeError("the job wrote no report.json and returned no report")
-            _atomic_write_json(tmp / "report.json", jsonable(report))
+            write_json(tmp / "report.json", jsonable(report), fsync=True)
         report_on_disk = json.loads((tmp / "report.json").read_text())
         why = validate_result(tmp, spec.outputs)
         if why:
@@ -532,20 +533,6 @@ def _worker_main(conn, spec: JobSpec, out_dir: str, max_tasks: int, parent_pid: 
 # Manifest
 # --------------------------------------------------------------------------------------------------
 
-def _atomic_write_json(path: Path, doc) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(doc, fh, indent=1)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
 def read_manifest(out_dir: str | os.PathLike) -> dict | None:
     """The batch manifest of ``out_dir`` (None if absent or unreadable)."""
     p = Path(out_dir) / MANIFEST
@@ -598,7 +585,7 @@ class _Manifest:
         doc["scans"] = [self.entries[i] for i in self.order]
         if self.extra:
             doc["other_scans"] = self.extra
-        _atomic_write_json(self.path, jsonable(doc))
+        write_json(self.path, jsonable(doc), fsync=True)
 
 
 # --------------------------------------------------------------------------------------------------

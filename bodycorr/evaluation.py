@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from data_schema.atomic import write_json
+
 
 def closest_surface_points(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray):
     """Closest point of a triangle mesh to each query point: ``(face_ids, bary, distance)``."""
@@ -344,8 +346,6 @@ def evaluate_database(db, out_root: Path, *, template=None, model=None, units: s
     results, resumable), into ``out_root/results/<id>/``; finished ones are kept between runs. Writes
     ``evaluation.json``, ``evaluation.md`` and plots into ``out_root``.
     """
-    import json
-
     from data_schema.template import load_template
 
     from .assets import default_template
@@ -371,9 +371,7 @@ def evaluate_database(db, out_root: Path, *, template=None, model=None, units: s
     for row in metrics["items"]:
         if row["id"] in failures:
             row["reason"] = failures[row["id"]]
-    tmp = out_root / "evaluation.json.tmp"
-    tmp.write_text(json.dumps(metrics, indent=1))
-    tmp.replace(out_root / "evaluation.json")
+    write_json(out_root / "evaluation.json", metrics)
     plots = write_plots(metrics, out_root, results_dir)
     md = markdown_report(metrics)
     if plots:

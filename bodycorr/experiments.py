@@ -15,6 +15,7 @@ import logging
 import time
 from pathlib import Path
 
+from data_schema.atomic import write_text
 from data_schema.landmarks import LANDMARK_NAMES
 
 log = logging.getLogger(__name__)
@@ -82,15 +83,9 @@ def training_sets(test_db, out: str | Path, *, n: int = 100, seed: int = 1, vari
     out.mkdir(parents=True, exist_ok=True)
     doc = {"experiment": "training-sets", "n": n, "seed": seed, "graph": graph,
            "test": getattr(test_db, "name", None), "results": results}
-    _write_atomic(out / "training_sets.json", json.dumps(doc, indent=1, default=float))
-    _write_atomic(out / "training_sets.md", training_sets_markdown(results, test=str(doc["test"]), n=n, seed=seed))
+    write_text(out / "training_sets.json", json.dumps(doc, indent=1, default=float))
+    write_text(out / "training_sets.md", training_sets_markdown(results, test=str(doc["test"]), n=n, seed=seed))
     return results
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
 
 
 def _f(x, fmt):

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from data_schema.atomic import write_text
 from data_schema.landmarks import LANDMARK_NAMES, MIRROR_PERMUTATION
 
 log = logging.getLogger(__name__)
@@ -135,9 +136,5 @@ def write_results(result: dict, out_dir: str | Path, stem: str = "landmark_eval"
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     for suffix, text in ((".json", json.dumps(result, indent=1)), (".md", markdown(result, title))):
-        p = out_dir / f"{stem}{suffix}"
-        tmp = p.with_name(p.name + ".tmp")
-        tmp.write_text(text)
-        tmp.replace(p)
-        paths.append(p)
+        paths.append(write_text(out_dir / f"{stem}{suffix}", text))
     return paths

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 import fitting
+from data_schema.atomic import atomic_path
 from data_schema.landmark_io import write_landmarks
 from data_schema.landmarks import as_dict
 from data_schema.result import write_result
@@ -26,9 +27,8 @@ def write_ply(path: Path, vertices, faces) -> None:
     """A PLY mesh written atomically."""
     import trimesh
 
-    tmp = path.with_name(path.name + ".tmp.ply")
-    trimesh.Trimesh(np.asarray(vertices, float), np.asarray(faces, np.int64), process=False).export(str(tmp))
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        trimesh.Trimesh(np.asarray(vertices, float), np.asarray(faces, np.int64), process=False).export(str(tmp))
 
 
 def draw_fit(path, scan, landmarks, template_faces, posed, fitted, title: str = "", truth=None) -> Path:

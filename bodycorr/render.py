@@ -33,6 +33,8 @@ from typing import Sequence
 
 import numpy as np
 
+from data_schema.atomic import atomic_path
+
 log = logging.getLogger(__name__)
 
 #: Named views: (elevation, azimuth) in degrees, azimuth about ``up`` from ``front`` towards the
@@ -324,8 +326,8 @@ def render_panels(panels: Sequence[Panel], path, *, panel_size=(4, 6), dpi: int 
 
     The image is ``len(panels) * panel_size[0] * dpi`` by ``panel_size[1] * dpi`` pixels.
     """
-    from matplotlib.figure import Figure
     from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     panels = list(panels)
     if not panels:
@@ -341,10 +343,8 @@ def render_panels(panels: Sequence[Panel], path, *, panel_size=(4, 6), dpi: int 
         _draw_panel(ax, panel, box_aspect=(top - 0.01) * h / w, cache=cache)
     if title:
         fig.suptitle(title, fontsize=11, y=0.99, va="top")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.png")
-    fig.savefig(tmp, dpi=dpi, format="png", facecolor="white")
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png", facecolor="white")
     return path
 
 

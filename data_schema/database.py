@@ -35,6 +35,7 @@ from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
+from .atomic import write_json
 from .errors import InputError, MissingFileError, SchemaError
 from .landmark_io import read_vertex_id_table
 from .landmarks import LANDMARK_NAMES, as_array, as_dict
@@ -135,9 +136,7 @@ def write_manifest(root: str | Path, items: list[dict], units: str = "m", extra:
            "landmark_order": list(LANDMARK_NAMES), "items": out}
     doc.update(extra or {})
     validate(doc, "landmark_db", path=root / MANIFEST)
-    tmp = root / (MANIFEST + ".tmp")
-    tmp.write_text(json.dumps(doc, indent=1))
-    tmp.replace(root / MANIFEST)
+    write_json(root / MANIFEST, doc)
     return root / MANIFEST
 
 

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .atomic import write_json
 from .errors import CorruptFileError, LandmarkError, MissingFileError
 from .landmarks import LANDMARK_NAMES, N_LANDMARKS, as_array, as_dict
 from .schemas import validate
@@ -51,10 +52,7 @@ def write_landmarks(path: str | Path, points: np.ndarray, units: str, **extra) -
     path = Path(path)
     doc = landmarks_document(points, units, **extra)
     validate(doc, "landmarks", path=path)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(doc, indent=1))
-    tmp.replace(path)
-    return path
+    return write_json(path, doc)
 
 
 def read_vertex_id_table(path: str | Path) -> tuple[np.ndarray, str]:

@@ -46,6 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .atomic import atomic_path, write_json
 from .errors import MissingFileError, SchemaError
 from .units import normalize_units
 
@@ -128,12 +129,6 @@ def _check(a: dict) -> list[str]:
     return problems
 
 
-def _atomic_write_bytes(path: Path, write) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    write(tmp)
-    tmp.replace(path)
-
-
 def write_result(out_dir: str | Path, corr: Correspondence, report: dict) -> tuple[Path, Path]:
     """Write ``correspondence.npz`` and ``report.json`` into ``out_dir`` (created if needed)."""
     out = Path(out_dir)
@@ -141,13 +136,12 @@ def write_result(out_dir: str | Path, corr: Correspondence, report: dict) -> tup
     header = {"format": RESULT_FORMAT, "version": RESULT_VERSION, "units": corr.units,
               **{k: v for k, v in corr.meta.items() if k != "path"}}
     npz = out / "correspondence.npz"
-    tmp = out / "correspondence.tmp.npz"
-    np.savez_compressed(tmp, header=np.array(json.dumps(header)),
-                        **{name: getattr(corr, name) for name in _ARRAYS})
-    tmp.replace(npz)
+    with atomic_path(npz) as tmp:
+        np.savez_compressed(tmp, header=np.array(json.dumps(header)),
+                            **{name: getattr(corr, name) for name in _ARRAYS})
     rep = {"format": REPORT_FORMAT, "version": RESULT_VERSION, "units": corr.units, **report}
     rj = out / "report.json"
-    _atomic_write_bytes(rj, lambda p: p.write_text(json.dumps(jsonable(rep), indent=1)))
+    write_json(rj, jsonable(rep))
     return npz, rj
 
 

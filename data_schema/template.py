@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from . import skeleton as sk
+from .atomic import atomic_path
 from .errors import MissingFileError, SchemaError
 from .landmarks import N_LANDMARKS
 from .schemas import validate
@@ -127,15 +128,14 @@ class Template:
 def save_template(template: Template, path: str | Path) -> Path:
     """Write a template to one compressed NPZ file (atomically)."""
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp.npz")
     optional = {} if template.source_vertex_ids is None else {"source_vertex_ids": template.source_vertex_ids}
-    np.savez_compressed(
-        tmp,
-        header=np.array(json.dumps(template.header())),
-        vertices=template.vertices, faces=template.faces, landmark_ids=template.landmark_ids,
-        joints=template.joints, weights=template.weights, **optional,
-    )
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        np.savez_compressed(
+            tmp,
+            header=np.array(json.dumps(template.header())),
+            vertices=template.vertices, faces=template.faces, landmark_ids=template.landmark_ids,
+            joints=template.joints, weights=template.weights, **optional,
+        )
     return path
 
 

@@ -26,6 +26,8 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
+from data_schema.atomic import atomic_path
+
 from .canonical import CanonicalForm, classical_mds
 from .geodesics import GeodesicSolver, farthest_point_sample, sample_distance_matrix, working_mesh
 
@@ -276,7 +278,6 @@ class FeatureCache:
         ft = compute()
         self._mem[k] = ft
         if file is not None:
-            tmp = file.with_name(file.stem + ".tmp.npz")
-            np.savez(tmp, **features_to_arrays(ft))
-            tmp.replace(file)
+            with atomic_path(file) as tmp:
+                np.savez(tmp, **features_to_arrays(ft))
         return ft

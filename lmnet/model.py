@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
+from data_schema.atomic import atomic_path
 from data_schema.errors import CorruptFileError, InputError, MissingFileError, SchemaError
 from data_schema.landmarks import LANDMARK_INDEX, LANDMARK_NAMES, MIRROR_PERMUTATION, N_LANDMARKS
 
@@ -45,8 +46,8 @@ from .canonical import FLIPS
 from .chirality import chirality
 from .features import FeatureCache, FeatureParams, ScanFeatures, add_queries, compute_features
 from .graph import LandmarkGraph, graph_from_edges, load_graph
-from .orientation import LIMB_PARTNERS, MIRROR_SIGNS, body_frame, limb_directions, oriented_normals
 from .inference import elimination_width, map_max_sum, map_pgmpy, min_fill_order
+from .orientation import LIMB_PARTNERS, MIRROR_SIGNS, body_frame, limb_directions, oriented_normals
 
 log = logging.getLogger(__name__)
 
@@ -518,9 +519,8 @@ class LandmarkModel:
             arrays["cond_landmark"] = np.array([l for l, _ in conds], dtype=np.int64)
             for key in ("mean_n", "mean_d", "gain", "cov"):
                 arrays[f"cond_{key}"] = np.stack([getattr(c, key) for _, c in conds])
-        tmp = path.with_name(path.name + ".tmp.npz")
-        np.savez_compressed(tmp, **arrays)
-        tmp.replace(path)
+        with atomic_path(path) as tmp:
+            np.savez_compressed(tmp, **arrays)
         return path
 
     @classmethod

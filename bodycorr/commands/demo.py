@@ -23,7 +23,6 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    import json
     import shutil
 
     import numpy as np
@@ -31,14 +30,15 @@ def run(args) -> int:
     from bodycorr.assets import demo_scan_paths
     from bodycorr.commands.correspond import print_summary
     from bodycorr.pipeline import correspond_file
+    from data_schema.atomic import write_json
 
     out = Path(args.out)
     scan_path, truth_path = demo_scan_paths()
     report = correspond_file(scan_path, out, progress=not args.quiet)
     shutil.copyfile(scan_path, out / "scan.ply")
     if truth_path is not None:
-        from bodycorr.evaluation import ErrorSummary, map_correspondence_error, read_result
         from bodycorr.assets import default_template
+        from bodycorr.evaluation import ErrorSummary, map_correspondence_error, read_result
         from data_schema import load_scan
 
         scan = load_scan(scan_path)
@@ -48,9 +48,7 @@ def run(args) -> int:
         e = map_correspondence_error(fitted, default_template().faces, scan.vertices, z["face"][src], z["bary"][src])
         summary = ErrorSummary.of(e).as_dict()
         report["demo_truth"] = {"correspondence_error": summary}
-        tmp = out / "report.json.tmp"
-        tmp.write_text(json.dumps(report, indent=1))
-        tmp.replace(out / "report.json")
+        write_json(out / "report.json", report)
         if not args.quiet:
             print(f"correspondence error against the demo scan's known truth: {summary['mean_cm']:.2f} cm mean, "
                   f"{100 * summary['under_5cm']:.0f}% under 5 cm")

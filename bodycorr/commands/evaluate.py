@@ -1,7 +1,6 @@
 """bodycorr evaluate: the whole pipeline over a database, measured like the paper and the field."""
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 NAME = "evaluate"

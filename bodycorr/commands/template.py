@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from data_schema.atomic import atomic_path
+
 NAME = "template"
 HELP = "write the rigged template (mesh, landmarks, picture) to a folder"
 DESCRIPTION = """\
@@ -56,9 +58,8 @@ def export_template(template, out: Path) -> dict[str, Path]:
 
     colors = (bone_colors(template.weights.shape[1])[template.dominant_bone] * 255).round().astype(np.uint8)
     mesh = trimesh.Trimesh(template.vertices, template.faces, vertex_colors=colors, process=False)
-    tmp = paths["mesh"].with_name("template.tmp.ply")
-    mesh.export(tmp, file_type="ply")
-    tmp.replace(paths["mesh"])
+    with atomic_path(paths["mesh"]) as tmp:
+        mesh.export(tmp, file_type="ply")
 
     write_landmarks(paths["landmarks"], template.landmarks, "m", template=template.name,
                     vertex_ids={n: int(i) for n, i in zip(_names(), template.landmark_ids)})

@@ -36,9 +36,8 @@ def add_arguments(p) -> None:
 def _load_colors(spec: str, template) -> "np.ndarray":
     import numpy as np
 
-    from data_schema.errors import InputError, MissingFileError
-
     from bodycorr.transfer import checker_colors
+    from data_schema.errors import InputError, MissingFileError
     if spec == "checker":
         return checker_colors(template.vertices)
     if spec == "bones":
@@ -63,17 +62,14 @@ def _load_colors(spec: str, template) -> "np.ndarray":
 
 
 def run(args) -> int:
-    import json
-
     import numpy as np
 
+    from bodycorr.assets import default_template
+    from bodycorr.transfer import read_feature_points, transfer_points, transfer_vertex_values
     from data_schema import load_scan, load_template
+    from data_schema.atomic import atomic_path, write_json
     from data_schema.errors import InputError
     from data_schema.result import read_result
-
-    from bodycorr.assets import default_template
-    from bodycorr.outputs import write_ply
-    from bodycorr.transfer import read_feature_points, transfer_points, transfer_vertex_values
 
     if not (args.colors or args.uv or args.feature_points):
         raise InputError("nothing to transfer", hint="give --colors, --uv and/or --feature-points")
@@ -93,9 +89,8 @@ def run(args) -> int:
         import trimesh
         m = trimesh.Trimesh(scan.to_file_units(scan.vertices), scan.faces, process=False,
                             vertex_colors=(255 * sc).astype(np.uint8))
-        tmp = out / "transfer_colors.tmp.ply"
-        m.export(tmp)
-        tmp.replace(out / "transfer_colors.ply")
+        with atomic_path(out / "transfer_colors.ply") as tmp:
+            m.export(tmp)
         picture_layers.append(("colours", tc, sc))
         print(f"wrote {out / 'transfer_colors.ply'}") if not args.quiet else None
     if args.uv:
@@ -111,9 +106,7 @@ def run(args) -> int:
         pts = transfer_points(corr, ids)
         doc = {"units": corr.units, "points": {n: [float(x) for x in p] for n, p in zip(names, pts)},
                "template_vertex_ids": {n: int(i) for n, i in zip(names, ids)}}
-        tmp = out / "feature_points.json.tmp"
-        tmp.write_text(json.dumps(doc, indent=1))
-        tmp.replace(out / "feature_points.json")
+        write_json(out / "feature_points.json", doc)
         feature = (template.vertices[ids], pts * scan.scale)
         print(f"wrote {out / 'feature_points.json'}") if not args.quiet else None
     if not args.no_picture:

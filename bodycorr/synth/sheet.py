@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from data_schema.atomic import atomic_path
+
 
 def contact_sheet(database: str | Path, path: str | Path, n: int = 12, columns: int = 6) -> Path:
     """Render the first ``n`` scans of a database (facing the camera, landmarks in red) to ``path``.
@@ -41,8 +43,6 @@ def contact_sheet(database: str | Path, path: str | Path, n: int = 12, columns: 
         width = max(im.shape[1] for im in rows)
         rows = [np.pad(im, ((0, 0), (0, width - im.shape[1]), (0, 0)), constant_values=1.0) for im in rows]
         sheet = np.concatenate(rows, axis=0)
-        out_tmp = path.with_name(path.name + ".tmp.png")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        mpimg.imsave(out_tmp, sheet)
-        out_tmp.replace(path)
+        with atomic_path(path) as out_tmp:
+            mpimg.imsave(out_tmp, sheet)
     return path

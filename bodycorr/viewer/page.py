@@ -18,6 +18,8 @@ import re
 from importlib import resources
 from pathlib import Path
 
+from data_schema.atomic import write_text
+
 from .payload import DEFAULT_MAX_FACES, build_scene
 from .reader import BatchData, ResultData, read_batch, read_result
 
@@ -31,15 +33,6 @@ def _static(name: str) -> str:
 def _json_for_script(obj) -> str:
     """JSON safe inside a <script> element (no '</' can close it early, no '<!--')."""
     return json.dumps(obj, separators=(",", ":"), allow_nan=False).replace("</", "<\\/").replace("<!--", "<\\!--")
-
-
-def _write_atomic(path: Path, text: str) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
-    return path
 
 
 def scene_page(scene: dict) -> str:
@@ -66,7 +59,7 @@ def scene_page(scene: dict) -> str:
 def write_result_page(result: ResultData, out: str | Path, *, max_faces: int = DEFAULT_MAX_FACES,
                       heat_max_mm: float | None = None) -> Path:
     """Write the viewer page of one read result; returns its path."""
-    return _write_atomic(Path(out), scene_page(build_scene(result, max_faces=max_faces, heat_max_mm=heat_max_mm)))
+    return write_text(Path(out), scene_page(build_scene(result, max_faces=max_faces, heat_max_mm=heat_max_mm)))
 
 
 def view_result(folder: str | Path, out: str | Path | None = None, *, ground_truth=None, scan=None,
@@ -198,4 +191,4 @@ def view_batch(folder: str | Path, out: str | Path | None = None, *, single_file
                 log.warning("%s: no viewer (%s)", e.id, exc)
                 row["reason"] = (row["reason"] + "; " if row["reason"] else "") + f"viewer: {exc}"
         rows.append(row)
-    return _write_atomic(out, index_page(batch, rows, embeds if single_file else None))
+    return write_text(out, index_page(batch, rows, embeds if single_file else None))
