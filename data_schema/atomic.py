@@ -49,6 +49,14 @@ def write_text(path: str | Path, text: str, *, fsync: bool = False) -> Path:
     return path
 
 
+def write_bytes(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically."""
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
+    return path
+
+
 def write_json(path: str | Path, doc, *, fsync: bool = False) -> Path:
     """Write ``doc`` as indented JSON to ``path`` atomically (see :func:`write_text`)."""
     return write_text(path, json.dumps(doc, indent=1), fsync=fsync)

@@ -52,6 +52,7 @@ if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
 from data_schema import skeleton as sk  # noqa: E402
+from data_schema.atomic import write_bytes  # noqa: E402
 from data_schema.makehuman import (DECIMETER, mpfb2_root, read_macro_config, read_obj, read_target,  # noqa: E402
                                    read_vertex_groups)
 from data_schema.template import load_template  # noqa: E402
@@ -218,10 +219,7 @@ def save(doc: dict, path: Path) -> Path:
     buf = io.BytesIO()
     np.savez_compressed(buf, header=np.array(json.dumps(doc["header"])),
                         **{k: v for k, v in doc.items() if k != "header"})
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(buf.getvalue())
-    tmp.replace(path)
-    return path
+    return write_bytes(path, buf.getvalue())
 
 
 def main(argv=None) -> int:

@@ -13,16 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
+from data_schema.atomic import write_bytes
+
 _EPOCH = (1980, 1, 1, 0, 0, 0)
-
-
-def _atomic_write(path: Path, data: bytes) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(data)
-    tmp.replace(path)
-    return path
 
 
 def ply_bytes(vertices: np.ndarray, faces: np.ndarray) -> bytes:
@@ -35,7 +28,7 @@ def ply_bytes(vertices: np.ndarray, faces: np.ndarray) -> bytes:
 
 def save_ply(path: str | Path, vertices: np.ndarray, faces: np.ndarray) -> Path:
     """Write a binary PLY atomically."""
-    return _atomic_write(Path(path), ply_bytes(vertices, faces))
+    return write_bytes(Path(path), ply_bytes(vertices, faces))
 
 
 def npz_bytes(**arrays: np.ndarray) -> bytes:
@@ -54,4 +47,4 @@ def npz_bytes(**arrays: np.ndarray) -> bytes:
 
 def save_npz(path: str | Path, **arrays: np.ndarray) -> Path:
     """Write a deterministic compressed NPZ atomically."""
-    return _atomic_write(Path(path), npz_bytes(**arrays))
+    return write_bytes(Path(path), npz_bytes(**arrays))
