@@ -39,7 +39,7 @@ from scipy.spatial import cKDTree
 
 from data_schema.atomic import atomic_path
 from data_schema.errors import CorruptFileError, InputError, MissingFileError, SchemaError
-from data_schema.landmarks import LANDMARK_INDEX, LANDMARK_NAMES, MIRROR_PERMUTATION, N_LANDMARKS
+from data_schema.landmarks import LANDMARK_NAMES, MIRROR_PERMUTATION, N_LANDMARKS
 
 from .alignment import icp, procrustes
 from .canonical import FLIPS
@@ -47,7 +47,7 @@ from .chirality import chirality
 from .features import FeatureCache, FeatureParams, ScanFeatures, add_queries, compute_features
 from .graph import LandmarkGraph, graph_from_edges, load_graph
 from .inference import elimination_width, map_max_sum, map_pgmpy, min_fill_order
-from .orientation import LIMB_PARTNERS, MIRROR_SIGNS, body_frame, limb_directions, oriented_normals
+from .orientation import LIMB_PARTNER_INDEX, MIRROR_SIGNS, body_frame, limb_directions, oriented_normals
 
 log = logging.getLogger(__name__)
 
@@ -126,8 +126,7 @@ class _CondGauss:
     @classmethod
     def fit(cls, n: np.ndarray, d: np.ndarray, floor: float, shrink: float = 0.1) -> "_CondGauss":
         z = np.c_[n, d]
-        s = np.cov(z, rowvar=False)
-        s = (1 - shrink) * s + shrink * np.diag(np.diag(s))
+        s = _shrunk_cov(z, shrink)
         snn, snd, sdd = s[:3, :3], s[:3, 3:], s[3:, 3:] + 1e-3 * np.eye(3)
         gain = snd @ np.linalg.inv(sdd)
         return cls(z[:, :3].mean(axis=0), z[:, 3:].mean(axis=0), gain, snn - gain @ snd.T + floor * np.eye(3))
@@ -149,15 +148,16 @@ def _with_query_normals(ft: ScanFeatures, item) -> ScanFeatures:
     return replace(ft, query_normals=np.asarray(scan.normals, float)[idx])
 
 
+def _shrunk_cov(x: np.ndarray, shrink: float) -> np.ndarray:
+    """Sample covariance of the rows of ``x``, its off-diagonal part shrunk by ``shrink`` (0 for one row)."""
+    x = np.asarray(x, float)
+    cov = np.cov(x, rowvar=False) if len(x) > 1 else np.zeros((x.shape[1], x.shape[1]))
+    return (1 - shrink) * cov + shrink * np.diag(np.diag(cov))
+
+
 def _fit_gauss(x: np.ndarray, floor: float, shrink: float = 0.1) -> _Gauss:
     x = np.asarray(x, float)
-    mean = x.mean(axis=0)
-    if len(x) > 1:
-        cov = np.cov(x, rowvar=False)
-    else:
-        cov = np.zeros((x.shape[1], x.shape[1]))
-    cov = (1 - shrink) * cov + shrink * np.diag(np.diag(cov)) + floor * np.eye(x.shape[1])
-    return _Gauss(mean, cov)
+    return _Gauss(x.mean(axis=0), _shrunk_cov(x, shrink) + floor * np.eye(x.shape[1]))
 
 
 @dataclass
@@ -279,13 +279,12 @@ class LandmarkModel:
         if any(f.query_normals is None for f in feats):
             raise InputError("training features lack the normals at the landmarks",
                              hint="recompute them (compute_features with normals, or LandmarkModel.fit)")
-        partners = {LANDMARK_INDEX[a]: LANDMARK_INDEX[b] for a, b in LIMB_PARTNERS.items()}
         orient, limbs = [], []
         for f in feats:
             frame = body_frame(f.query_points)
             if frame is not None:
                 orient.append(oriented_normals(f.query_normals, frame))
-                limbs.append(limb_directions(f.query_points, frame, partners))
+                limbs.append(limb_directions(f.query_points, frame))
         orient, limbs = np.stack(orient), np.stack(limbs)           # (M', 14, 3) each
         if self.mirror_augment:
             refl = np.array([-1.0, 1.0, 1.0])
@@ -318,7 +317,7 @@ class LandmarkModel:
         self.desc_ = [_fit_gauss(descs[:, l], 2e-3) for l in range(N_LANDMARKS)]
         self.edge_ = [_fit_gauss(aligned[:, j] - aligned[:, i], floor_loc) for i, j in self.graph.edges]
         self.orient_ = [_fit_gauss(orient[:, l], ORIENT_FLOOR) for l in range(N_LANDMARKS)]
-        self.orient_cond_ = ({l: _CondGauss.fit(orient[:, l], limbs[:, l], ORIENT_FLOOR) for l in partners}
+        self.orient_cond_ = ({l: _CondGauss.fit(orient[:, l], limbs[:, l], ORIENT_FLOOR) for l in LIMB_PARTNER_INDEX}
                              if self.orient_limbs and len(orient) > 3 else None)
         rng = np.random.default_rng(self.seed)
         pooled = np.concatenate([((c @ r + t) - c0) @ rot for c, (r, t) in zip(clouds, transforms)])
@@ -391,8 +390,7 @@ class LandmarkModel:
         gauss = list(self.orient_)
         frame = body_frame(points) if self.orient_cond_ else None
         if frame is not None:
-            d = limb_directions(points, frame, {l: LANDMARK_INDEX[LIMB_PARTNERS[LANDMARK_NAMES[l]]]
-                                                for l in self.orient_cond_})
+            d = limb_directions(points, frame)
             for l, cond in self.orient_cond_.items():
                 gauss[l] = cond.given(d[l])
         return gauss

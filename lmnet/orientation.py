@@ -55,9 +55,12 @@ def oriented_normals(normals: np.ndarray, frame: np.ndarray) -> np.ndarray:
 #: elbow given the forearm was tried too: better on synthetic bodies, worse on SCAPE's and
 #: FAUST's real elbows, so it is not used.)
 LIMB_PARTNERS = {"r_shoulder": "r_elbow", "l_shoulder": "l_elbow", "r_knee": "r_heel", "l_knee": "l_heel"}
+#: The same as landmark indices.
+LIMB_PARTNER_INDEX = {LANDMARK_INDEX[a]: LANDMARK_INDEX[b] for a, b in LIMB_PARTNERS.items()}
 
 
-def limb_directions(points: np.ndarray, frame: np.ndarray, partners: dict[int, int]) -> np.ndarray:
+def limb_directions(points: np.ndarray, frame: np.ndarray,
+                    partners: dict[int, int] = LIMB_PARTNER_INDEX) -> np.ndarray:
     """(14, 3) unit directions, in ``frame``, from landmark ``l`` to ``partners[l]`` (zeros elsewhere).
 
     Under the mirror image with labels swapped they change like oriented normals (``MIRROR_SIGNS``).
