@@ -68,7 +68,8 @@ def evaluate_model(model, database, cache=None, progress: bool = False) -> dict:
     for item in tqdm(list(database), desc="evaluating", unit="mesh", disable=not progress):
         t0 = time.perf_counter()
         ft = model.item_features(item, cache)
-        options = model.predict_features(ft)
+        scan = item.load_scan()   # the mesh itself, for the tip refinement (lmnet.extremes)
+        options = model.predict_features(ft, mesh=(scan.vertices, scan.faces))
         dt = time.perf_counter() - t0
         truth = item.landmarks_m
         err = option_errors_mm(options, truth)

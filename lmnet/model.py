@@ -23,7 +23,11 @@ crotch and shoulders on the correct side (front or back) of the body, and re-sol
 landmark's candidates become the K working-mesh vertices nearest (in the canonical form) to its
 sample point, scored with the same potentials (vertex canonical coordinates from the Nystrom
 extension, the descriptor of the vertex's nearest sample, the vertex normal), and the MAP is
-solved once more. The 8 options are ranked by
+solved once more. Last, when the mesh is at hand (always in :meth:`predict`), the tip landmarks
+(head top, middle-finger tips, toe tips, backs of the heels) are moved to the surface extreme
+their definition names, within a geodesic neighbourhood of the prediction
+(:mod:`lmnet.extremes`; after the ranking, so the ranking and the automatic choice are those of
+the network alone). The 8 options are ranked by
 ``score = map_score + chirality_weight * chirality`` where ``chirality`` (see
 :mod:`lmnet.chirality`) tells the body from its mirror image using the surface's orientation.
 """
@@ -44,6 +48,7 @@ from data_schema.landmarks import LANDMARK_NAMES, MIRROR_PERMUTATION, N_LANDMARK
 from .alignment import icp, procrustes
 from .canonical import FLIPS
 from .chirality import chirality
+from .extremes import ExtremeParams, edge_graph, refine_extremes
 from .features import FeatureCache, FeatureParams, ScanFeatures, add_queries, compute_features
 from .graph import LandmarkGraph, graph_from_edges, load_graph
 from .inference import elimination_width, map_max_sum, map_pgmpy, min_fill_order
@@ -185,6 +190,11 @@ class LandmarkModel:
     refine : maximum Procrustes re-alignment rounds per option.
     refine_options : how many of the 8 options (the best after the first pass) are refined.
     mirror_augment : also train on the mirror image of every training body.
+    extremes : move the tip landmarks to the surface extremes their definitions name
+        (:mod:`lmnet.extremes`) when the mesh is given. Geometry only, nothing learnt, so model
+        files saved before it existed use it too. FAUST remeshed_10k (automatic): hands 23.1 /
+        36.4 -> 3.4 / 4.0 mm, toes 15.0 / 17.8 -> 1.9 / 1.7, heels 26.0 / 18.2 -> 3.5 / 4.3,
+        head 25.9 -> 23.3 (chosen on held-out synthetic bodies and SCAPE; ``benchmarks/RESULTS.md``).
     inference : ``numpy`` (max-sum, fast) or ``pgmpy`` (reference junction tree).
     seed : for the reference-cloud subsample.
     train_features : feature parameters for the training meshes (default: ``features``). A smaller
@@ -205,6 +215,7 @@ class LandmarkModel:
     orient_limbs: bool = True
     refine: int = 2
     refine_options: int = 4
+    extremes: bool = True
     mirror_augment: bool = True
     inference: str = "numpy"
     seed: int = 0
@@ -344,10 +355,19 @@ class LandmarkModel:
         """The 8 options for a :class:`~data_schema.scan.Scan`, best first."""
         self._check_fitted()
         ft = compute_features(scan.vertices, scan.faces, scan.normals, self.features, progress=progress)
-        return self.predict_features(ft)
+        return self.predict_features(ft, mesh=(scan.vertices, scan.faces))
 
-    def predict_features(self, ft: ScanFeatures) -> list[LandmarkOption]:
-        """The 8 options from precomputed features, best first."""
+    def predict_features(self, ft: ScanFeatures, mesh: tuple[np.ndarray, np.ndarray] | None = None
+                         ) -> list[LandmarkOption]:
+        """The 8 options from precomputed features, best first.
+
+        Parameters
+        ----------
+        ft : the scan's features (:func:`~lmnet.features.compute_features`).
+        mesh : the scan's ``(vertices (n, 3), faces (m, 3))``, the mesh ``ft`` was computed from.
+            Needed for the tip refinement (``extremes``); without it the tips stay where the
+            network put them.
+        """
         self._check_fitted()
         y = ft.canonical.coords
         first = []
@@ -359,6 +379,9 @@ class LandmarkModel:
             first.append((flip, x, chosen, value))
         ranked = sorted(range(len(first)), key=lambda k: -self._score(ft, *first[k][2:]))
         dense_tree = cKDTree(ft.vertex_coords) if self.dense_candidates > 0 and ft.vertex_coords is not None else None
+        if self.extremes and mesh is not None:
+            mesh_v = np.asarray(mesh[0], float)
+            graph = edge_graph(mesh_v, mesh[1])
         options = []
         for rank, k in enumerate(ranked):
             flip, x, chosen, value = first[k]
@@ -376,6 +399,8 @@ class LandmarkModel:
             if dense_tree is not None:
                 pts, normals, vids, value = self._dense_pass(ft, y, x, chosen, dense_tree, orient_g)
             chi = chirality(pts, normals)
+            if self.extremes and mesh is not None:
+                pts, vids = refine_extremes(mesh_v, graph, pts, vids, ExtremeParams())
             options.append(LandmarkOption(points=pts.copy(), score=float(value + self.chirality_weight * chi),
                                           flip=flip.copy(), vertex_ids=vids.copy(),
                                           map_score=float(value), chirality=chi))
@@ -494,6 +519,7 @@ class LandmarkModel:
                 "orient_weight": self.orient_weight if self.orient_ is not None else 0.0,
                 "orient_rounds": self.orient_rounds, "orient_limbs": self.orient_cond_ is not None,
                 "dense_candidates": self.dense_candidates, "refine": self.refine, "refine_options": self.refine_options,
+                "extremes": self.extremes,
                 "mirror_augment": self.mirror_augment, "seed": self.seed, "info": self.info_,
                 "landmark_order": list(LANDMARK_NAMES)}
 
@@ -551,6 +577,7 @@ class LandmarkModel:
                 orient_weight=header.get("orient_weight", 0.0), orient_rounds=header.get("orient_rounds", 1),
                 orient_limbs=header.get("orient_limbs", False),
                 dense_candidates=header.get("dense_candidates", 60), refine=header["refine"], refine_options=header.get("refine_options", 4),
+                extremes=header.get("extremes", True),
                 mirror_augment=header["mirror_augment"], seed=header["seed"])
         m.info_ = header.get("info", {})
         m.mean_ = arr["mean"]

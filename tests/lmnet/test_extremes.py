@@ -1,0 +1,128 @@
+"""Tip landmarks moved to the surface extremes (lmnet.extremes), alone and inside LandmarkModel."""
+import numpy as np
+import pytest
+from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
+
+from data_schema.landmark_io import read_landmarks
+from data_schema.landmarks import LANDMARK_INDEX
+from data_schema.scan import load_scan
+from lmnet import LandmarkModel
+from lmnet.extremes import EXTREME_LANDMARKS, edge_graph, extreme_direction, refine_extremes
+
+TIPS = [LANDMARK_INDEX[n] for n in EXTREME_LANDMARKS]
+OTHERS = [i for i in range(14) if i not in TIPS]
+#: How far (m, geodesically) each tip is moved back from its true place before refining.
+SHIFT = (0.035, 0.045)
+
+
+def _demo_body():
+    """The shipped synthetic demo body (made by bodycorr's generator) and its known landmarks."""
+    from bodycorr.assets import demo_scan_paths
+
+    path, _ = demo_scan_paths()
+    truth, _, _ = read_landmarks(path.parent / "demo_scan.landmarks.json")
+    return load_scan(path), truth
+
+
+def _faust_body():
+    from data_schema.database import shared_database
+
+    item = shared_database("faust_dev/registrations")["tr_reg_047"]
+    return item.load_scan(), item.landmarks_m
+
+
+def _pulled_back(vertices, graph, truth):
+    """The truth snapped to vertices, each tip moved 3.5-4.5 cm (geodesic) back from its extreme."""
+    _, vid = cKDTree(vertices).query(truth)
+    pts = vertices[vid]
+    dist = dijkstra(graph, directed=False, indices=vid[TIPS], limit=SHIFT[1] + 0.01)
+    moved = vid.copy()
+    for row, i in enumerate(TIPS):
+        ring = np.flatnonzero((dist[row] > SHIFT[0]) & (dist[row] < SHIFT[1]))
+        moved[i] = ring[np.argmin(vertices[ring] @ extreme_direction(EXTREME_LANDMARKS[row], pts))]
+    return vertices[moved], moved
+
+
+@pytest.mark.parametrize("body", ["synthetic demo body", "FAUST tr_reg_047"])
+def test_tips_return_to_the_surface_extremes(body, shared_data):
+    scan, truth = _demo_body() if body.startswith("synthetic") else _faust_body()
+    graph = edge_graph(scan.vertices, scan.faces)
+    start, start_ids = _pulled_back(scan.vertices, graph, truth)
+    pts, ids = refine_extremes(scan.vertices, graph, start, start_ids)
+    assert np.array_equal(scan.vertices[ids], pts)               # still vertices of the scan
+    assert np.array_equal(pts[OTHERS], start[OTHERS])             # only the tips move
+    before = np.linalg.norm(start - truth, axis=1)[TIPS]
+    after = np.linalg.norm(pts - truth, axis=1)[TIPS]
+    assert np.all(before > 0.03)                                  # the perturbation is real
+    assert np.all(after < before - 0.02), (before, after)
+    # Hands (middle-finger tips) come back within 6 mm; every tip within 16 mm (the heel's back
+    # is a flat stretch, the head's top a dome; the demo body's landmarks are 5 mm off its vertices).
+    hands = [EXTREME_LANDMARKS.index(n) for n in ("r_hand", "l_hand")]
+    assert np.all(after[hands] < 0.006), after
+    assert np.all(after < 0.016), after
+
+
+def test_neighbourhood_is_geodesic(shared_data):
+    """A separate blob just beyond the fingertip is near in space but not on the hand: the
+    refined hand stays on the finger (a Euclidean ball would jump onto the blob)."""
+    import trimesh
+
+    scan, truth = _faust_body()
+    hand = LANDMARK_INDEX["r_hand"]
+    _, vid = cKDTree(scan.vertices).query(truth)
+    tip = scan.vertices[vid[hand]]
+    d = extreme_direction("r_hand", scan.vertices[vid])
+    blob = trimesh.creation.icosphere(subdivisions=2, radius=0.01)
+    bv = np.asarray(blob.vertices) + tip + d * 0.02              # 1 cm beyond the fingertip's surface
+    v = np.concatenate([scan.vertices, bv])
+    f = np.concatenate([scan.faces, np.asarray(blob.faces) + len(scan.vertices)])
+    # (arrays, not a Scan: loading would drop the blob as debris)
+    # it does lie beyond the fingertip along the forearm, so a Euclidean ball would take it
+    reach = scan.vertices[np.linalg.norm(scan.vertices - tip, axis=1) < 0.2]
+    assert (bv @ d).max() > (reach @ d).max() + 0.005
+    graph = edge_graph(v, f)
+    start, start_ids = _pulled_back(v, graph, truth)
+    assert np.linalg.norm(v[start_ids[hand]] - bv, axis=1).min() < 0.2   # the blob is within reach
+    pts, ids = refine_extremes(v, graph, start, start_ids)
+    assert ids[hand] < len(scan.vertices)
+    assert np.linalg.norm(pts[hand] - tip) < 0.006
+
+
+def test_model_refines_tips_on_held_out_faust(trained, faust, feature_cache):
+    """On held-out FAUST bodies: the tips get better, the other landmarks and the ranking stay."""
+    plain = LandmarkModel(graph=trained.graph, features=trained.features, n_candidates=trained.n_candidates,
+                          extremes=False)
+    for k in ("mean_", "loc_", "desc_", "edge_", "orient_", "orient_cond_", "ref_cloud_"):
+        setattr(plain, k, getattr(trained, k))
+    plain._prepare()
+    tip_before, tip_after = [], []
+    for name in ("tr_reg_040", "tr_reg_043", "tr_reg_046"):
+        item = faust[name]
+        scan = item.load_scan()
+        ft = trained.item_features(item, feature_cache)
+        a = plain.predict_features(ft, mesh=(scan.vertices, scan.faces))
+        b = trained.predict_features(ft, mesh=(scan.vertices, scan.faces))
+        assert [o.score for o in a] == [o.score for o in b]
+        assert [tuple(o.flip) for o in a] == [tuple(o.flip) for o in b]
+        for x, y in zip(a, b):
+            assert np.array_equal(x.points[OTHERS], y.points[OTHERS])
+            assert np.array_equal(scan.vertices[y.vertex_ids], y.points)
+        # without the mesh, predict_features cannot refine: the network's tips
+        c = trained.predict_features(ft)
+        assert np.array_equal(c[0].points, a[0].points)
+        tip_before.append(np.linalg.norm(a[0].points - item.landmarks_m, axis=1)[TIPS])
+        tip_after.append(np.linalg.norm(b[0].points - item.landmarks_m, axis=1)[TIPS])
+    tip_before, tip_after = np.array(tip_before), np.array(tip_after)
+    assert tip_after.mean() < tip_before.mean() - 0.005, (tip_before.mean(0), tip_after.mean(0))
+    assert tip_after.mean() < 0.02, tip_after.mean(0)
+
+
+def test_extremes_flag_survives_save_and_load(trained, tmp_path):
+    off = LandmarkModel(graph=trained.graph, features=trained.features, n_candidates=trained.n_candidates,
+                        extremes=False)
+    for k in ("mean_", "loc_", "desc_", "edge_", "orient_", "orient_cond_", "ref_cloud_"):
+        setattr(off, k, getattr(trained, k))
+    off._prepare()
+    assert LandmarkModel.load(off.save(tmp_path / "off.lmnet.npz")).extremes is False
+    assert LandmarkModel.load(trained.save(tmp_path / "on.lmnet.npz")).extremes is True
