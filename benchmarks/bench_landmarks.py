@@ -1,7 +1,8 @@
 """Benchmark: landmark prediction time on 10k-vertex real scans (goal: at most 5 s per scan).
 
 Times ``load_scan`` + ``LandmarkModel.predict`` (geodesics, canonical form, descriptors, 8 options
-with exact MAP, the oriented-normal pass and the sub-sample refinement) on FAUST remeshed_10k scans, one at a time, and prints the figures.
+with exact MAP, the oriented-normal pass, the sub-sample refinement, the tips moved to their surface
+extremes and the elbows placed along the arm) on FAUST remeshed_10k scans, one at a time, and prints the figures.
 
     python benchmarks/bench_landmarks.py [--model MODEL] [--n 5]
 
@@ -53,7 +54,8 @@ def main() -> None:
     print(f"machine: {platform.machine()}, {os.cpu_count()} cpu, load average {load:.1f}; model: {origin}; "
           f"samples {model.features.n_samples}, K {model.k_}, graph {model.graph.name}, "
           f"oriented normals {'on' if model.orient_ is not None and model.orient_weight > 0 else 'off'}, "
-          f"refinement K {model.dense_candidates}")
+          f"refinement K {model.dense_candidates}, tip extremes {'on' if model.extremes else 'off'}, "
+          f"elbows along the arm {'on' if model.extremes and model.elbows else 'off'}")
     print(f"landmark prediction (load + predict, 8 options): median {statistics.median(times):.2f} s wall "
           f"(max {max(times):.2f}), median {statistics.median(cpu):.2f} s CPU (max {max(cpu):.2f}) over "
           f"{len(times)} scans of ~{int(statistics.mean(n_vertices))} vertices")

@@ -26,8 +26,9 @@ extension, the descriptor of the vertex's nearest sample, the vertex normal), an
 solved once more. Last, when the mesh is at hand (always in :meth:`predict`), the tip landmarks
 (head top, middle-finger tips, toe tips, backs of the heels) are moved to the surface extreme
 their definition names, within a geodesic neighbourhood of the prediction
-(:mod:`lmnet.extremes`; after the ranking, so the ranking and the automatic choice are those of
-the network alone). The 8 options are ranked by
+(:mod:`lmnet.extremes`), and the elbows are moved along the arm to their expected geodesic
+distance from the fingertip (:mod:`lmnet.limbs`); both after the ranking, so the ranking and the
+automatic choice are those of the network alone. The 8 options are ranked by
 ``score = map_score + chirality_weight * chirality`` where ``chirality`` (see
 :mod:`lmnet.chirality`) tells the body from its mirror image using the surface's orientation.
 """
@@ -49,6 +50,7 @@ from .alignment import icp, procrustes
 from .canonical import FLIPS
 from .chirality import chirality
 from .extremes import ExtremeParams, edge_graph, refine_extremes
+from .limbs import place_elbows, surface_scale
 from .features import FeatureCache, FeatureParams, ScanFeatures, add_queries, compute_features
 from .graph import LandmarkGraph, graph_from_edges, load_graph
 from .inference import elimination_width, map_max_sum, map_pgmpy, min_fill_order
@@ -195,6 +197,9 @@ class LandmarkModel:
         files saved before it existed use it too. FAUST remeshed_10k (automatic): hands 23.1 /
         36.4 -> 3.4 / 4.0 mm, toes 15.0 / 17.8 -> 1.9 / 1.7, heels 26.0 / 18.2 -> 3.5 / 4.3,
         head 25.9 -> 23.3 (chosen on held-out synthetic bodies and SCAPE; ``benchmarks/RESULTS.md``).
+    elbows : with ``extremes``, also move the elbows along the arm to their expected geodesic
+        distance from the refined fingertip (:mod:`lmnet.limbs`); geometry and one constant of
+        the synthetic population, so older model files use it too.
     inference : ``numpy`` (max-sum, fast) or ``pgmpy`` (reference junction tree).
     seed : for the reference-cloud subsample.
     train_features : feature parameters for the training meshes (default: ``features``). A smaller
@@ -216,6 +221,7 @@ class LandmarkModel:
     refine: int = 2
     refine_options: int = 4
     extremes: bool = True
+    elbows: bool = True
     mirror_augment: bool = True
     inference: str = "numpy"
     seed: int = 0
@@ -382,6 +388,7 @@ class LandmarkModel:
         if self.extremes and mesh is not None:
             mesh_v = np.asarray(mesh[0], float)
             graph = edge_graph(mesh_v, mesh[1])
+            scale = surface_scale(mesh_v, mesh[1])
         options = []
         for rank, k in enumerate(ranked):
             flip, x, chosen, value = first[k]
@@ -401,6 +408,8 @@ class LandmarkModel:
             chi = chirality(pts, normals)
             if self.extremes and mesh is not None:
                 pts, vids = refine_extremes(mesh_v, graph, pts, vids, ExtremeParams())
+                if self.elbows:
+                    pts, vids = place_elbows(mesh_v, graph, scale, pts, vids)
             options.append(LandmarkOption(points=pts.copy(), score=float(value + self.chirality_weight * chi),
                                           flip=flip.copy(), vertex_ids=vids.copy(),
                                           map_score=float(value), chirality=chi))
@@ -519,7 +528,7 @@ class LandmarkModel:
                 "orient_weight": self.orient_weight if self.orient_ is not None else 0.0,
                 "orient_rounds": self.orient_rounds, "orient_limbs": self.orient_cond_ is not None,
                 "dense_candidates": self.dense_candidates, "refine": self.refine, "refine_options": self.refine_options,
-                "extremes": self.extremes,
+                "extremes": self.extremes, "elbows": self.elbows,
                 "mirror_augment": self.mirror_augment, "seed": self.seed, "info": self.info_,
                 "landmark_order": list(LANDMARK_NAMES)}
 
@@ -577,7 +586,7 @@ class LandmarkModel:
                 orient_weight=header.get("orient_weight", 0.0), orient_rounds=header.get("orient_rounds", 1),
                 orient_limbs=header.get("orient_limbs", False),
                 dense_candidates=header.get("dense_candidates", 60), refine=header["refine"], refine_options=header.get("refine_options", 4),
-                extremes=header.get("extremes", True),
+                extremes=header.get("extremes", True), elbows=header.get("elbows", True),
                 mirror_augment=header["mirror_augment"], seed=header["seed"])
         m.info_ = header.get("info", {})
         m.mean_ = arr["mean"]

@@ -1,4 +1,5 @@
-"""Tip landmarks moved to the surface extremes (lmnet.extremes), alone and inside LandmarkModel."""
+"""Tip landmarks moved to the surface extremes (lmnet.extremes), elbows placed along the arm
+(lmnet.limbs), alone and inside LandmarkModel."""
 import numpy as np
 import pytest
 from scipy.sparse.csgraph import dijkstra
@@ -9,9 +10,15 @@ from data_schema.landmarks import LANDMARK_INDEX
 from data_schema.scan import load_scan
 from lmnet import LandmarkModel
 from lmnet.extremes import EXTREME_LANDMARKS, edge_graph, extreme_direction, refine_extremes
+from lmnet.limbs import ELBOW_FROM_TIP, place_elbows, surface_scale
 
 TIPS = [LANDMARK_INDEX[n] for n in EXTREME_LANDMARKS]
 OTHERS = [i for i in range(14) if i not in TIPS]
+ELBOWS = [LANDMARK_INDEX["r_elbow"], LANDMARK_INDEX["l_elbow"]]
+HANDS = [LANDMARK_INDEX["r_hand"], LANDMARK_INDEX["l_hand"]]
+#: How far (m, geodesically) the elbows are slid up the arm.
+SLIDE = 0.08
+UNMOVED = [i for i in OTHERS if i not in ELBOWS]
 #: How far (m, geodesically) each tip is moved back from its true place before refining.
 SHIFT = (0.035, 0.045)
 
@@ -89,14 +96,45 @@ def test_neighbourhood_is_geodesic(shared_data):
     assert np.linalg.norm(pts[hand] - tip) < 0.006
 
 
+@pytest.mark.parametrize("body", ["synthetic demo body", "FAUST tr_reg_047"])
+def test_elbows_slid_along_the_arm_come_back(body, shared_data):
+    """Elbows slid 8 cm up the arm (towards the shoulder) come back down the arm: the placement
+    averages the given distance from the fingertip with the expected one, so it takes back about
+    half of such a shift (less the body's own deviation from the constant)."""
+    scan, truth = _demo_body() if body.startswith("synthetic") else _faust_body()
+    graph = edge_graph(scan.vertices, scan.faces)
+    scale = surface_scale(scan.vertices, scan.faces)
+    _, vid = cKDTree(scan.vertices).query(truth)
+    dist = dijkstra(graph, directed=False, indices=vid[HANDS])
+    # the constant holds on this body to within 12% (it is what makes the placement work)
+    own = dist[[0, 1], vid[ELBOWS]]
+    assert np.all(np.abs(own / scale - ELBOW_FROM_TIP) < 0.12 * ELBOW_FROM_TIP), own / scale
+    moved = vid.copy()
+    for row, e in enumerate(ELBOWS):
+        ring = np.flatnonzero(np.abs(dist[row] - (own[row] + SLIDE)) < 0.005)
+        moved[e] = ring[np.argmin(np.linalg.norm(scan.vertices[ring] - truth[e], axis=1))]
+    start = scan.vertices[moved]
+    pts, ids = place_elbows(scan.vertices, graph, scale, start, moved)
+    assert np.array_equal(pts[[i for i in range(14) if i not in ELBOWS]],
+                          start[[i for i in range(14) if i not in ELBOWS]])
+    assert np.array_equal(scan.vertices[ids], pts)
+    for row, e in enumerate(ELBOWS):
+        got = dist[row, ids[e]]
+        target = 0.5 * (ELBOW_FROM_TIP * scale + dist[row, moved[e]])
+        assert abs(got - target) < 0.005                       # on the ring at the averaged distance
+        # along the arm (distance from the fingertip) the error shrinks by at least a quarter
+        assert abs(got - own[row]) < 0.75 * abs(dist[row, moved[e]] - own[row]), (got, own[row])
+
+
 def test_model_refines_tips_on_held_out_faust(trained, faust, feature_cache):
-    """On held-out FAUST bodies: the tips get better, the other landmarks and the ranking stay."""
+    """On held-out FAUST bodies: the tips get better, the elbows no worse, the other landmarks
+    and the ranking stay."""
     plain = LandmarkModel(graph=trained.graph, features=trained.features, n_candidates=trained.n_candidates,
                           extremes=False)
     for k in ("mean_", "loc_", "desc_", "edge_", "orient_", "orient_cond_", "ref_cloud_"):
         setattr(plain, k, getattr(trained, k))
     plain._prepare()
-    tip_before, tip_after = [], []
+    tip_before, tip_after, elbow_before, elbow_after = [], [], [], []
     for name in ("tr_reg_040", "tr_reg_043", "tr_reg_046"):
         item = faust[name]
         scan = item.load_scan()
@@ -106,13 +144,16 @@ def test_model_refines_tips_on_held_out_faust(trained, faust, feature_cache):
         assert [o.score for o in a] == [o.score for o in b]
         assert [tuple(o.flip) for o in a] == [tuple(o.flip) for o in b]
         for x, y in zip(a, b):
-            assert np.array_equal(x.points[OTHERS], y.points[OTHERS])
+            assert np.array_equal(x.points[UNMOVED], y.points[UNMOVED])
             assert np.array_equal(scan.vertices[y.vertex_ids], y.points)
         # without the mesh, predict_features cannot refine: the network's tips
         c = trained.predict_features(ft)
         assert np.array_equal(c[0].points, a[0].points)
         tip_before.append(np.linalg.norm(a[0].points - item.landmarks_m, axis=1)[TIPS])
         tip_after.append(np.linalg.norm(b[0].points - item.landmarks_m, axis=1)[TIPS])
+        elbow_before.append(np.linalg.norm(a[0].points - item.landmarks_m, axis=1)[ELBOWS])
+        elbow_after.append(np.linalg.norm(b[0].points - item.landmarks_m, axis=1)[ELBOWS])
+    assert np.mean(elbow_after) < np.mean(elbow_before) + 0.005, (elbow_before, elbow_after)
     tip_before, tip_after = np.array(tip_before), np.array(tip_after)
     assert tip_after.mean() < tip_before.mean() - 0.005, (tip_before.mean(0), tip_after.mean(0))
     assert tip_after.mean() < 0.02, tip_after.mean(0)
@@ -120,9 +161,11 @@ def test_model_refines_tips_on_held_out_faust(trained, faust, feature_cache):
 
 def test_extremes_flag_survives_save_and_load(trained, tmp_path):
     off = LandmarkModel(graph=trained.graph, features=trained.features, n_candidates=trained.n_candidates,
-                        extremes=False)
+                        extremes=False, elbows=False)
     for k in ("mean_", "loc_", "desc_", "edge_", "orient_", "orient_cond_", "ref_cloud_"):
         setattr(off, k, getattr(trained, k))
     off._prepare()
-    assert LandmarkModel.load(off.save(tmp_path / "off.lmnet.npz")).extremes is False
-    assert LandmarkModel.load(trained.save(tmp_path / "on.lmnet.npz")).extremes is True
+    loaded = LandmarkModel.load(off.save(tmp_path / "off.lmnet.npz"))
+    assert loaded.extremes is False and loaded.elbows is False
+    loaded = LandmarkModel.load(trained.save(tmp_path / "on.lmnet.npz"))
+    assert loaded.extremes is True and loaded.elbows is True
