@@ -196,7 +196,7 @@ class LandmarkModel:
         (:mod:`lmnet.extremes`) when the mesh is given. Geometry only, nothing learnt, so model
         files saved before it existed use it too. FAUST remeshed_10k (automatic): hands 23.1 /
         36.4 -> 3.4 / 4.0 mm, toes 15.0 / 17.8 -> 1.9 / 1.7, heels 26.0 / 18.2 -> 3.5 / 4.3,
-        head 25.9 -> 23.3 (chosen on held-out synthetic bodies and SCAPE; ``benchmarks/RESULTS.md``).
+        head 25.9 -> 23.0 (chosen on held-out synthetic bodies and SCAPE; ``benchmarks/RESULTS.md``).
     elbows : with ``extremes``, also move the elbows along the arm to their expected geodesic
         distance from the refined fingertip (:mod:`lmnet.limbs`); geometry and one constant of
         the synthetic population, so older model files use it too.
