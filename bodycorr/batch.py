@@ -18,6 +18,11 @@ Guarantees
   these stops the other scans.
 * **Atomic results.** A job writes into ``OUT/<id>.tmp-XXXX/``; only a finished, validated result is
   renamed to ``OUT/<id>/``. A killed run leaves at most ``*.tmp-*`` folders, which the next run removes.
+* **Users' files are safe** (:mod:`data_schema.result_folder`). Every folder the batch writes carries
+  bodycorr's marker; only marked folders are ever deleted or replaced. ``OUT`` must be new, empty or a
+  batch folder; an existing ``OUT/<id>/`` that bodycorr did not write (a user's ``OUT/notes/`` when
+  an input is ``notes.ply``) stops the batch before any work, and a ``*.tmp-*`` folder without the
+  marker (a user's ``photos.tmp-keep/``) is never taken for unfinished work.
 * **Resume.** With ``resume=True`` a scan whose ``OUT/<id>/`` validates (``report.json`` parses, the
   files it lists exist and load, the input file is unchanged) is ``skipped``; everything else is redone.
 * **Memory.** Local workers default to ``min(2, cpus)``, capped by the available memory divided by a
@@ -51,11 +56,9 @@ import multiprocessing
 import multiprocessing.connection
 import os
 import re
-import shutil
 import signal
 import socket
 import sys
-import tempfile
 import threading
 import time
 import traceback
@@ -66,6 +69,9 @@ from pathlib import Path
 from data_schema.atomic import write_json
 from data_schema.errors import InputError, MissingFileError
 from data_schema.result import jsonable
+from data_schema.result_folder import (TMP_INFIX, check_output_folder, is_bodycorr_folder, make_temporary_folder,
+                                       marker_kind, publish, remove_folder, write_marker)
+from data_schema.result_folder import shape_distance_m as _shape_distance_m
 
 log = logging.getLogger(__name__)
 
@@ -84,12 +90,13 @@ ERROR_LOG = "error.log"
 MANIFEST_FORMAT = "bodycorr-batch-manifest"
 MANIFEST_VERSION = 1
 _LOCK = ".batch.lock"
-_TMP_INFIX = ".tmp-"
+_TMP_INFIX = TMP_INFIX
 _THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
                "VECLIB_MAXIMUM_THREADS")
 #: Report keys copied into the manifest entry (those present; the report's own "status" becomes
 #: "result", since "status" is the batch's done/failed/skipped).
-KEY_FIGURES = ("shape_distance", "shape_distance_m", "shape_distance_mm", "confidence", "flagged", "flags", "result")
+KEY_FIGURES = ("shape_distance", "shape_distance_m", "shape_distance_mm", "units", "confidence", "flagged", "flags",
+               "result")
 
 
 class ScanTimeout(Exception):
@@ -359,30 +366,34 @@ def validate_result(result_dir: str | os.PathLike, outputs: Sequence[str] = DEFA
 
 
 def _rmtree(path: Path) -> None:
-    shutil.rmtree(path, ignore_errors=True)
+    """Delete a folder the batch made (it carries bodycorr's marker); anything else is left alone."""
+    remove_folder(path)
 
 
 def _publish(tmp: Path, final: Path) -> None:
-    """Atomically replace ``final`` by the finished folder ``tmp`` (rename; an old one goes aside first)."""
-    old = None
-    if final.exists():
-        old = final.with_name(f"{final.name}{_TMP_INFIX}old-{os.getpid()}-{time.monotonic_ns()}")
-        os.rename(final, old)
-    os.rename(tmp, final)
-    if old is not None:
-        _rmtree(old)
+    """Atomically replace ``final`` by the finished folder ``tmp``; an old ``final`` is replaced only
+    if it is a bodycorr result (:func:`data_schema.result_folder.publish`)."""
+    if marker_kind(tmp) is None:
+        write_marker(tmp, "batch-item")
+    publish(tmp, final, overwrite=True)
 
 
 def _write_failure(out_dir: Path, scan_id: str, text: str) -> None:
-    """``OUT/<id>/error.log`` alone (published atomically), replacing any earlier folder of the scan."""
-    tmp = Path(tempfile.mkdtemp(prefix=f"{scan_id}{_TMP_INFIX}", dir=out_dir))
+    """``OUT/<id>/error.log`` alone (published atomically), replacing an earlier bodycorr folder of the scan."""
+    tmp = make_temporary_folder(out_dir / scan_id, "batch-item")
     (tmp / ERROR_LOG).write_text(text)
-    _publish(tmp, out_dir / scan_id)
+    try:
+        _publish(tmp, out_dir / scan_id)
+    except InputError:  # OUT/<id> became a folder bodycorr did not write: keep it, drop ours
+        _rmtree(tmp)
+        raise
 
 
 def _tmp_dirs(out_dir: Path, scan_id: str | None = None) -> list[Path]:
+    """Unfinished work of a killed run: ``*.tmp-*`` folders carrying bodycorr's marker (a user's
+    ``photos.tmp-keep/`` has none and is not listed)."""
     pat = f"{scan_id}{_TMP_INFIX}*" if scan_id else f"*{_TMP_INFIX}*"
-    return [p for p in out_dir.glob(pat) if p.is_dir()]
+    return [p for p in out_dir.glob(pat) if p.is_dir() and is_bodycorr_folder(p)]
 
 
 def _key_figures(report: dict) -> dict:
@@ -392,13 +403,6 @@ def _key_figures(report: dict) -> dict:
     out.setdefault("flagged", bool(report.get("flags")))
     out.setdefault("flags", [])
     return out
-
-
-def _shape_distance_m(entry: dict):
-    for k, scale in (("shape_distance_m", 1.0), ("shape_distance_mm", 1e-3), ("shape_distance", 1.0)):
-        if entry.get(k) is not None:
-            return float(entry[k]) * scale
-    return None
 
 
 # --------------------------------------------------------------------------------------------------
@@ -438,7 +442,7 @@ def run_scan(spec: JobSpec, item: BatchInput, out_dir: str | os.PathLike, contex
              "started": started, "worker": f"{socket.gethostname()}:{os.getpid()}"}
     # The job writes into a private folder inside OUT/<id>.tmp-XXXX/ (so that any temporary file it
     # makes is in there too); only a complete, validated result is renamed to OUT/<id>/.
-    container = Path(tempfile.mkdtemp(prefix=f"{item.id}{_TMP_INFIX}", dir=out_dir))
+    container = make_temporary_folder(out_dir / item.id, "batch-work")
     tmp = container / "result"
     try:
         fn = _resolve(spec.function)
@@ -469,7 +473,7 @@ def run_scan(spec: JobSpec, item: BatchInput, out_dir: str | os.PathLike, contex
         if not isinstance(e, (InputError, ScanTimeout)):
             text += "\n" + "".join(traceback.format_exception(e))
         _rmtree(container)
-        with contextlib.suppress(OSError):
+        with contextlib.suppress(OSError, InputError):
             _write_failure(out_dir, item.id, text)
         entry["timings"] = {"total_s": round(time.perf_counter() - t0, 3)}
     entry["finished"] = _now()
@@ -654,7 +658,8 @@ def _run_local(todo: list[BatchInput], out_dir: Path, spec: JobSpec, workers: in
         slot.item = None
         for t in _tmp_dirs(out_dir, item.id):
             _rmtree(t)
-        _write_failure(out_dir, item.id, f"{item.path}\n{reason}\n")
+        with contextlib.suppress(OSError, InputError):
+            _write_failure(out_dir, item.id, f"{item.path}\n{reason}\n")
         elapsed = time.monotonic() - slot.started if slot.started else 0.0
         on_result({"id": item.id, "input": item.path, "status": "failed", "reason": reason, "error_type": etype,
                    "timings": {"total_s": round(elapsed, 3)}, "finished": _now(),
@@ -770,7 +775,7 @@ def _dask_task(spec: JobSpec, item: BatchInput, out_dir: str, timeout: float | N
             timer.cancel()
     if entry.get("error_type") == "Timeout" and timeout:
         entry.update(error_type="Timeout", reason=f"timed out after {timeout:g} s (the scan was stopped)")
-        with contextlib.suppress(OSError):
+        with contextlib.suppress(OSError, InputError):
             _write_failure(Path(out_dir), item.id, f"{item.path}\n{entry['reason']}\n")
     return entry
 
@@ -780,15 +785,16 @@ class _TimeoutHere(ScanTimeout):
 
 
 def _run_dask(todo: list[BatchInput], out_dir: Path, spec: JobSpec, timeout: float | None,
-              scheduler: str | None, dask_local: int | None, on_result: Callable[[dict], None]) -> dict:
+              scheduler: str | None, dask_local: int | None, on_result: Callable[[dict], None],
+              security=None) -> dict:
     import distributed
 
     info = {}
     with contextlib.ExitStack() as stack:
         if scheduler:
             try:
-                client = stack.enter_context(distributed.Client(scheduler, timeout="20s"))
-            except (OSError, TimeoutError) as e:
+                client = stack.enter_context(distributed.Client(scheduler, timeout="20s", security=security))
+            except (OSError, TimeoutError, ValueError, TypeError) as e:
                 raise InputError(f"cannot connect to the Dask scheduler ({type(e).__name__}: {e})", path=scheduler,
                                  hint="check the address (tcp://host:8786) and that the scheduler is running") from None
             info["scheduler"] = scheduler
@@ -820,7 +826,7 @@ def _run_dask(todo: list[BatchInput], out_dir: Path, spec: JobSpec, timeout: flo
                               f"in native code; {reason})")
                 else:
                     reason = f"the Dask task failed ({reason})"
-                with contextlib.suppress(OSError):
+                with contextlib.suppress(OSError, InputError):
                     _write_failure(out_dir, item.id, f"{item.path}\n{reason}\n")
                 entry = {"id": item.id, "input": item.path, "status": "failed", "reason": reason,
                          "error_type": etype, "finished": _now()}
@@ -890,11 +896,42 @@ def _lock(out_dir: Path):
         fh.close()
 
 
+def check_batch_folder(out_dir: str | os.PathLike) -> Path:
+    """Refuse (InputError) a batch ``--out`` that is a file or lies under one, or a non-empty folder
+    that is not a batch folder (no bodycorr marker, no batch manifest). Returns it as a Path."""
+    out = Path(out_dir)
+    try:
+        if out.is_dir() and any(out.iterdir()) and marker_kind(out) != "batch" and read_manifest(out) is None:
+            raise InputError("--out is a non-empty folder that is not a bodycorr batch (no marker, no manifest.json); "
+                             "refusing to write into it", path=out, hint="choose a new or empty folder for --out")
+    except OSError as e:
+        raise InputError(f"--out cannot be used ({e.strerror or e})", path=out) from None
+    if not out.is_dir():
+        check_output_folder(out)  # a file, a path under a file, no permission: one line each
+    return out
+
+
+def check_item_folders(out: Path, inputs: Sequence[BatchInput]) -> None:
+    """Before any work: no scan's result may land on a folder bodycorr did not write."""
+    if not out.is_dir():
+        return
+    for item in inputs:
+        d = out / item.id
+        try:
+            taken = (d.exists() or d.is_symlink()) and not (d.is_dir() and not d.is_symlink()
+                                                            and (is_bodycorr_folder(d) or not any(d.iterdir())))
+        except OSError:
+            taken = True
+        if taken:
+            raise InputError(f"the result of {item.path} would replace {d}, which bodycorr did not write", path=out,
+                             hint="move that folder away, rename the scan, or choose another --out")
+
+
 def run_batch(inputs: Sequence[BatchInput], out_dir: str | os.PathLike, spec: JobSpec | None = None, *,
               workers: int | None = None, scheduler: str | None = None, dask_local: int | None = None,
               resume: bool = False, overwrite: bool = False, timeout: float | None = 1800.0,
               max_tasks_per_worker: int = 25, memory_per_worker_gb: float | None = 1.5,
-              progress: bool = True) -> BatchSummary:
+              progress: bool = True, security=None) -> BatchSummary:
     """Run ``spec`` on every input; see the module docstring for the guarantees.
 
     Parameters
@@ -911,6 +948,7 @@ def run_batch(inputs: Sequence[BatchInput], out_dir: str | os.PathLike, spec: Jo
     max_tasks_per_worker : a local worker is replaced after this many scans (frees leaked memory).
     memory_per_worker_gb : estimate used to cap the number of local workers.
     progress : tqdm progress bar.
+    security : a ``distributed.security.Security`` (TLS certificates) for ``scheduler``.
 
     Returns
     -------
@@ -933,8 +971,12 @@ def run_batch(inputs: Sequence[BatchInput], out_dir: str | os.PathLike, spec: Jo
     if len(set(ids)) != len(ids):
         raise InputError("scan ids are not unique")
     timeout = float(timeout) if timeout else None
-    out = Path(out_dir)
+    out = check_batch_folder(out_dir)
+    check_item_folders(out, inputs)
+    fresh = not out.exists() or not any(out.iterdir())
     out.mkdir(parents=True, exist_ok=True)
+    if fresh or marker_kind(out) is None:
+        write_marker(out, "batch")
     t_start = time.perf_counter()
     with _lock(out):
         previous = read_manifest(out)
@@ -997,7 +1039,8 @@ def run_batch(inputs: Sequence[BatchInput], out_dir: str | os.PathLike, spec: Jo
         try:
             if todo:
                 if engine["backend"] == "dask":
-                    engine.update(_run_dask(todo, out, spec, timeout, scheduler, dask_local, on_result))
+                    engine.update(_run_dask(todo, out, spec, timeout, scheduler, dask_local, on_result,
+                                            security=security))
                 else:
                     _run_local(todo, out, spec, engine["workers"], timeout, max_tasks_per_worker, on_result)
         except _SetupFailed as e:

@@ -15,6 +15,7 @@ import importlib
 import logging
 import pkgutil
 import sys
+import warnings
 
 from data_schema.errors import InputError
 
@@ -40,8 +41,15 @@ def _command_modules():
     return sorted(mods, key=lambda m: getattr(m, "ORDER", 50))
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line (like every other bad input), exit code 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="bodycorr", description=DESCRIPTION, epilog=EPILOG,
+    parser = _Parser(prog="bodycorr", description=DESCRIPTION, epilog=EPILOG,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     from . import __version__
     parser.add_argument("--version", action="version", version=f"bodycorr {__version__}")
@@ -56,24 +64,92 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _HeldBack(logging.Handler):
+    """Holds the INFO/DEBUG lines of a command back until it has not failed on bad input: a
+    command that exits 2 prints its one error line, not the loader's notes before it."""
+
+    def __init__(self, target: logging.Handler):
+        super().__init__(logging.DEBUG)
+        self.target = target
+        self.records: list[logging.LogRecord] = []
+        self.addFilter(lambda r: r.levelno < logging.WARNING)
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.records.append(record)
+
+    def release(self) -> None:
+        for r in self.records:
+            self.target.handle(r)
+        self.records.clear()
+
+
+def _tolerant_streams() -> None:
+    """A file name that is not UTF-8 (kept by Python as surrogate escapes) must not crash a print
+    to a strict UTF-8 stdout after the work is done: such characters are written escaped."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.reconfigure(errors="backslashreplace")
+        except (AttributeError, ValueError, OSError):  # not a TextIOWrapper (e.g. replaced in tests)
+            pass
+
+
+def _os_error_line(e: OSError) -> str:
+    """One line for an operating-system error bodycorr did not foresee with its own message."""
+    where = f"{e.filename}: " if e.filename else ""
+    return f"{where}{e.strerror or type(e).__name__}"
+
+
 def main(argv: list[str] | None = None) -> int:
+    _tolerant_streams()
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "_run", None):
         parser.print_help()
         return 0
     level = logging.WARNING if args.quiet else logging.DEBUG if args.verbose else logging.INFO
-    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    root = logging.getLogger()
+    console = logging.StreamHandler(sys.stderr)
+    console.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+    held = None
+    if args.verbose or args.quiet:
+        handlers = [console]
+    else:
+        console.setLevel(logging.WARNING)
+        held = _HeldBack(console)
+        handlers = [console, held]
+    saved_level = root.level
+    for h in handlers:
+        root.addHandler(h)
+    root.setLevel(level)
     for noisy in ("pgmpy", "matplotlib", "PIL", "trimesh", "distributed", "numba"):
         logging.getLogger(noisy).setLevel(logging.WARNING)
+    code = 2
     try:
-        return int(args._run(args) or 0)
+        with warnings.catch_warnings():
+            # numpy's floating-point RuntimeWarnings raised inside trimesh on odd meshes are not the
+            # user's business (the loader reports what it repaired); other warnings still show.
+            warnings.filterwarnings("ignore", category=RuntimeWarning, module=r"trimesh(\..*)?$")
+            code = int(args._run(args) or 0)
+        return code
     except InputError as e:
         print(f"bodycorr {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except (OSError, RecursionError) as e:
+        # A file the checks could not foresee (a disk full, a permission changed mid-run): one line.
+        msg = _os_error_line(e) if isinstance(e, OSError) else "input nested too deeply"
+        print(f"bodycorr {args.command}: error: {msg}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"bodycorr {args.command}: interrupted", file=sys.stderr)
         return 130
+    finally:
+        if held is not None:
+            if code != 2:
+                held.release()
+            held.records.clear()
+        for h in handlers:
+            root.removeHandler(h)
+        root.setLevel(saved_level)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from data_schema.errors import MissingFileError
+from data_schema.errors import CorruptFileError, InputError, MissingFileError
 
 #: File name of the default landmark model inside ``bodycorr/assets``.
 DEFAULT_MODEL_NAME = "default.lmnet.npz"
@@ -27,8 +27,28 @@ def default_model():
 
 
 def load_model(path: str | Path | None = None):
-    """``LandmarkModel.load(path)``, or the default model when ``path`` is None."""
+    """``LandmarkModel.load(path)``, or the default model when ``path`` is None.
+
+    Any failure to read the file (a truncated NPZ, a header of the wrong shape) is a
+    :class:`~data_schema.errors.CorruptFileError` naming the file, never a traceback.
+    """
     if path is None:
         return default_model()
+    import zipfile
+    import zlib
+
     from lmnet import LandmarkModel
-    return LandmarkModel.load(path)
+    try:
+        p = Path(path)
+        if p.is_dir():
+            raise MissingFileError("is a folder, not a landmark model file", path=p)
+        return LandmarkModel.load(p)
+    except InputError:
+        raise
+    except PermissionError as e:
+        raise MissingFileError(f"cannot be read ({e.strerror})", path=path) from None
+    except (zipfile.BadZipFile, EOFError, zlib.error, OSError, AttributeError, KeyError, TypeError, IndexError,
+            ValueError, RecursionError) as e:
+        # The model reader trusts the header's shape; a foreign or truncated file breaks it in many ways.
+        raise CorruptFileError(f"not a readable bodycorr landmark model ({type(e).__name__}: {str(e)[:120]})",
+                               path=path, hint="give a model written by 'bodycorr train'") from None

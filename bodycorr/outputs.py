@@ -1,16 +1,15 @@
 """Writing pipeline results: the output folder of ``bodycorr correspond`` (and ``demo``, ``batch``).
 
-The folder is first written as ``<out>.tmp-<random>/`` and renamed to ``<out>/`` at the end, so a
-killed run never leaves a half-written folder that looks finished. An existing ``<out>/`` is replaced.
+The folder is written through :mod:`data_schema.result_folder`: first as ``<out>.tmp-<random>/``
+carrying bodycorr's marker, renamed to ``<out>/`` at the end, so a killed run never leaves a
+half-written folder that looks finished. An existing ``<out>/`` is replaced only if it is a bodycorr
+result and ``overwrite`` is given; a folder bodycorr did not write is never touched.
 Contents (lengths in the scan's units and frame): ``fitted.ply``, ``posture.ply``,
 ``correspondence.npz`` + ``report.json`` (``data_schema.result``), ``landmarks.json`` (the chosen
 option's predicted landmarks under ``landmarks``, all options under ``options``), ``fit.png``.
 """
 from __future__ import annotations
 
-import json
-import shutil
-import tempfile
 import time
 from pathlib import Path
 
@@ -21,6 +20,7 @@ from data_schema.atomic import atomic_path
 from data_schema.landmark_io import write_landmarks
 from data_schema.landmarks import as_dict
 from data_schema.result import write_result
+from data_schema.result_folder import read_report, writing
 
 
 def write_ply(path: Path, vertices, faces) -> None:
@@ -51,23 +51,14 @@ def draw_fit(path, scan, landmarks, template_faces, posed, fitted, title: str = 
     return render_panels(panels, path, title=title or None)
 
 
-def _replace_dir(tmp: Path, out: Path) -> None:
-    """Move the finished ``tmp`` folder to ``out``, replacing an older ``out``."""
-    if out.exists():
-        old = out.with_name(out.name + f".old-{int(time.time() * 1000)}")
-        out.rename(old)
-        tmp.rename(out)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        tmp.rename(out)
+def write_correspondence(result, out_dir, picture: bool = True, overwrite: bool = False) -> dict:
+    """Write a :class:`bodycorr.pipeline.PipelineResult` into ``out_dir``; returns the report dict.
 
-
-def write_correspondence(result, out_dir, picture: bool = True) -> dict:
-    """Write a :class:`bodycorr.pipeline.PipelineResult` into ``out_dir``; returns the report dict."""
+    ``overwrite``: replace an existing bodycorr result in ``out_dir`` (a folder bodycorr did not
+    write is refused either way, see :func:`data_schema.result_folder.check_output_folder`).
+    """
     out = Path(out_dir)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=out.name + ".tmp-", dir=out.parent))
-    try:
+    with writing(out, "correspond", overwrite=overwrite) as tmp:
         t0 = time.perf_counter()
         scan, template, best = result.scan, result.template, result.best
         corr = fitting.correspondence(best.shape.vertices, template.faces, scan,
@@ -97,11 +88,7 @@ def write_correspondence(result, out_dir, picture: bool = True) -> dict:
         report["timings"]["outputs"] = round(time.perf_counter() - t0, 3)
         report["timings_s"] = report["timings"]
         write_result(tmp, corr, report)
-        _replace_dir(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return json.loads((out / "report.json").read_text())
+    return read_report(out)
 
 
 def _units(d: float, scan):

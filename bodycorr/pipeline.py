@@ -26,6 +26,8 @@ from data_schema.landmarks import LANDMARK_NAMES, front_direction
 from data_schema.scan import Scan, load_scan
 from data_schema.template import Template
 
+from .human import check_human  # the human check shared by every command (kept importable from here)
+
 log = logging.getLogger(__name__)
 
 
@@ -375,41 +377,27 @@ def assess(outcomes: list[OptionOutcome], chosen: int, opts: PipelineOptions) ->
     return confidence, flags
 
 
-#: Volume over convex-hull volume: 0.10-0.45 on the FAUST, SCAPE and TOSCA bodies (any posture), 1.0 for
-#: a sphere, box or capsule. Above this a shape cannot be a human body with limbs.
-MAX_HUMAN_SOLIDITY = 0.75
-
-
-def check_human(scan: Scan) -> None:
-    """Refuse shapes that cannot be a human body (a sphere, a box...), with a one-line reason."""
-    tri = scan.vertices[scan.faces]
-    volume = abs(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0)
-    try:
-        from scipy.spatial import ConvexHull
-        hull = ConvexHull(scan.vertices).volume
-    except Exception:  # qhull fails on flat or degenerate input: that is not a body either
-        raise NotHumanError("the shape is flat or degenerate, not a human body", path=scan.path) from None
-    solidity = volume / hull if hull > 0 else 1.0
-    if solidity > MAX_HUMAN_SOLIDITY:
-        raise NotHumanError(f"the shape fills {100 * solidity:.0f}% of its convex hull (a human body fills 10-45%): "
-                            "it looks like a solid blob, not a person with limbs", path=scan.path,
-                            hint="give a scan of one whole human body")
-
-
 def correspond_file(scan_path, out_dir, *, template=None, model=None, units: str = "auto", progress: bool = False,
-                    options: PipelineOptions | None = None, picture: bool = True) -> dict:
-    """Load a scan, run :func:`correspond` and write the outputs into ``out_dir``; returns the report."""
+                    options: PipelineOptions | None = None, picture: bool = True, overwrite: bool = False) -> dict:
+    """Load a scan, run :func:`correspond` and write the outputs into ``out_dir``; returns the report.
+
+    ``out_dir`` is checked before any work (it must be new, empty, or a bodycorr result with
+    ``overwrite``; see :func:`data_schema.result_folder.check_output_folder`).
+    """
+    from data_schema.result_folder import check_output_folder
+
     from .outputs import write_correspondence
 
-    scan = load_scan(scan_path, units=units)
+    check_output_folder(out_dir, overwrite=overwrite)
     if isinstance(template, (str, Path)):
         from data_schema.template import load_template
         template = load_template(template)
     if isinstance(model, (str, Path)):
-        from lmnet import LandmarkModel
-        model = LandmarkModel.load(model)
+        from .model_assets import load_model
+        model = load_model(model)
+    scan = load_scan(scan_path, units=units)
     result = correspond(scan, template=template, model=model, options=options, progress=progress)
-    return write_correspondence(result, out_dir, picture=picture)
+    return write_correspondence(result, out_dir, picture=picture, overwrite=overwrite)
 
 
 __all__ = ["PipelineResult", "OptionOutcome", "PipelineOptions", "check_human", "correspond", "correspond_file"]

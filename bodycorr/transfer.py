@@ -43,26 +43,42 @@ def checker_colors(rest_vertices: np.ndarray, cell: float = 0.08) -> np.ndarray:
     return np.where(k[:, None] == 1, base, base * 0.35)
 
 
+def _not_a_number(name: str):
+    raise ValueError(f"{name} is not a coordinate")
+
+
 def read_feature_points(path: Path, template) -> tuple[list[str], np.ndarray]:
     """Feature points file: ``{"vertex_ids": {name: id}}`` or ``{"points": {name: [x, y, z]}}`` (rest
     template, meters; snapped to the nearest template vertex)."""
+    from data_schema.errors import MissingFileError
     try:
-        doc = json.loads(Path(path).read_text())
+        doc = json.loads(Path(path).read_text(encoding="utf-8"), parse_constant=_not_a_number)
     except FileNotFoundError:
-        from data_schema.errors import MissingFileError
         raise MissingFileError("file not found", path=path) from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise SchemaError(f"not valid JSON ({e})", path=path) from None
-    if isinstance(doc, dict) and isinstance(doc.get("vertex_ids"), dict):
-        names = list(doc["vertex_ids"])
-        ids = np.array([int(doc["vertex_ids"][k]) for k in names], np.int64)
-    elif isinstance(doc, dict) and isinstance(doc.get("points"), dict):
-        from scipy.spatial import cKDTree
-        names = list(doc["points"])
-        pts = np.array([doc["points"][k] for k in names], float).reshape(-1, 3)
-        ids = cKDTree(template.vertices).query(pts)[1].astype(np.int64)
-    else:
-        raise SchemaError("expected {\"vertex_ids\": {name: id}} or {\"points\": {name: [x, y, z]}}", path=path)
+    except OSError as e:  # a folder, no permission
+        raise MissingFileError(f"cannot be read ({e.strerror or e})", path=path) from None
+    except (UnicodeDecodeError, ValueError, RecursionError) as e:
+        raise SchemaError(f"not valid JSON ({type(e).__name__}: {str(e)[:120]})", path=path) from None
+    try:
+        if isinstance(doc, dict) and isinstance(doc.get("vertex_ids"), dict):
+            names = list(doc["vertex_ids"])
+            raw = [doc["vertex_ids"][k] for k in names]
+            if any(isinstance(i, bool) or not isinstance(i, int) for i in raw):
+                raise SchemaError("vertex ids must be integers", path=path)
+            ids = np.array(raw, np.int64)
+        elif isinstance(doc, dict) and isinstance(doc.get("points"), dict):
+            from scipy.spatial import cKDTree
+            names = list(doc["points"])
+            pts = np.array([doc["points"][k] for k in names], float).reshape(-1, 3)
+            if not np.all(np.isfinite(pts)):
+                raise SchemaError("points must be finite numbers", path=path)
+            ids = cKDTree(template.vertices).query(pts)[1].astype(np.int64)
+        else:
+            raise SchemaError("expected {\"vertex_ids\": {name: id}} or {\"points\": {name: [x, y, z]}}", path=path)
+    except (TypeError, ValueError, OverflowError) as e:
+        if isinstance(e, InputError):
+            raise
+        raise SchemaError(f"feature points are not usable ({type(e).__name__}: {str(e)[:120]})", path=path) from None
     if ids.size and (ids.min() < 0 or ids.max() >= len(template.vertices)):
         raise InputError("feature point vertex ids out of range for this template", path=path)
     return names, ids

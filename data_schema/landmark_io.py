@@ -19,13 +19,35 @@ from .schemas import validate
 from .units import normalize_units
 
 
+#: Landmark files are a few kB; a file far larger is not one (and is not read into memory whole).
+MAX_LANDMARK_FILE_BYTES = 16 * 2**20
+
+
+def _refuse_constant(name: str):
+    raise ValueError(f"{name} is not a number a landmark file may hold")
+
+
 def _read_json(path: Path) -> object:
-    if not path.is_file():
-        raise MissingFileError("file not found", path=path)
     try:
-        return json.loads(path.read_text())
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise CorruptFileError(f"not valid JSON ({e})", path=path) from None
+        if not path.exists():
+            raise MissingFileError("file not found", path=path)
+        if not path.is_file():
+            raise MissingFileError("is not a file", path=path)
+        if path.stat().st_size > MAX_LANDMARK_FILE_BYTES:
+            raise CorruptFileError(f"is {path.stat().st_size / 2**20:.0f} MB, too large for a landmark file", path=path)
+        text = path.read_text(encoding="utf-8")
+    except OSError as e:  # no permission, a name too long...
+        raise MissingFileError(f"cannot be read ({e.strerror or e})", path=path) from None
+    except UnicodeDecodeError as e:
+        raise CorruptFileError(f"not UTF-8 text ({e.reason} at byte {e.start})", path=path) from None
+    try:
+        # NaN / Infinity are not JSON and not coordinates; huge integers and deep nesting are refused
+        # by the parser (ValueError: exceeds the limit for integer string conversion; RecursionError).
+        return json.loads(text, parse_constant=_refuse_constant)
+    except RecursionError:
+        raise CorruptFileError("is nested too deeply to be a landmark file", path=path) from None
+    except ValueError as e:
+        raise CorruptFileError(f"not valid JSON ({str(e)[:160]})", path=path) from None
 
 
 def read_landmarks(path: str | Path) -> tuple[np.ndarray, str, dict]:
@@ -37,7 +59,54 @@ def read_landmarks(path: str | Path) -> tuple[np.ndarray, str, dict]:
         points = as_array(doc["landmarks"])
     except LandmarkError as e:
         raise LandmarkError(e.problem, path=path, hint=e.hint) from None
+    except (OverflowError, TypeError, ValueError) as e:  # a 401-digit number overflows float64
+        raise LandmarkError(f"coordinates are not usable numbers ({str(e)[:120]})", path=path) from None
+    if not np.all(np.isfinite(points)):
+        raise LandmarkError("coordinates must be finite numbers", path=path)
     return points, normalize_units(doc["units"]), doc
+
+
+#: A landmark lies on the body's surface; a median distance beyond this (meters) from the scan's
+#: vertices means the file is in other units or another frame. (Predicted landmarks are on the
+#: surface; careful manual ones within a few cm.)
+MAX_LANDMARK_OFFSET_M = 0.10
+#: A single landmark this far (meters) from the surface is reported (a typo in one coordinate).
+FLAG_LANDMARK_OFFSET_M = 0.05
+
+
+def check_landmarks_on_scan(points: np.ndarray, units: str, scan_vertices_m: np.ndarray,
+                            path: object | None = None) -> list[str]:
+    """Check that landmarks (``points`` in ``units``) lie on a scan (vertices in meters).
+
+    Raises
+    ------
+    LandmarkError when their median distance to the scan exceeds :data:`MAX_LANDMARK_OFFSET_M`,
+    naming the units that would fit if there are any (meters labelled "cm" and the like).
+
+    Returns
+    -------
+    Warnings (one line each) for single landmarks farther than :data:`FLAG_LANDMARK_OFFSET_M`.
+    """
+    from scipy.spatial import cKDTree
+
+    from .units import UNIT_SCALE
+
+    tree = cKDTree(np.asarray(scan_vertices_m, float))
+    units = normalize_units(units)
+
+    def offsets(scale: float) -> np.ndarray:
+        return tree.query(np.asarray(points, float) * scale)[0]
+
+    d = offsets(UNIT_SCALE[units])
+    median = float(np.median(d))
+    if median > MAX_LANDMARK_OFFSET_M:
+        fits = [u for u, sc in UNIT_SCALE.items() if u != units and np.median(offsets(sc)) <= MAX_LANDMARK_OFFSET_M / 2]
+        hint = (f"in {fits[0]!r} they would lie on the scan: fix the file's \"units\"" if fits
+                else "give them in the scan's own frame and units")
+        raise LandmarkError(f"read as {units!r}, the landmarks lie {median:.3g} m (median) from the scan's surface",
+                            path=path, hint=hint)
+    return [f"landmark {name} lies {1000 * x:.0f} mm from the scan's surface"
+            for name, x in zip(LANDMARK_NAMES, d) if x > FLAG_LANDMARK_OFFSET_M]
 
 
 def landmarks_document(points: np.ndarray, units: str, **extra) -> dict:
@@ -62,9 +131,18 @@ def read_vertex_id_table(path: str | Path) -> tuple[np.ndarray, str]:
     if not isinstance(doc, dict) or "vertex_ids" not in doc:
         raise LandmarkError("not a landmark vertex-id table (no 'vertex_ids')", path=path)
     table = doc["vertex_ids"]
+    if not isinstance(table, dict):
+        raise LandmarkError("'vertex_ids' must be an object {name: vertex id}", path=path)
     missing = [n for n in LANDMARK_NAMES if n not in table]
     if missing:
         raise LandmarkError(f"missing landmarks: {', '.join(missing)}", path=path)
+    bad = [n for n in LANDMARK_NAMES if isinstance(table[n], bool) or not isinstance(table[n], int)
+           or not 0 <= table[n] < 2**62]
+    if bad:
+        raise LandmarkError(f"vertex ids must be non-negative integers ({bad[0]}: {str(table[bad[0]])[:40]})", path=path)
     ids = np.array([int(table[n]) for n in LANDMARK_NAMES], dtype=np.int64)
     assert ids.shape == (N_LANDMARKS,)
-    return ids, normalize_units(doc.get("units", "m"))
+    units = doc.get("units", "m")
+    if not isinstance(units, str):
+        raise LandmarkError("'units' must be a string", path=path)
+    return ids, normalize_units(units)

@@ -41,6 +41,8 @@ array                           dtype, shape     meaning
 from __future__ import annotations
 
 import json
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -174,7 +176,8 @@ def read_result(out_dir: str | Path) -> tuple[Correspondence, dict]:
         with np.load(npz, allow_pickle=False) as z:
             header = json.loads(str(z["header"]))
             arrays = {name: z[name] for name in _ARRAYS}
-    except (KeyError, ValueError, OSError, json.JSONDecodeError) as e:
+    except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error, RecursionError) as e:
+        # A truncated or foreign NPZ fails in any of these (BadZipFile, a zlib error, a short read).
         raise SchemaError(f"not a bodycorr correspondence file ({type(e).__name__}: {e})", path=npz) from None
     if not isinstance(header, dict) or header.get("format") != RESULT_FORMAT:
         raise SchemaError(f"header format is not {RESULT_FORMAT!r}", path=npz)

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from .errors import (CorruptFileError, EmptyMeshError, InputError, MissingFileError, NonFiniteError,
-                     PointCloudError, UnsupportedFormatError)
-from .units import UNIT_SCALE, detect_units, normalize_units
+                     PointCloudError, UnitsError, UnsupportedFormatError)
+from .units import HUMAN_EXTENT_M, UNIT_SCALE, detect_units, normalize_units
 
 log = logging.getLogger(__name__)
 
@@ -176,10 +176,13 @@ def load_scan(path: str | Path, units: str = "auto") -> Scan:
     InputError subclasses, naming the file and what to do.
     """
     path = Path(path)
-    if not path.exists():
-        raise MissingFileError("file not found", path=path)
-    if not path.is_file():
-        raise MissingFileError("is not a file", path=path)
+    try:
+        if not path.exists():
+            raise MissingFileError("file not found", path=path)
+        if not path.is_file():
+            raise MissingFileError("is not a file", path=path)
+    except OSError as e:  # a folder without permission, a name over 255 bytes, a loop of links
+        raise MissingFileError(f"cannot be read ({e.strerror or e})", path=path) from None
     if path.suffix.lower() not in SCAN_SUFFIXES:
         raise UnsupportedFormatError(f"unsupported format '{path.suffix}'", path=path,
                                      hint="give a PLY, OBJ, OFF or STL triangle mesh")
@@ -298,6 +301,12 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
         report.append(f"units detected as {u} (height {np.max(np.ptp(v, axis=0)) * UNIT_SCALE[u]:.2f} m)")
     else:
         u = normalize_units(units)
+        size = float(np.max(np.ptp(v, axis=0))) * UNIT_SCALE[u]
+        if not HUMAN_EXTENT_M[0] <= size <= HUMAN_EXTENT_M[1]:
+            # Given units are trusted for the scale, not for an impossible body (1.77 km, 1.77 mm).
+            raise UnitsError(f"in {u} this body's largest extent is {size:g} m, not the "
+                             f"{HUMAN_EXTENT_M[0]:g}-{HUMAN_EXTENT_M[1]:g} m of a person", path=name,
+                             hint="check --units (or use --units auto)")
     v = v * UNIT_SCALE[u]
     # Orientation: make the winding consistent and outward.
     f, flipped = _orient_outward(v, f)

@@ -21,6 +21,8 @@ array                     dtype, shape     meaning
 from __future__ import annotations
 
 import json
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -151,7 +153,8 @@ def load_template(path: str | Path) -> Template:
             arrays = {k: z[k] for k in ("vertices", "faces", "landmark_ids", "joints", "weights")}
             if "source_vertex_ids" in z.files:
                 arrays["source_vertex_ids"] = z["source_vertex_ids"]
-    except (KeyError, ValueError, OSError, json.JSONDecodeError) as e:
+    except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error, RecursionError) as e:
+        # A truncated or foreign NPZ fails in any of these (BadZipFile, a zlib error, a short read).
         raise SchemaError(f"not a bodycorr template file ({type(e).__name__}: {e})", path=path) from None
     validate(header, "template_header", path=path)
     if header["version"] != TEMPLATE_VERSION:

@@ -39,8 +39,15 @@ def add_arguments(parser) -> None:
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--workers", "-j", type=int, default=None, metavar="N",
                        help="local worker processes (default: min(2, cpus), capped by available memory)")
-    where.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster (tcp://host:8786)")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="run on a Dask cluster (tcp://host:8786, or tls://host:8786 with --tls-*); a Dask "
+                            "scheduler runs any pickled code its clients send, so only use one you trust and "
+                            "that only trusted people can reach")
     where.add_argument("--dask-local", type=int, metavar="N", help="start a Dask LocalCluster with N worker processes")
+    tls = parser.add_argument_group("Dask TLS (for --scheduler tls://...; Dask's distributed.security.Security)")
+    tls.add_argument("--tls-ca-file", metavar="PEM", help="certificate authority that signed the scheduler's certificate")
+    tls.add_argument("--tls-cert", metavar="PEM", help="this client's certificate")
+    tls.add_argument("--tls-key", metavar="PEM", help="this client's private key (if not inside --tls-cert)")
     again = parser.add_mutually_exclusive_group()
     again.add_argument("--resume", action="store_true", help="skip scans whose results validate, redo the others")
     again.add_argument("--overwrite", action="store_true", help="redo every scan of a folder that holds a batch")
@@ -61,6 +68,43 @@ def add_arguments(parser) -> None:
                            "be, else taken as a string; repeatable")
     # --job module:function swaps the per-scan job (to exercise the engine in tests); hidden from --help.
     parser.add_argument("--job", default=None, help=argparse.SUPPRESS)
+
+
+#: Schemes a Dask scheduler address may have.
+SCHEDULER_SCHEMES = ("tcp", "tls", "inproc", "ucx", "ws", "wss")
+
+
+def check_scheduler(address: str) -> None:
+    """Refuse (InputError) a --scheduler that is not ``scheme://host:port`` before connecting."""
+    from urllib.parse import urlsplit
+
+    try:
+        parts = urlsplit(address)
+        port = parts.port
+    except ValueError as e:
+        raise InputError(f"--scheduler {address!r} is not an address ({e})", hint="e.g. tcp://host:8786") from None
+    if parts.scheme not in SCHEDULER_SCHEMES or not parts.hostname or (port is None and parts.scheme != "inproc"):
+        raise InputError(f"--scheduler {address!r} is not scheme://host:port",
+                         hint=f"e.g. tcp://host:8786 or tls://host:8786; schemes: {', '.join(SCHEDULER_SCHEMES)}")
+
+
+def dask_security(args):
+    """``distributed.security.Security`` from the --tls-* options (None without them)."""
+    files = {"tls_ca_file": args.tls_ca_file, "tls_client_cert": args.tls_cert, "tls_client_key": args.tls_key}
+    if not any(files.values()):
+        if args.scheduler and args.scheduler.startswith("tls://"):
+            raise InputError("a tls:// scheduler needs --tls-ca-file and --tls-cert (and --tls-key)")
+        return None
+    if not args.scheduler:
+        raise InputError("--tls-* options apply to --scheduler only")
+    for name, path in files.items():
+        if path is not None and not Path(path).is_file():
+            raise InputError(f"--{name.replace('tls_client_', 'tls-').replace('_', '-')}: file not found", path=path)
+    if not (args.tls_ca_file and args.tls_cert):
+        raise InputError("TLS needs both --tls-ca-file and --tls-cert")
+    from distributed.security import Security
+
+    return Security(**{k: v for k, v in files.items() if v}, require_encryption=True)
 
 
 def parse_options(pairs) -> dict:
@@ -88,6 +132,17 @@ def job_options(args, extra: dict) -> dict:
     fields = {f.name for f in dataclasses.fields(opts)}
     mine = {k: v for k, v in extra.items() if k in fields}
     rest = {k: v for k, v in extra.items() if k not in fields}
+    defaults = {f.name: getattr(opts, f.name) for f in dataclasses.fields(opts)}
+    for k, v in mine.items():
+        want = defaults[k]
+        ok = (isinstance(v, bool) if isinstance(want, bool) else
+              isinstance(v, (int, float)) and not isinstance(v, bool) if isinstance(want, (int, float)) else
+              isinstance(v, dict) if isinstance(want, dict) else True)
+        if isinstance(want, int) and not isinstance(want, bool) and isinstance(v, float) and not v.is_integer():
+            ok = False
+        if not ok:
+            raise InputError(f"--option {k}={json.dumps(v) if not isinstance(v, str) else v}: expected "
+                             f"{type(want).__name__} (like the default {json.dumps(want)})")
     try:
         opts = dataclasses.replace(opts, **mine)
     except TypeError as e:
@@ -127,8 +182,12 @@ def run(args) -> int:
     if args.units != "auto":
         from data_schema.units import normalize_units
         normalize_units(args.units)
-    out = Path(args.out)
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler)
+    security = dask_security(args)
+    out = batch.check_batch_folder(args.out)
     items = batch.collect_inputs(args.inputs, recursive=not args.no_recursive, exclude=[out])
+    batch.check_item_folders(out, items)
     extra = parse_options(args.option)
     level = logging.WARNING if not args.verbose else logging.INFO
     if args.job:
@@ -136,10 +195,13 @@ def run(args) -> int:
     else:
         spec = batch.JobSpec(options=job_options(args, extra), log_level=level,
                              setup_options={"template": args.template, "model": args.model})
+        # A bad template or model is one line here, not a set-up failure in every worker.
+        batch.load_pipeline_assets(template=args.template, model=args.model)
     summary = batch.run_batch(items, out, spec, workers=args.workers, scheduler=args.scheduler,
                               dask_local=args.dask_local, resume=args.resume, overwrite=args.overwrite,
                               timeout=args.timeout or None, max_tasks_per_worker=args.max_tasks_per_worker,
-                              memory_per_worker_gb=args.memory_per_worker or None, progress=not args.quiet)
+                              memory_per_worker_gb=args.memory_per_worker or None, progress=not args.quiet,
+                              security=security)
     if not args.quiet:
         print(batch.format_summary(summary))
     return summary.exit_code

@@ -40,7 +40,10 @@ def pipeline_options(args):
 
 def add_arguments(p) -> None:
     p.add_argument("scan", help="a PLY, OBJ, OFF or STL triangle mesh of one person")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (created; replaced if it exists)")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output folder (created; an existing one must be empty, or a bodycorr result with --overwrite)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace OUT if it holds a bodycorr result (a folder bodycorr did not write is never replaced)")
     add_common_arguments(p)
 
 
@@ -58,7 +61,8 @@ def run(args) -> int:
 
     out = Path(args.out)
     report = correspond_file(args.scan, out, template=args.template, model=args.model, units=args.units,
-                             progress=not args.quiet, options=pipeline_options(args), picture=not args.no_picture)
+                             progress=not args.quiet, options=pipeline_options(args), picture=not args.no_picture,
+                             overwrite=args.overwrite)
     if not args.quiet:
         print_summary(report, out)
     return 1 if report["flagged"] else 0

@@ -32,7 +32,10 @@ def add_arguments(p):
                    help="landmark file {'units', 'landmarks': {name: [x, y, z]}} in the scan's frame")
     p.add_argument("--template", metavar="PATH", help="rigged template (*.template.npz; default: the shipped one)")
     p.add_argument("--units", default="auto", help="units of the scan: auto, m, cm, mm, in (default auto)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output folder (created; an existing one must be empty, or a bodycorr result with --overwrite)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace DIR if it holds a bodycorr result (a folder bodycorr did not write is never replaced)")
     p.add_argument("--height", nargs=2, type=float, default=(1.40, 2.10), metavar=("MIN", "MAX"),
                    help="allowed standing height in meters (default 1.40 2.10)")
     p.add_argument("--allow-head-backward", action="store_true", help="drop the head-not-backwards constraint")
@@ -46,35 +49,38 @@ def add_arguments(p):
 def run(args) -> int:
     import numpy as np
 
+    from ..human import check_human
     from ..outputs import draw_fit, write_ply  # shared with correspond
 
     import fitting
     from data_schema.errors import InputError
-    from data_schema.landmark_io import read_landmarks
+    from data_schema.landmark_io import check_landmarks_on_scan, read_landmarks
     from data_schema.result import write_result
+    from data_schema.result_folder import check_output_folder, writing
     from data_schema.scan import load_scan
     from data_schema.template import load_template
     from data_schema.units import UNIT_SCALE
 
     t0 = time.perf_counter()
-    scan = load_scan(args.scan, units=args.units)
+    # Everything cheap first: arguments, the output folder, the files' formats; then the fit.
+    hmin, hmax = args.height
+    if args.max_rounds < 1:
+        raise InputError(f"--max-rounds {args.max_rounds}: need at least 1")
+    if not (np.isfinite(hmin) and np.isfinite(hmax) and 0 < hmin <= hmax):
+        raise InputError(f"--height {hmin} {hmax}: need 0 < MIN <= MAX (meters)")
+    out = check_output_folder(args.out, overwrite=args.overwrite)
     points, lm_units, _ = read_landmarks(args.landmarks)
-    landmarks = points * UNIT_SCALE[lm_units]
     if args.template:
         template = load_template(args.template)
     else:
         from ..assets import default_template
         template = default_template()
-    hmin, hmax = args.height
-    if args.max_rounds < 1:
-        raise InputError(f"--max-rounds {args.max_rounds}: need at least 1")
-    if not (0 < hmin <= hmax):
-        raise InputError(f"--height {hmin} {hmax}: need 0 < MIN <= MAX (meters)")
-    extent = float(np.max(np.ptp(scan.vertices, axis=0)))
-    far = np.linalg.norm(landmarks - scan.vertices.mean(0), axis=1).max()
-    if far > 2.0 * extent:
-        raise InputError(f"landmarks lie up to {far:.2f} m from the scan's centre (scan extent {extent:.2f} m)",
-                         path=args.landmarks, hint="give them in the scan's frame, with the right 'units'")
+    scan = load_scan(args.scan, units=args.units)
+    check_human(scan)
+    landmark_warnings = check_landmarks_on_scan(points, lm_units, scan.vertices, path=args.landmarks)
+    for line in landmark_warnings:
+        log.warning("%s: %s", args.landmarks, line)
+    landmarks = points * UNIT_SCALE[lm_units]
     limits = fitting.PostureLimits(height=(hmin, hmax), forbid_head_backward=not args.allow_head_backward)
     progress = not args.quiet
     posture = fitting.fit_posture(template, scan, landmarks, limits=limits, progress=progress)
@@ -82,39 +88,39 @@ def run(args) -> int:
                               landmarks=landmarks, method=args.method, max_rounds=args.max_rounds,
                               progress=progress)
     t_fit = time.perf_counter() - t0
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     t1 = time.perf_counter()
     corr = fitting.correspondence(shape.vertices, template.faces, scan,
                                   meta={"scan": str(args.scan), "template": template.name})
     dist = fitting.shape_distance(shape.vertices, scan.vertices)
-    write_ply(out / "fitted.ply", scan.to_file_units(shape.vertices), template.faces)
-    write_ply(out / "posture.ply", scan.to_file_units(posture.vertices), template.faces)
-    timings = {"posture_" + k: v for k, v in posture.timings.items()}
-    timings.update({"shape_" + k: v for k, v in shape.timings.items()})
-    timings["correspondence"] = time.perf_counter() - t1
-    report = {
-        "scan": str(args.scan), "template": template.meta.get("path", template.name),
-        "landmarks": str(args.landmarks),
-        "energies": {**posture.energies, "shape": shape.energies},
-        "shape_betas": shape.betas,
-        "active_constraints": list(posture.active_constraints),
-        "limits": {"height_m": [hmin, hmax], "forbid_head_backward": limits.forbid_head_backward,
-                   "max_head_angle_deg": limits.max_head_angle},
-        "height_m": posture.height, "head_angle_deg": posture.head_angle,
-        "shape_distance": dist / scan.scale, "shape_distance_m": dist, "shape_distance_mm": 1000 * dist,
-        "posture_distance": fitting.shape_distance(posture.vertices, scan.vertices) / scan.scale,
-        "params": posture.params, "status": posture.status, "nevals": posture.nevals,
-        "shape_method": shape.method, "scan_report": list(scan.report),
-    }
-    if not args.no_png:
-        t2 = time.perf_counter()
-        draw_fit(out / "fit.png", scan, landmarks, template.faces, posture.vertices, shape.vertices,
-                 title=f"{Path(args.scan).name}: shape distance {1000 * dist:.1f} mm")
-        timings["png"] = time.perf_counter() - t2
-    timings["total"] = time.perf_counter() - t0
-    report["timings_s"] = timings
-    write_result(out, corr, report)
+    with writing(out, "fit", overwrite=args.overwrite) as tmp:
+        write_ply(tmp / "fitted.ply", scan.to_file_units(shape.vertices), template.faces)
+        write_ply(tmp / "posture.ply", scan.to_file_units(posture.vertices), template.faces)
+        timings = {"posture_" + k: v for k, v in posture.timings.items()}
+        timings.update({"shape_" + k: v for k, v in shape.timings.items()})
+        timings["correspondence"] = time.perf_counter() - t1
+        report = {
+            "scan": str(args.scan), "template": str(template.meta.get("path", template.name)),
+            "landmarks": str(args.landmarks),
+            "energies": {**posture.energies, "shape": shape.energies},
+            "shape_betas": shape.betas,
+            "active_constraints": list(posture.active_constraints),
+            "limits": {"height_m": [hmin, hmax], "forbid_head_backward": limits.forbid_head_backward,
+                       "max_head_angle_deg": limits.max_head_angle},
+            "height_m": posture.height, "head_angle_deg": posture.head_angle,
+            "shape_distance": dist / scan.scale, "shape_distance_m": dist, "shape_distance_mm": 1000 * dist,
+            "posture_distance": fitting.shape_distance(posture.vertices, scan.vertices) / scan.scale,
+            "params": posture.params, "status": posture.status, "nevals": posture.nevals,
+            "shape_method": shape.method, "scan_report": list(scan.report),
+            "landmark_warnings": landmark_warnings, "flags": [f"landmarks: {w}" for w in landmark_warnings],
+        }
+        if not args.no_png:
+            t2 = time.perf_counter()
+            draw_fit(tmp / "fit.png", scan, landmarks, template.faces, posture.vertices, shape.vertices,
+                     title=f"{Path(args.scan).name}: shape distance {1000 * dist:.1f} mm")
+            timings["png"] = time.perf_counter() - t2
+        timings["total"] = time.perf_counter() - t0
+        report["timings_s"] = timings
+        write_result(tmp, corr, report)
     if not args.quiet:
         act = ", ".join(posture.active_constraints) or "none"
         print(f"{args.scan}: fitted in {t_fit:.1f} s; height {posture.height:.2f} m; shape distance "

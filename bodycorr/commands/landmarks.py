@@ -26,13 +26,17 @@ def add_arguments(p):
 
 def run(args) -> int:
     from data_schema.landmark_io import write_landmarks
+    from data_schema.result_folder import check_output_file
     from data_schema.scan import load_scan
 
+    from ..human import check_human
     from ..model_assets import load_model
 
+    check_output_file(args.out)  # before the prediction, not after it
     model = load_model(args.model)
     t = time.perf_counter()
     scan = load_scan(args.scan, units=args.units)
+    check_human(scan)
     options = model.predict(scan)
     best = options[0]
     write_landmarks(args.out, scan.to_file_units(best.points), scan.units,

@@ -33,11 +33,28 @@ def add_arguments(p) -> None:
     p.add_argument("--no-picture", action="store_true", help="do not render transfer.png")
 
 
+def load_npy(path, what: str):
+    """A numeric .npy array (no pickles); CorruptFileError for anything else."""
+    import numpy as np
+
+    from data_schema.errors import CorruptFileError, MissingFileError
+    try:
+        a = np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise MissingFileError("file not found", path=path) from None
+    except (OSError, ValueError, EOFError) as e:  # truncated, pickled, not an .npy at all
+        raise CorruptFileError(f"not a numeric .npy array of {what} ({type(e).__name__}: {str(e)[:100]})",
+                               path=path) from None
+    if not isinstance(a, np.ndarray) or a.dtype.kind not in "biuf":
+        raise CorruptFileError(f"holds no numeric array of {what}", path=path)
+    return a
+
+
 def _load_colors(spec: str, template) -> "np.ndarray":
     import numpy as np
 
     from bodycorr.transfer import checker_colors
-    from data_schema.errors import InputError, MissingFileError
+    from data_schema.errors import CorruptFileError, InputError, MissingFileError
     if spec == "checker":
         return checker_colors(template.vertices)
     if spec == "bones":
@@ -46,17 +63,28 @@ def _load_colors(spec: str, template) -> "np.ndarray":
     path = Path(spec)
     if not path.is_file():
         raise MissingFileError("file not found", path=path, hint="give a .npy or .ply, or 'checker' / 'bones'")
-    if path.suffix == ".npy":
-        c = np.load(path, allow_pickle=False)
-    elif path.suffix == ".ply":
-        import trimesh
-        m = trimesh.load(path, process=False)
-        c = np.asarray(m.visual.vertex_colors)[:, :3]
-    else:
+    if path.suffix not in (".npy", ".ply"):
         raise InputError("colours must be a .npy or a .ply", path=path)
-    c = np.asarray(c, float)
+    if path.suffix == ".npy":
+        c = load_npy(path, "colours")
+    else:
+        import trimesh
+        try:
+            m = trimesh.load(path, process=False)
+            c = np.asarray(m.visual.vertex_colors)[:, :3]
+        except Exception as e:  # trimesh raises many types for broken files
+            raise CorruptFileError(f"cannot be read as a PLY with vertex colours ({type(e).__name__})", path=path) from None
+    try:
+        c = np.asarray(c, float)
+    except (TypeError, ValueError) as e:
+        raise InputError(f"colours are not numbers ({e})", path=path) from None
+    if c.ndim == 2 and not np.all(np.isfinite(c)):
+        raise InputError("colours must be finite numbers", path=path)
     if c.ndim != 2 or c.shape[1] not in (3, 4):
         raise InputError(f"colours must be (n, 3) RGB, got shape {c.shape}", path=path)
+    if len(c) != len(template.vertices):
+        raise InputError(f"{len(c)} colours for a template of {len(template.vertices)} vertices", path=path,
+                         hint="one colour per template vertex (pass the --template used for the fit)")
     c = c[:, :3]
     return c / 255.0 if c.max() > 1.0 else c
 
@@ -68,20 +96,25 @@ def run(args) -> int:
     from bodycorr.transfer import read_feature_points, transfer_points, transfer_vertex_values
     from data_schema import load_scan, load_template
     from data_schema.atomic import atomic_path, write_json
-    from data_schema.errors import InputError
+    from data_schema.errors import InputError, MissingFileError
     from data_schema.result import read_result
 
     if not (args.colors or args.uv or args.feature_points):
         raise InputError("nothing to transfer", hint="give --colors, --uv and/or --feature-points")
     out = Path(args.dir)
+    if not out.is_dir():
+        raise MissingFileError("result folder not found", path=out)
     corr, report = read_result(out)
     template = load_template(args.template) if args.template else default_template()
     if len(template.vertices) != len(corr.fitted_vertices):
         raise InputError(f"the result has {len(corr.fitted_vertices)} template vertices, the template "
                          f"{len(template.vertices)}", path=out, hint="pass the --template used for the fit")
-    scan = load_scan(report["scan"], units=corr.units)
+    scan_path = report.get("scan") or corr.meta.get("scan")
+    if not isinstance(scan_path, str) or not scan_path:
+        raise InputError("report.json does not name the scan", path=out, hint="re-run 'bodycorr correspond'")
+    scan = load_scan(scan_path, units=corr.units)
     if scan.n_vertices != len(corr.scan_to_template_face):
-        raise InputError("the scan file changed since the correspondence was computed", path=report["scan"])
+        raise InputError("the scan file changed since the correspondence was computed", path=scan_path)
     picture_layers = []
     if args.colors:
         tc = _load_colors(args.colors, template)
@@ -94,11 +127,14 @@ def run(args) -> int:
         picture_layers.append(("colours", tc, sc))
         print(f"wrote {out / 'transfer_colors.ply'}") if not args.quiet else None
     if args.uv:
-        uv = np.load(args.uv, allow_pickle=False)
-        if uv.ndim != 2 or uv.shape[1] != 2:
-            raise InputError(f"texture coordinates must be (n, 2), got {uv.shape}", path=args.uv)
-        suv = transfer_vertex_values(corr, uv)
-        np.save(out / "transfer_uv.npy", suv)
+        uv = load_npy(args.uv, "texture coordinates")
+        if uv.ndim != 2 or uv.shape[1] != 2 or len(uv) != len(template.vertices):
+            raise InputError(f"texture coordinates must be ({len(template.vertices)}, 2), got {uv.shape}", path=args.uv)
+        if not np.all(np.isfinite(uv)):
+            raise InputError("texture coordinates must be finite numbers", path=args.uv)
+        suv = transfer_vertex_values(corr, uv.astype(float))
+        with atomic_path(out / "transfer_uv.npy") as tmp:
+            np.save(tmp, suv)
         print(f"wrote {out / 'transfer_uv.npy'}") if not args.quiet else None
     feature = None
     if args.feature_points:

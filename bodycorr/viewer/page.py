@@ -113,10 +113,9 @@ def index_page(batch: BatchData, rows: list, embeds: dict | None = None, title: 
     data = {"title": title or batch.folder.name, "summary": _summary(batch), "columns": columns, "rows": rows}
     blobs = []
     for eid, page in (embeds or {}).items():
-        if re.search(r"<\\/script", page, flags=re.I):
-            raise ValueError("a per-scan page already contains '<\\/script'; it cannot be embedded safely")
-        blobs.append(f'<script type="text/html" id="{eid}">' + re.sub(r"</script", r"<\\/script", page, flags=re.I)
-                     + "</script>")
+        # Each page as a JSON string: '</' is written '<\/' (which JSON reads back as '</') and a
+        # backslash doubled, so any text a report holds ('</script', '<\/script') round-trips exactly.
+        blobs.append(f'<script type="application/json" id="{eid}">{_json_for_script(page)}</script>')
     warn = "".join(f'<div class="warnings">{html.escape(w)}</div>' for w in batch.warnings)
     t = html.escape(data["title"])
     return f"""<!DOCTYPE html>

@@ -4,8 +4,10 @@ What is read from a **result folder** (every file is optional except that there 
 show; what is missing or unreadable becomes a warning shown in the page, never a crash):
 
 ``report.json``
-    Any JSON object. Key ``"scan"`` (or ``"scan_path"``, or ``"input"``) is the scan's path: tried as
-    given, relative to the folder, and relative to the current directory. ``"units"`` (or
+    Any JSON object (NaN / Infinity read as null). Key ``"scan"`` (or ``"scan_path"``, or ``"input"``) is
+    the scan's path, used only if it lies **inside the result folder** (relative to it, or absolute):
+    a result folder shared with others must not make the viewer embed files from elsewhere on the
+    machine. A scan outside is shown only when named on the command line (``--scan``). ``"units"`` (or
     ``"scan_units"``), when present, is the unit of the ``.ply`` files; otherwise the scan's detected
     units are used, otherwise units are detected from the fitted mesh's extent. Every scalar (and
     nested object / list of objects, one level down) is shown in the side panel as the key figures.
@@ -24,13 +26,14 @@ show; what is missing or unreadable becomes a warning shown in the page, never a
 ``fit.png``
     Not read (the static picture of ``bodycorr fit``); its presence is noted.
 a scan file
-    From the report's path, else a ``scan.{ply,obj,off,stl}`` inside the folder, else ``--scan``.
+    ``--scan``, else the report's path if inside the folder, else a ``scan.{ply,obj,off,stl}`` inside it.
 
 What is read from a **batch folder**: ``manifest.json``. Each entry: ``id``,
 ``status`` (done / failed / skipped), ``reason``, ``out`` (the scan's result folder, relative to the
-batch folder or absolute; default ``<batch>/<id>``), ``flagged``, ``flags`` (list of strings) and any key figures: the shape distance is taken from
-``shape_distance_m``, else ``shape_distance_mm``, else ``shape_distance`` (taken as meters), as
-``bodycorr.batch`` writes them; other scalar fields become columns. All optional except ``id``. A
+batch folder, or absolute; used only if inside the batch folder; default ``<batch>/<id>``), ``flagged``,
+``flags`` (list of strings) and any key figures: the shape distance is taken from
+``shape_distance_m``, else ``shape_distance_mm``, else ``shape_distance`` in the entry's ``units``
+(:func:`data_schema.result_folder.shape_distance_m`), as ``bodycorr.batch`` writes them; other scalar fields become columns. All optional except ``id``. A
 failed scan without a reason gets the second line of its ``<out>/error.log``. The manifest may be a
 list of entries or an object whose ``"scans"`` (``bodycorr batch``) / ``"entries"`` / ``"items"`` /
 ``"results"`` key holds the list.
@@ -47,6 +50,8 @@ from pathlib import Path
 import numpy as np
 
 from data_schema.errors import InputError, MissingFileError
+from data_schema.result_folder import inside
+from data_schema.result_folder import shape_distance_m as _shape_distance_m
 from data_schema.units import UNIT_SCALE, detect_units, normalize_units
 
 log = logging.getLogger(__name__)
@@ -122,10 +127,19 @@ class BatchData:
 # ----------------------------------------------------------------------------------------------
 # small readers
 
+def _not_a_number(name: str):
+    """NaN / Infinity in a report or manifest (Python writes them, JSON has none): read as null."""
+    return None
+
+
+def _loads(text: str):
+    return json.loads(text, parse_constant=_not_a_number)
+
+
 def _read_json_object(path: Path, warnings: list, what: str):
     try:
-        doc = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        doc = _loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as e:
         warnings.append(f"{what} {path.name} could not be read ({type(e).__name__}: {e})")
         return None
     return doc
@@ -150,6 +164,15 @@ def _points_in_meters(landmarks: dict, units: str) -> np.ndarray:
     return as_array(landmarks) * UNIT_SCALE[normalize_units(units)]
 
 
+def _own_file(folder: Path, name: str) -> bool:
+    """True if ``folder/name`` is a file that really lies in ``folder`` (not a link to elsewhere)."""
+    try:
+        p = inside(folder, name)
+        return p is not None and p.is_file()
+    except (OSError, ValueError):
+        return False
+
+
 def find_scan_path(folder: Path, report: dict, scan: str | Path | None = None) -> tuple[Path | None, list]:
     """The scan file of a result folder and the candidates tried (for the warning when none exists)."""
     tried = []
@@ -159,14 +182,25 @@ def find_scan_path(folder: Path, report: dict, scan: str | Path | None = None) -
     for key in _SCAN_KEYS:
         value = report.get(key) if isinstance(report, dict) else None
         if isinstance(value, str) and value:
-            p = Path(value)
-            candidates += [p] if p.is_absolute() else [folder / p, Path.cwd() / p, p]
+            try:
+                p = inside(folder, value)
+            except (OSError, ValueError):  # an odd path (NUL byte, too long): not a file of the folder
+                p = None
+            if p is None:
+                tried.append(f"{value} (outside the result folder: not read; pass --scan to show it)")
+            else:
+                candidates.append(p)
     for suffix in (".ply", ".obj", ".off", ".stl"):
-        candidates.append(folder / f"scan{suffix}")
+        own = inside(folder, f"scan{suffix}")  # a link to a file elsewhere is not the folder's
+        if own is not None:
+            candidates.append(own)
     for c in candidates:
         tried.append(str(c))
-        if c.is_file():
-            return c, tried
+        try:
+            if c.is_file():
+                return c, tried
+        except OSError:
+            continue
     return None, tried
 
 
@@ -184,7 +218,7 @@ def read_ground_truth(path: str | Path, scan_file_vertices: np.ndarray | None, s
     path = Path(path)
     if not path.is_file():
         raise MissingFileError("ground-truth landmark file not found", path=path)
-    doc = json.loads(path.read_text())
+    doc = _read_json_object(path, [], "ground truth")
     if isinstance(doc, dict) and "vertex_ids" in doc:
         ids, _ = read_vertex_id_table(path)
         if scan_file_vertices is None:
@@ -234,7 +268,7 @@ def read_result(folder: str | Path, ground_truth: str | Path | None = None,
     files: dict[str, str] = {}
 
     report = {}
-    if (folder / REPORT).is_file():
+    if _own_file(folder, REPORT):
         doc = _read_json_object(folder / REPORT, warnings, "report")
         if isinstance(doc, dict):
             report = doc
@@ -277,7 +311,7 @@ def read_result(folder: str | Path, ground_truth: str | Path | None = None,
     stages: dict[str, Mesh] = {}
     for stage, name in STAGE_FILES.items():
         p = folder / name
-        if not p.is_file():
+        if not _own_file(folder, name):
             continue
         try:
             if units is None:  # no scan and no report units: detect from the fit's own extent
@@ -300,7 +334,7 @@ def read_result(folder: str | Path, ground_truth: str | Path | None = None,
     # landmarks
     landmarks = None
     options = []
-    if (folder / LANDMARKS).is_file():
+    if _own_file(folder, LANDMARKS):
         doc = _read_json_object(folder / LANDMARKS, warnings, "landmarks")
         if isinstance(doc, dict):
             try:
@@ -325,7 +359,7 @@ def read_result(folder: str | Path, ground_truth: str | Path | None = None,
                 files[LANDMARKS] += f", {len(options)} options"
 
     corr = None
-    if (folder / CORRESPONDENCE).is_file():
+    if _own_file(folder, CORRESPONDENCE):
         try:
             with np.load(folder / CORRESPONDENCE, allow_pickle=False) as z:
                 files[CORRESPONDENCE] = ", ".join(f"{k} {tuple(z[k].shape)}" for k in z.files)
@@ -363,19 +397,6 @@ def _as_float(x) -> float | None:
     return None
 
 
-#: Manifest keys holding the shape distance, with their scale to meters (as ``bodycorr.batch`` writes them).
-_DISTANCE_KEYS = ("shape_distance_m", "shape_distance_mm", "shape_distance")
-_DISTANCE_SCALE = {"shape_distance_m": 1.0, "shape_distance_mm": 1e-3, "shape_distance": 1.0}
-
-
-def _shape_distance_m(fields: dict) -> float | None:
-    for key in _DISTANCE_KEYS:
-        x = _as_float(fields.get(key))
-        if x is not None:
-            return x * _DISTANCE_SCALE[key]
-    return None
-
-
 def read_batch(folder: str | Path) -> BatchData:
     """Read a ``bodycorr batch`` folder's ``manifest.json`` (see the module docstring)."""
     folder = Path(folder)
@@ -384,8 +405,8 @@ def read_batch(folder: str | Path) -> BatchData:
         raise MissingFileError("no manifest.json: not a batch folder", path=folder)
     warnings: list[str] = []
     try:
-        manifest = json.loads(path.read_text())
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        manifest = _loads(path.read_text())
+    except (UnicodeDecodeError, ValueError, RecursionError) as e:
         from data_schema.errors import CorruptFileError
         raise CorruptFileError(f"not valid JSON ({e})", path=path) from None
     raw = manifest
@@ -406,18 +427,23 @@ def read_batch(folder: str | Path) -> BatchData:
         status = str(e.get("status", "unknown")).lower()
         out = e.get("out", e.get("output"))
         out_path = None
-        if isinstance(out, str) and out:
-            out_path = Path(out) if Path(out).is_absolute() else folder / out
-        elif (folder / eid).is_dir():
-            out_path = folder / eid
-        if out_path is not None and not out_path.is_dir():
+        try:
+            if isinstance(out, str) and out:
+                out_path = inside(folder, out)  # a result outside the batch folder is not read
+                if out_path is None:
+                    warnings.append(f"entry {eid}: its result folder {out} is outside the batch folder; not read")
+            elif inside(folder, eid) is not None and (folder / eid).is_dir():
+                out_path = folder / eid
+            if out_path is not None and (not out_path.is_dir() or out_path == folder.resolve()):
+                out_path = None
+        except (OSError, ValueError):
             out_path = None
         fields = dict(e)
         if isinstance(e.get("figures"), dict):
             fields.update(e["figures"])
         sd = _shape_distance_m(fields)
         skip = ("id", "name", "status", "reason", "out", "output", "flagged", "flags", "input", "error_type",
-                *_DISTANCE_KEYS)
+                "shape_distance", "shape_distance_m", "shape_distance_mm")
         figures = {}
         for key, val in fields.items():
             if key in skip:

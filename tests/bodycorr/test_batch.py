@@ -24,6 +24,7 @@ import trimesh
 from bodycorr import batch
 from bodycorr.cli import main as cli_main
 from data_schema import errors
+from data_schema.result_folder import write_marker
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
@@ -222,6 +223,10 @@ def test_resume_skips_valid_results_and_redoes_the_rest(mixed, mixed_run, tmp_pa
     # A killed run: a half-written folder, and a result whose mesh was cut short.
     (out / "tr_reg_011.tmp-abcd" / "result").mkdir(parents=True)
     (out / "tr_reg_011.tmp-abcd" / "result" / "report.json").write_text("{}")
+    write_marker(out / "tr_reg_011.tmp-abcd", "batch-work")  # what run_scan's container carries
+    # ... and a user's folder that merely looks like one: never taken for unfinished work (issue 14)
+    (out / "photos.tmp-keep").mkdir()
+    (out / "photos.tmp-keep" / "me.jpg").write_bytes(b"jpeg")
     fitted = out / "tr_reg_000" / "fitted.ply"
     fitted.write_bytes(fitted.read_bytes()[:500])
     keep = [i for i in mixed if i.id in ("tr_reg_000", "tr_reg_011", "truncated", "boom")]
@@ -231,7 +236,8 @@ def test_resume_skips_valid_results_and_redoes_the_rest(mixed, mixed_run, tmp_pa
     assert by["tr_reg_000"]["status"] == "done"  # redone: its fitted.ply did not load
     assert batch.validate_result(out / "tr_reg_000") is None
     assert by["truncated"]["status"] == "failed" and by["boom"]["status"] == "failed"
-    assert not list(out.glob("*.tmp-*"))
+    assert [p.name for p in out.glob("*.tmp-*")] == ["photos.tmp-keep"]
+    assert (out / "photos.tmp-keep" / "me.jpg").read_bytes() == b"jpeg"
     doc = batch.read_manifest(out)
     assert [e["id"] for e in doc["scans"]] == [i.id for i in keep]
     assert {e["id"] for e in doc["other_scans"]} == {"garbage", "empty", "crash", "hang"}

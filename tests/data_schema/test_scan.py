@@ -66,8 +66,13 @@ def test_units_override_and_unknown(tmp_path):
     path = tmp_path / "b.ply"
     m.export(path)
     assert load_scan(path, units="m").units == "m"
+    # Given units set the scale, but not to an impossible body: 1.7 "cm" tall is refused (issue 14).
+    with pytest.raises(errors.UnitsError, match="not the 0.5-2.5 m of a person"):
+        load_scan(path, units="centimeters")
+    m.apply_scale(100.0)
+    m.export(path)
     s = load_scan(path, units="centimeters")
-    assert s.units == "cm" and np.ptp(s.vertices[:, 1]) < 0.05
+    assert s.units == "cm" and 1.0 < np.ptp(s.vertices, axis=0).max() < 2.5
     with pytest.raises(errors.UnitsError, match="unknown units"):
         load_scan(path, units="furlong")
 

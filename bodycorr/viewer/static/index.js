@@ -4,7 +4,7 @@
  * Data: <script type="application/json" id="bodycorr-index"> with {title, summary, columns, rows},
  * each row {id, status, flagged, reason, shape_distance_mm, figures: {...}, href | embed}. A row with
  * "href" opens that per-scan page (a sibling file) in the iframe; a row with "embed" names a
- * <script type="text/html"> element holding the whole per-scan page (single-file mode), shown
+ * <script type="application/json"> element holding the whole per-scan page as a JSON string (single-file mode), shown
  * through the iframe's srcdoc. Rows without either (failed, skipped) only show their reason.
  * Status for automated checks: the title becomes "bodycorr-index-ok" once the table is built.
  */
@@ -98,8 +98,8 @@
     if (r.href || r.embed) {
       var frame = el("iframe", { title: "viewer of " + r.id, id: "index-frame" });
       if (r.embed) {
-        // the per-scan page is stored with "</script" escaped as "<\/script" (see bodycorr/viewer/page.py)
-        frame.srcdoc = document.getElementById(r.embed).textContent.replace(/<\\\/script/gi, "</script");
+        // the per-scan page is stored as a JSON string (see index_page in bodycorr/viewer/page.py)
+        frame.srcdoc = JSON.parse(document.getElementById(r.embed).textContent);
       } else frame.src = r.href;
       pane.appendChild(frame);
     } else {
