@@ -77,7 +77,7 @@ class _HeldBack(logging.Handler):
     def emit(self, record: logging.LogRecord) -> None:
         self.records.append(record)
 
-    def release(self) -> None:
+    def replay(self) -> None:
         for r in self.records:
             self.target.handle(r)
         self.records.clear()
@@ -145,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if held is not None:
             if code != 2:
-                held.release()
+                held.replay()
             held.records.clear()
         for h in handlers:
             root.removeHandler(h)

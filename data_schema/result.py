@@ -183,12 +183,9 @@ def read_result(out_dir: str | Path) -> tuple[Correspondence, dict]:
         raise SchemaError(f"header format is not {RESULT_FORMAT!r}", path=npz)
     if header.get("version") != RESULT_VERSION:
         raise SchemaError(f"version {header.get('version')} is not supported (expected {RESULT_VERSION})", path=npz)
-    try:
-        report = json.loads(rj.read_text())
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise SchemaError(f"not valid JSON ({e})", path=rj) from None
-    if not isinstance(report, dict) or report.get("format") != REPORT_FORMAT:
-        raise SchemaError(f"report format is not {REPORT_FORMAT!r}", path=rj)
+    from .result_folder import read_report
+
+    report = read_report(out)  # parsed and checked against schemas/report.schema.json
     meta = {k: v for k, v in header.items() if k not in ("format", "version", "units")}
     meta["path"] = str(npz)
     corr = Correspondence(units=header.get("units", "m"), meta=meta, **arrays)

@@ -126,6 +126,41 @@ def _read_mesh(path: Path):
     return loaded
 
 
+#: More vertices outside every face than this share flags the scan (real scans: none).
+MAX_LOOSE_VERTEX_SHARE = 0.05
+#: Total length of open (one-face) edges over the largest extent above which the scan is flagged.
+MAX_OPEN_BOUNDARY = 4.0
+
+
+def _declared_vertex_count(path: Path) -> int | None:
+    """Number of vertices a PLY or OFF header declares (None for formats without a count)."""
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".ply":
+            with open(path, "rb") as fh:
+                for _ in range(200):
+                    line = fh.readline()
+                    if not line or line.startswith(b"end_header"):
+                        break
+                    parts = line.split()
+                    if len(parts) == 3 and parts[0] == b"element" and parts[1] == b"vertex":
+                        return int(parts[2])
+        elif suffix == ".off":
+            with open(path, "rb") as fh:
+                tokens = []
+                for line in fh:
+                    line = line.split(b"#")[0].strip()
+                    if line:
+                        tokens += line.split()
+                    if tokens and tokens[0].upper().endswith(b"OFF") and len(tokens) >= 2:
+                        return int(tokens[1])
+                    if len(tokens) >= 1 and not tokens[0].upper().endswith(b"OFF"):
+                        return int(tokens[0])
+    except (OSError, ValueError):
+        return None
+    return None
+
+
 def _declared_face_count(path: Path) -> int | None:
     """Number of faces (polygons) the file declares, to tell whether trimesh split polygons."""
     suffix = path.suffix.lower()
@@ -194,6 +229,7 @@ def load_scan(path: str | Path, units: str = "auto") -> Scan:
     if not head:
         raise EmptyMeshError("is empty (0 bytes)", path=path)
     mesh = _read_mesh(path)
+    n_read = len(mesh.vertices)  # before a triangle soup is welded
     report = []
     if len(mesh.faces) and len(mesh.vertices) >= 3 * len(mesh.faces):
         # A triangle soup (STL always is): weld coincident corners so the surface is connected.
@@ -202,6 +238,16 @@ def load_scan(path: str | Path, units: str = "auto") -> Scan:
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64)
     declared = _declared_face_count(path)
+    declared_v = _declared_vertex_count(path)
+    # PLY and OFF declare their counts: fewer elements than declared is a file cut short (trimesh
+    # reads what is there without complaint). Polygons split into triangles only add faces.
+    if path.suffix.lower() in (".ply", ".off"):
+        if declared_v is not None and n_read < declared_v:
+            raise CorruptFileError(f"is truncated: it declares {declared_v} vertices and holds {n_read}",
+                                   path=path, hint="the file is incomplete; copy or export it again")
+        if declared is not None and len(faces) < declared:
+            raise CorruptFileError(f"is truncated: it declares {declared} faces and holds {len(faces)}",
+                                   path=path, hint="the file is incomplete; copy or export it again")
     if declared is not None and declared < len(faces):
         report.append(f"{len(faces) - declared} extra triangles came from splitting non-triangle faces")
     return scan_from_arrays(vertices, faces, units=units, path=str(path), report=report)
@@ -261,6 +307,13 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
     if len(f) == 0 or area2[~degenerate].sum() <= 2e-5 * scale_ref ** 2:
         raise EmptyMeshError("has no faces of non-zero area", path=name,
                              hint="the mesh is degenerate; re-export the scan")
+    # Vertices no face uses: an OBJ lists its vertices first, so one cut short during its faces
+    # leaves many (formats with declared counts are checked in load_scan).
+    in_faces = np.zeros(len(v), bool)
+    in_faces[f.ravel()] = True
+    loose = 1.0 - in_faces.mean()
+    if loose > MAX_LOOSE_VERTEX_SHARE:
+        report.append(f"warning: {100 * loose:.0f}% of the vertices are in no face: the file may be truncated")
     # Connected components (through shared vertices): keep the largest by area, report debris.
     import scipy.sparse as sp
     from scipy.sparse.csgraph import connected_components
@@ -312,6 +365,16 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
     f, flipped = _orient_outward(v, f)
     if flipped:
         report.append(flipped)
+    # Open boundaries: scans have holes (armpits, soles: up to 1.8 times the body's extent in all on
+    # the synthetic bodies, 0.3 on FAUST/SCAPE/TOSCA); far more is a file that lost faces.
+    edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    uniq, count = np.unique(edges, axis=0, return_counts=True)
+    border = uniq[count == 1]
+    extent = float(np.ptp(v, axis=0).max())
+    open_ratio = float(np.linalg.norm(v[border[:, 0]] - v[border[:, 1]], axis=1).sum()) / extent if extent else 0.0
+    if open_ratio > MAX_OPEN_BOUNDARY:
+        report.append(f"warning: the surface has open edges {open_ratio:.0f} times its extent long: "
+                      "the file may be truncated or the scan badly incomplete")
     normals = vertex_normals(v, f)
     for line in report:
         log.info("%s: %s", name, line)

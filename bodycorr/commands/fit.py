@@ -111,7 +111,8 @@ def run(args) -> int:
             "posture_distance": fitting.shape_distance(posture.vertices, scan.vertices) / scan.scale,
             "params": posture.params, "status": posture.status, "nevals": posture.nevals,
             "shape_method": shape.method, "scan_report": list(scan.report),
-            "landmark_warnings": landmark_warnings, "flags": [f"landmarks: {w}" for w in landmark_warnings],
+            "landmark_warnings": landmark_warnings, "flags": [f"landmarks: {w}" for w in landmark_warnings]
+                     + [f"scan: {x[len('warning: '):]}" for x in scan.report if x.startswith("warning: ")],
         }
         if not args.no_png:
             t2 = time.perf_counter()
