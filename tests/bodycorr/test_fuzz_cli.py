@@ -216,7 +216,8 @@ def bad_npz_files(root: Path, good: Path, kind: str) -> dict[str, Path]:
 
 
 def fake_result(root: Path) -> Path:
-    """A valid-looking correspondence result folder for the demo scan (for ``transfer``/``view``)."""
+    """A valid-looking correspondence result folder for the demo scan (for ``transfer``/``view``): its
+    report names the scan by absolute path (outside the folder), its fitted.ply is the template."""
     from bodycorr.assets import default_template
     from data_schema.result import Correspondence, write_result
     from data_schema.result_folder import writing
@@ -234,6 +235,7 @@ def fake_result(root: Path) -> Path:
     out = root / "result"
     with writing(out, "correspond") as tmp:
         write_result(tmp, corr, {"scan": str(DEMO_SCAN), "shape_distance": 0.0})
+        trimesh.Trimesh(t.vertices / scan.scale, t.faces, process=False).export(tmp / "fitted.ply")
     return out
 
 

@@ -13,6 +13,7 @@ import base64
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -90,7 +91,10 @@ def make_result_dir(folder: Path, k: int = 0, *, shift_mm: float = SHIFT_MM, fla
               "options": [{"option": i, "score": float(-10 - i), "shape_distance": 0.003 * (i + 1),
                            "pruned": i > 3} for i in range(8)]}
     if scan_in_report:
-        report["scan"] = str(scan_path)
+        # The viewer reads only files inside the result folder (issue 14): a temporary copy of the
+        # research scan, named relative to the folder (never copied into the repository).
+        shutil.copyfile(scan_path, folder / "input_scan.ply")
+        report["scan"] = "input_scan.ply"
     (folder / "report.json").write_text(json.dumps(report, indent=1))
     np.savez(folder / "correspondence.npz", template_to_scan=np.zeros((len(v), 3)),
              scan_face=np.zeros(10000, dtype=np.int64))
