@@ -107,7 +107,9 @@ def peak_prominences(v: np.ndarray, f: np.ndarray) -> np.ndarray:
     h = h_node
     pairs = node[np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])]
     pairs = pairs[pairs[:, 0] != pairs[:, 1]]
-    edges = np.unique(np.sort(pairs, axis=1), axis=0)
+    pairs = np.sort(pairs, axis=1)
+    key = np.unique(pairs[:, 0] * n_nodes + pairs[:, 1])  # 1-D keys: much faster than unique rows
+    edges = np.c_[key // n_nodes, key % n_nodes]
     level = np.minimum(h[edges[:, 0]], h[edges[:, 1]])
     order = np.argsort(-level, kind="stable")
     parent = np.arange(n_nodes)     # union-find forest over the cells

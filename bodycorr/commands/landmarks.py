@@ -1,6 +1,7 @@
 """``bodycorr landmarks``: predict the 14 landmarks on a scan."""
 from __future__ import annotations
 
+import logging
 import time
 
 NAME = "landmarks"
@@ -15,6 +16,9 @@ Without --model the default model shipped with bodycorr is used.
 Example:
   bodycorr landmarks scan.ply --out scan.landmarks.json
 """
+
+
+log = logging.getLogger(__name__)
 
 
 def add_arguments(p):
@@ -37,11 +41,15 @@ def run(args) -> int:
     t = time.perf_counter()
     scan = load_scan(args.scan, units=args.units)
     check_human(scan)
+    # Loader warnings (a file that may be truncated, a second body) are kept with the landmarks.
+    warnings = [line[len("warning: "):] for line in scan.report if line.startswith("warning: ")]
+    for line in warnings:
+        log.warning("%s: %s", args.scan, line)
     options = model.predict(scan)
     best = options[0]
     write_landmarks(args.out, scan.to_file_units(best.points), scan.units,
                     options=[o.to_json(scan.scale) for o in options],
-                    meta={"scan": str(args.scan), "model": str(args.model or "default"),
+                    meta={"scan": str(args.scan), "model": str(args.model or "default"), "warnings": warnings,
                           "vertex_ids": [int(scan.source_ids[i]) if scan.source_ids is not None else int(i)
                                          for i in best.vertex_ids]})
     if not args.quiet:

@@ -1,6 +1,8 @@
 """load_scan: real bodies load in the right units; every kind of bad input gets its own clear error."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import trimesh
@@ -191,3 +193,26 @@ def test_debris_removed_and_two_bodies_warned():
     two = trimesh.util.concatenate([body, other])
     s2 = scan_from_arrays(two.vertices, two.faces)
     assert any("more than one body" in r for r in s2.report)
+
+
+def test_truncated_files_are_refused_where_counts_are_declared_and_flagged_where_not(tmp_path):
+    """Issue 14: a PLY/OFF cut short of its declared counts is an error; an OBJ that lost 41% of its
+    faces (formats without counts) loads with a warning line (which flags a pipeline result)."""
+    demo = Path(__file__).resolve().parents[2] / "bodycorr" / "assets" / "demo_scan.ply"
+    m = trimesh.load(demo, process=False)
+    ply = trimesh.exchange.ply.export_ply(m, encoding="ascii")
+    (tmp_path / "cut.ply").write_bytes(ply[: int(0.8 * len(ply))])
+    with pytest.raises(errors.CorruptFileError, match="is truncated: it declares"):
+        load_scan(tmp_path / "cut.ply")
+    off = trimesh.exchange.off.export_off(m)
+    (tmp_path / "cut.off").write_text(off[: int(0.7 * len(off))])
+    with pytest.raises(errors.CorruptFileError, match="is truncated"):
+        load_scan(tmp_path / "cut.off")
+    lines = trimesh.exchange.obj.export_obj(m).splitlines()
+    faces = [i for i, x in enumerate(lines) if x.startswith("f ")]
+    keep = lines[: faces[int(0.59 * len(faces))]]
+    (tmp_path / "cut.obj").write_text("\n".join(keep) + "\n")
+    scan = load_scan(tmp_path / "cut.obj")
+    assert any(x.startswith("warning:") and "truncated" in x for x in scan.report), scan.report
+    whole = load_scan(demo)
+    assert not any(x.startswith("warning:") for x in whole.report)
