@@ -132,9 +132,12 @@ MAX_LOOSE_VERTEX_SHARE = 0.05
 MAX_OPEN_BOUNDARY = 4.0
 
 
-def _declared_vertex_count(path: Path) -> int | None:
-    """Number of vertices a PLY or OFF header declares (None for formats without a count)."""
+def _declared_counts(path: Path) -> tuple[int | None, int | None]:
+    """(vertices, faces) a PLY or OFF header declares, and the faces (polygons) an OBJ lists; None
+    where the format declares nothing or the header cannot be read. Used to tell whether trimesh split
+    polygons (more faces) and whether the file was cut short (fewer elements than declared)."""
     suffix = path.suffix.lower()
+    counts: dict[bytes, int] = {}
     try:
         if suffix == ".ply":
             with open(path, "rb") as fh:
@@ -143,54 +146,24 @@ def _declared_vertex_count(path: Path) -> int | None:
                     if not line or line.startswith(b"end_header"):
                         break
                     parts = line.split()
-                    if len(parts) == 3 and parts[0] == b"element" and parts[1] == b"vertex":
-                        return int(parts[2])
-        elif suffix == ".off":
+                    if len(parts) == 3 and parts[0] == b"element" and parts[1] in (b"vertex", b"face"):
+                        counts[parts[1]] = int(parts[2])
+            return counts.get(b"vertex"), counts.get(b"face")
+        if suffix == ".off":
             with open(path, "rb") as fh:
-                tokens = []
+                tokens: list[bytes] = []
                 for line in fh:
-                    line = line.split(b"#")[0].strip()
-                    if line:
-                        tokens += line.split()
-                    if tokens and tokens[0].upper().endswith(b"OFF") and len(tokens) >= 2:
-                        return int(tokens[1])
-                    if len(tokens) >= 1 and not tokens[0].upper().endswith(b"OFF"):
-                        return int(tokens[0])
+                    tokens += line.split(b"#")[0].split()
+                    numbers = tokens[1:] if tokens and tokens[0].upper().endswith(b"OFF") else tokens
+                    if len(numbers) >= 2:  # "OFF" (optional), then vertex and face counts
+                        return int(numbers[0]), int(numbers[1])
+            return None, None
+        if suffix == ".obj":
+            with open(path, "rb") as fh:
+                return None, sum(1 for line in fh if line.startswith(b"f "))
     except (OSError, ValueError):
-        return None
-    return None
-
-
-def _declared_face_count(path: Path) -> int | None:
-    """Number of faces (polygons) the file declares, to tell whether trimesh split polygons."""
-    suffix = path.suffix.lower()
-    try:
-        if suffix == ".ply":
-            with open(path, "rb") as fh:
-                for _ in range(200):
-                    line = fh.readline()
-                    if not line or line.startswith(b"end_header"):
-                        break
-                    parts = line.split()
-                    if len(parts) == 3 and parts[0] == b"element" and parts[1] == b"face":
-                        return int(parts[2])
-        elif suffix == ".off":
-            with open(path, "rb") as fh:
-                tokens = []
-                for line in fh:
-                    line = line.split(b"#")[0].strip()
-                    if line:
-                        tokens += line.split()
-                    if len(tokens) >= 3 and tokens[0].upper().endswith(b"OFF") and len(tokens) >= 4:
-                        return int(tokens[2])
-                    if len(tokens) >= 3 and not tokens[0].upper().endswith(b"OFF"):
-                        return int(tokens[1])
-        elif suffix == ".obj":
-            with open(path, "rb") as fh:
-                return sum(1 for line in fh if line.startswith(b"f "))
-    except (OSError, ValueError):
-        return None
-    return None
+        pass
+    return None, None
 
 
 def load_scan(path: str | Path, units: str = "auto") -> Scan:
@@ -237,8 +210,7 @@ def load_scan(path: str | Path, units: str = "auto") -> Scan:
         report.append("coincident vertices of a triangle soup were welded (vertex ids are not the file's)")
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64)
-    declared = _declared_face_count(path)
-    declared_v = _declared_vertex_count(path)
+    declared_v, declared = _declared_counts(path)
     # PLY and OFF declare their counts: fewer elements than declared is a file cut short (trimesh
     # reads what is there without complaint). Polygons split into triangles only add faces.
     if path.suffix.lower() in (".ply", ".off"):
