@@ -88,7 +88,8 @@ def write_correspondence(result, out_dir, picture: bool = True, overwrite: bool 
         report["timings"]["outputs"] = round(time.perf_counter() - t0, 3)
         report["timings_s"] = report["timings"]
         write_result(tmp, corr, report)
-    return read_report(out)
+        written = read_report(tmp)  # what readers will get, checked before the folder is published
+    return written
 
 
 def _units(d: float, scan):

@@ -34,7 +34,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--ground-truth", type=Path, default=None,
                         help="ground-truth landmarks: a landmark file (points) or a vertex-id table of the scan")
     parser.add_argument("--scan", type=Path, default=None,
-                        help="the scan file, when report.json does not name it or it has moved")
+                        help="the scan file: report.json's path to it is followed only inside DIR (a shared "
+                             "result folder must not pull files from elsewhere), so give it here otherwise")
     parser.add_argument("--heat-max", type=float, default=None, metavar="MM",
                         help="top of the heat-map scale in mm (default: the 95th percentile, rounded up)")
     parser.add_argument("--max-faces", type=int, default=100_000,
@@ -59,6 +60,9 @@ def run(args) -> int:
         raise InputError(f"--max-faces {args.max_faces} is too small", hint="use at least 100")
     if args.heat_max is not None and not args.heat_max > 0:
         raise InputError(f"--heat-max {args.heat_max} must be positive (mm)")
+    if args.out is not None:
+        from data_schema.result_folder import check_output_file
+        check_output_file(args.out)
     if is_batch_dir(folder):
         if args.ground_truth or args.scan:
             raise InputError("--ground-truth and --scan apply to one result folder, not a batch", path=folder,
