@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 from pathlib import Path
 
 from data_schema.errors import InputError
@@ -107,6 +108,10 @@ def dask_security(args):
     return Security(**{k: v for k, v in files.items() if v}, require_encryption=True)
 
 
+def _not_a_number(name: str):
+    raise ValueError(f"{name} is not a value a setting may take")
+
+
 def parse_options(pairs) -> dict:
     """``["a=1", "b=x"]`` -> ``{"a": 1, "b": "x"}`` (values parsed as JSON when they can be)."""
     out = {}
@@ -116,8 +121,8 @@ def parse_options(pairs) -> dict:
         if not sep or not key.isidentifier():
             raise InputError(f"--option {pair!r} is not KEY=VALUE")
         try:
-            out[key] = json.loads(value)
-        except ValueError:
+            out[key] = json.loads(value, parse_constant=_not_a_number)
+        except ValueError:  # not JSON (or NaN / Infinity): the text itself
             out[key] = value
     return out
 
@@ -138,7 +143,9 @@ def job_options(args, extra: dict) -> dict:
         ok = (isinstance(v, bool) if isinstance(want, bool) else
               isinstance(v, (int, float)) and not isinstance(v, bool) if isinstance(want, (int, float)) else
               isinstance(v, dict) if isinstance(want, dict) else True)
-        if isinstance(want, int) and not isinstance(want, bool) and isinstance(v, float) and not v.is_integer():
+        if isinstance(v, float) and not math.isfinite(v):  # 1e400 parses as infinity
+            ok = False
+        elif isinstance(want, int) and not isinstance(want, bool) and isinstance(v, float) and not v.is_integer():
             ok = False
         if not ok:
             raise InputError(f"--option {k}={json.dumps(v) if not isinstance(v, str) else v}: expected "

@@ -310,7 +310,8 @@ def build_corpus(root: Path) -> list[tuple[str, list]]:
     batch_args = {
         "out a file": ["--out", a_file], "out under a file": ["--out", a_file / "b"], "out user folder": ["--out", user],
         "option max_options=abc": ["--option", "max_options=abc"], "option max_options=99": ["--option", "max_options=99"],
-        "option prune_ratio=x": ["--option", "prune_ratio=x"], "option repair_crossed_limbs=3": ["--option", "repair_crossed_limbs=3"],
+        "option prune_ratio=x": ["--option", "prune_ratio=x"],
+        "option prune_ratio=NaN": ["--option", "prune_ratio=NaN"], "option flag_distance=1e400": ["--option", "flag_distance=1e400"], "option repair_crossed_limbs=3": ["--option", "repair_crossed_limbs=3"],
         "option posture=[]": ["--option", "posture=[]"], "option no equals": ["--option", "max_options"],
         "option bad key": ["--option", "1x=2"], "option unknown": ["--option", "nosuch=1"],
         "option template": ["--option", "template=x"], "scheduler notaurl": ["--scheduler", "notaurl"],
