@@ -43,6 +43,9 @@ MARKER_VERSION = 1
 #: Infix of temporary folders (``<name>.tmp-<random>``) and of folders put aside while replaced.
 TMP_INFIX = ".tmp-"
 REPORT = "report.json"
+#: Kinds of result one ``--overwrite`` may replace: a single result by a single result, never a
+#: whole batch folder (thousands of scans) by one scan's result.
+SINGLE_RESULTS = ("correspond", "fit", "batch-item", "result")
 #: A marker is a few hundred bytes; anything much larger is not one (and is not read whole).
 _MAX_MARKER_BYTES = 65536
 
@@ -84,9 +87,11 @@ def _is_empty_dir(folder: Path) -> bool:
         return False
 
 
-def check_output_folder(out: str | Path, *, overwrite: bool = False, option: str = "--out") -> Path:
+def check_output_folder(out: str | Path, *, overwrite: bool = False, option: str = "--out",
+                        replaces: tuple[str, ...] = SINGLE_RESULTS) -> Path:
     """Refuse (InputError) an output folder bodycorr must not write or replace; see the module
-    docstring for the rule. Cheap: call it before any expensive work. Returns ``out`` as a Path."""
+    docstring for the rule; ``replaces``: the kinds of bodycorr result ``overwrite`` may replace.
+    Cheap: call it before any expensive work. Returns ``out`` as a Path."""
     out = Path(out)
     if len(os.fsencode(out.name)) > 240:  # NAME_MAX is 255; the temporary sibling adds ".tmp-XXXXXXXX"
         raise InputError(f"{option}: the folder name is longer than 240 bytes", path=out)
@@ -107,6 +112,9 @@ def check_output_folder(out: str | Path, *, overwrite: bool = False, option: str
                 raise InputError(f"{option} is a non-empty folder that bodycorr did not write (no {MARKER} marker); "
                                  "refusing to replace it", path=out,
                                  hint=f"choose a new {option}, or empty or remove that folder yourself")
+            if kind not in replaces:
+                raise InputError(f"{option} holds a bodycorr {kind or 'result'} folder, which this command does not "
+                                 "replace", path=out, hint="choose another folder, or remove that one yourself")
             if not overwrite:
                 raise InputError(f"{option} already holds a bodycorr result", path=out,
                                  hint="pass --overwrite to replace it, or choose a new folder")
@@ -175,7 +183,7 @@ def publish(tmp: str | Path, out: str | Path, *, overwrite: bool = True) -> Path
     if out.exists() or out.is_symlink():
         if _is_empty_dir(out):
             out.rmdir()
-        elif out.is_dir() and not out.is_symlink() and marker_kind(out) is not None and overwrite:
+        elif out.is_dir() and not out.is_symlink() and marker_kind(out) in SINGLE_RESULTS and overwrite:
             old = out.with_name(f"{out.name}{TMP_INFIX}old-{os.getpid()}-{os.urandom(4).hex()}")
             os.rename(out, old)
         else:

@@ -63,6 +63,11 @@ def test_a_bodycorr_result_is_replaced_only_with_overwrite(tmp_path):
     empty = tmp_path / "empty"
     empty.mkdir()
     check_output_folder(empty)  # an empty folder is as good as none
+    batch = tmp_path / "batch"
+    with writing(batch, "batch") as tmp:
+        write_json(tmp / "manifest.json", {"scans": []})
+    with pytest.raises(InputError, match="does not replace"):  # one scan's result never replaces a batch
+        check_output_folder(batch, overwrite=True)
 
 
 def test_a_publish_race_keeps_a_user_folder(tmp_path):
