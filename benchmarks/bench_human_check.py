@@ -90,15 +90,15 @@ def main() -> None:
     print("| shape | measures | verdict |")
     print("|---|---|---|")
     for name, mesh in non_human_shapes().items():
+        measures = {}
         try:
             scan = scan_from_arrays(mesh.vertices, mesh.faces, units="m", path=name)
-            m = human_measures(scan).as_dict()
+            measures = human_measures(scan).as_dict()
             check_human(scan)
             verdict = "ACCEPTED"
-        except Exception as e:  # noqa: BLE001 - reported in the table
-            m = m if "m" in dir() else {}
+        except Exception as e:  # noqa: BLE001 - the loader's or the check's refusal, reported in the table
             verdict = f"refused: {e}"
-        print(f"| {name} | {m} | {verdict} |")
+        print(f"| {name} | {measures} | {verdict} |")
 
 
 if __name__ == "__main__":
