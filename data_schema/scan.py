@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from .errors import (CorruptFileError, EmptyMeshError, InputError, MissingFileError, NonFiniteError,
-                     PointCloudError, UnsupportedFormatError)
-from .units import UNIT_SCALE, detect_units, normalize_units
+                     PointCloudError, UnitsError, UnsupportedFormatError)
+from .units import HUMAN_EXTENT_M, UNIT_SCALE, detect_units, normalize_units
 
 log = logging.getLogger(__name__)
 
@@ -126,9 +126,18 @@ def _read_mesh(path: Path):
     return loaded
 
 
-def _declared_face_count(path: Path) -> int | None:
-    """Number of faces (polygons) the file declares, to tell whether trimesh split polygons."""
+#: More vertices outside every face than this share flags the scan (real scans: none).
+MAX_LOOSE_VERTEX_SHARE = 0.05
+#: Total length of open (one-face) edges over the largest extent above which the scan is flagged.
+MAX_OPEN_BOUNDARY = 4.0
+
+
+def _declared_counts(path: Path) -> tuple[int | None, int | None]:
+    """(vertices, faces) a PLY or OFF header declares, and the faces (polygons) an OBJ lists; None
+    where the format declares nothing or the header cannot be read. Used to tell whether trimesh split
+    polygons (more faces) and whether the file was cut short (fewer elements than declared)."""
     suffix = path.suffix.lower()
+    counts: dict[bytes, int] = {}
     try:
         if suffix == ".ply":
             with open(path, "rb") as fh:
@@ -137,25 +146,24 @@ def _declared_face_count(path: Path) -> int | None:
                     if not line or line.startswith(b"end_header"):
                         break
                     parts = line.split()
-                    if len(parts) == 3 and parts[0] == b"element" and parts[1] == b"face":
-                        return int(parts[2])
-        elif suffix == ".off":
+                    if len(parts) == 3 and parts[0] == b"element" and parts[1] in (b"vertex", b"face"):
+                        counts[parts[1]] = int(parts[2])
+            return counts.get(b"vertex"), counts.get(b"face")
+        if suffix == ".off":
             with open(path, "rb") as fh:
-                tokens = []
+                tokens: list[bytes] = []
                 for line in fh:
-                    line = line.split(b"#")[0].strip()
-                    if line:
-                        tokens += line.split()
-                    if len(tokens) >= 3 and tokens[0].upper().endswith(b"OFF") and len(tokens) >= 4:
-                        return int(tokens[2])
-                    if len(tokens) >= 3 and not tokens[0].upper().endswith(b"OFF"):
-                        return int(tokens[1])
-        elif suffix == ".obj":
+                    tokens += line.split(b"#")[0].split()
+                    numbers = tokens[1:] if tokens and tokens[0].upper().endswith(b"OFF") else tokens
+                    if len(numbers) >= 2:  # "OFF" (optional), then vertex and face counts
+                        return int(numbers[0]), int(numbers[1])
+            return None, None
+        if suffix == ".obj":
             with open(path, "rb") as fh:
-                return sum(1 for line in fh if line.startswith(b"f "))
+                return None, sum(1 for line in fh if line.startswith(b"f "))
     except (OSError, ValueError):
-        return None
-    return None
+        pass
+    return None, None
 
 
 def load_scan(path: str | Path, units: str = "auto") -> Scan:
@@ -176,10 +184,13 @@ def load_scan(path: str | Path, units: str = "auto") -> Scan:
     InputError subclasses, naming the file and what to do.
     """
     path = Path(path)
-    if not path.exists():
-        raise MissingFileError("file not found", path=path)
-    if not path.is_file():
-        raise MissingFileError("is not a file", path=path)
+    try:
+        if not path.exists():
+            raise MissingFileError("file not found", path=path)
+        if not path.is_file():
+            raise MissingFileError("is not a file", path=path)
+    except OSError as e:  # a folder without permission, a name over 255 bytes, a loop of links
+        raise MissingFileError(f"cannot be read ({e.strerror or e})", path=path) from None
     if path.suffix.lower() not in SCAN_SUFFIXES:
         raise UnsupportedFormatError(f"unsupported format '{path.suffix}'", path=path,
                                      hint="give a PLY, OBJ, OFF or STL triangle mesh")
@@ -191,6 +202,7 @@ def load_scan(path: str | Path, units: str = "auto") -> Scan:
     if not head:
         raise EmptyMeshError("is empty (0 bytes)", path=path)
     mesh = _read_mesh(path)
+    n_read = len(mesh.vertices)  # before a triangle soup is welded
     report = []
     if len(mesh.faces) and len(mesh.vertices) >= 3 * len(mesh.faces):
         # A triangle soup (STL always is): weld coincident corners so the surface is connected.
@@ -198,7 +210,16 @@ def load_scan(path: str | Path, units: str = "auto") -> Scan:
         report.append("coincident vertices of a triangle soup were welded (vertex ids are not the file's)")
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64)
-    declared = _declared_face_count(path)
+    declared_v, declared = _declared_counts(path)
+    # PLY and OFF declare their counts: fewer elements than declared is a file cut short (trimesh
+    # reads what is there without complaint). Polygons split into triangles only add faces.
+    if path.suffix.lower() in (".ply", ".off"):
+        if declared_v is not None and n_read < declared_v:
+            raise CorruptFileError(f"is truncated: it declares {declared_v} vertices and holds {n_read}",
+                                   path=path, hint="the file is incomplete; copy or export it again")
+        if declared is not None and len(faces) < declared:
+            raise CorruptFileError(f"is truncated: it declares {declared} faces and holds {len(faces)}",
+                                   path=path, hint="the file is incomplete; copy or export it again")
     if declared is not None and declared < len(faces):
         report.append(f"{len(faces) - declared} extra triangles came from splitting non-triangle faces")
     return scan_from_arrays(vertices, faces, units=units, path=str(path), report=report)
@@ -258,6 +279,13 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
     if len(f) == 0 or area2[~degenerate].sum() <= 2e-5 * scale_ref ** 2:
         raise EmptyMeshError("has no faces of non-zero area", path=name,
                              hint="the mesh is degenerate; re-export the scan")
+    # Vertices no face uses: an OBJ lists its vertices first, so one cut short during its faces
+    # leaves many (formats with declared counts are checked in load_scan).
+    in_faces = np.zeros(len(v), bool)
+    in_faces[f.ravel()] = True
+    loose = 1.0 - in_faces.mean()
+    if loose > MAX_LOOSE_VERTEX_SHARE:
+        report.append(f"warning: {100 * loose:.0f}% of the vertices are in no face: the file may be truncated")
     # Connected components (through shared vertices): keep the largest by area, report debris.
     import scipy.sparse as sp
     from scipy.sparse.csgraph import connected_components
@@ -298,11 +326,27 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
         report.append(f"units detected as {u} (height {np.max(np.ptp(v, axis=0)) * UNIT_SCALE[u]:.2f} m)")
     else:
         u = normalize_units(units)
+        size = float(np.max(np.ptp(v, axis=0))) * UNIT_SCALE[u]
+        if not HUMAN_EXTENT_M[0] <= size <= HUMAN_EXTENT_M[1]:
+            # Given units are trusted for the scale, not for an impossible body (1.77 km, 1.77 mm).
+            raise UnitsError(f"in {u} this body's largest extent is {size:g} m, not the "
+                             f"{HUMAN_EXTENT_M[0]:g}-{HUMAN_EXTENT_M[1]:g} m of a person", path=name,
+                             hint="check --units (or use --units auto)")
     v = v * UNIT_SCALE[u]
     # Orientation: make the winding consistent and outward.
     f, flipped = _orient_outward(v, f)
     if flipped:
         report.append(flipped)
+    # Open boundaries: scans have holes (armpits, soles: up to 1.8 times the body's extent in all on
+    # the synthetic bodies, 0.3 on FAUST/SCAPE/TOSCA); far more is a file that lost faces.
+    edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    key, count = np.unique(edges[:, 0] * len(v) + edges[:, 1], return_counts=True)  # 1-D keys: fast
+    border = np.c_[key // len(v), key % len(v)][count == 1]
+    extent = float(np.ptp(v, axis=0).max())
+    open_ratio = float(np.linalg.norm(v[border[:, 0]] - v[border[:, 1]], axis=1).sum()) / extent if extent else 0.0
+    if open_ratio > MAX_OPEN_BOUNDARY:
+        report.append(f"warning: the surface has open edges {open_ratio:.0f} times its extent long: "
+                      "the file may be truncated or the scan badly incomplete")
     normals = vertex_normals(v, f)
     for line in report:
         log.info("%s: %s", name, line)

@@ -1,6 +1,7 @@
 """``bodycorr landmarks``: predict the 14 landmarks on a scan."""
 from __future__ import annotations
 
+import logging
 import time
 
 NAME = "landmarks"
@@ -17,6 +18,9 @@ Example:
 """
 
 
+log = logging.getLogger(__name__)
+
+
 def add_arguments(p):
     p.add_argument("scan", metavar="SCAN", help="triangle mesh (.ply, .obj, .off, .stl)")
     p.add_argument("--out", required=True, metavar="FILE.json", help="landmark file to write")
@@ -26,18 +30,26 @@ def add_arguments(p):
 
 def run(args) -> int:
     from data_schema.landmark_io import write_landmarks
+    from data_schema.result_folder import check_output_file
     from data_schema.scan import load_scan
 
+    from ..human import check_human
     from ..model_assets import load_model
 
+    check_output_file(args.out)  # before the prediction, not after it
     model = load_model(args.model)
     t = time.perf_counter()
     scan = load_scan(args.scan, units=args.units)
+    check_human(scan)
+    # Loader warnings (a file that may be truncated, a second body) are kept with the landmarks.
+    warnings = [line[len("warning: "):] for line in scan.report if line.startswith("warning: ")]
+    for line in warnings:
+        log.warning("%s: %s", args.scan, line)
     options = model.predict(scan)
     best = options[0]
     write_landmarks(args.out, scan.to_file_units(best.points), scan.units,
                     options=[o.to_json(scan.scale) for o in options],
-                    meta={"scan": str(args.scan), "model": str(args.model or "default"),
+                    meta={"scan": str(args.scan), "model": str(args.model or "default"), "warnings": warnings,
                           "vertex_ids": [int(scan.source_ids[i]) if scan.source_ids is not None else int(i)
                                          for i in best.vertex_ids]})
     if not args.quiet:
