@@ -25,6 +25,26 @@ def default_template() -> Template:
     return load_template(default_template_path())
 
 
+DEFAULT_SHAPE_SPACE_FILE = "default.shapespace.npz"
+
+
+@functools.lru_cache(maxsize=1)
+def default_shape_space():
+    """The default template's shape space (PCA of the synthetic population's rest-pose bodies, built by
+    ``tools/build_shape_space.py``); read once."""
+    from data_schema.shape_space import load_shape_space
+
+    return load_shape_space(Path(str(resources.files("bodycorr") / "assets" / DEFAULT_SHAPE_SPACE_FILE)))
+
+
+def shape_space_for(template: Template):
+    """The shipped shape space if it was built for ``template`` (same name and vertex count), else None."""
+    space = default_shape_space()
+    if space.template == template.name and len(space.mean_vertices) == len(template.vertices):
+        return space
+    return None
+
+
 DEMO_SCAN_FILE = "demo_scan.ply"
 DEMO_MAP_FILE = "demo_scan.map.npz"
 

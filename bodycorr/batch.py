@@ -95,8 +95,8 @@ _THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NU
                "VECLIB_MAXIMUM_THREADS")
 #: Report keys copied into the manifest entry (those present; the report's own "status" becomes
 #: "result", since "status" is the batch's done/failed/skipped).
-KEY_FIGURES = ("shape_distance", "shape_distance_m", "shape_distance_mm", "units", "confidence", "flagged", "flags",
-               "result")
+KEY_FIGURES = ("shape_distance", "shape_distance_m", "shape_distance_mm", "surface_distance_m", "quality", "units",
+               "confidence", "flagged", "flags", "result")
 
 
 class ScanTimeout(Exception):

@@ -181,6 +181,8 @@ def evaluate_results(db, results: dict, faces: np.ndarray, gt_stride: int = 1, p
                    landmark_error_mm=float(1000 * e_auto.mean()), best_landmark_error_mm=float(1000 * e_best.mean()),
                    auto_is_best=bool(e_auto.mean() <= e_best.mean() + 1e-9), mirrored=is_mirrored(chosen_lm, truth),
                    seconds=report.get("timings", {}).get("total"))
+        if isinstance(report.get("quality"), dict):
+            row["quality"] = report["quality"]
         tmap = it.meta.get("template_map")
         if tmap:
             z = np.load(Path(db.root) / tmap)
@@ -272,10 +274,20 @@ def evaluate_results(db, results: dict, faces: np.ndarray, gt_stride: int = 1, p
         if all_pair_errors[kind]:
             summary[f"{kind}_subject"] = {**ErrorSummary.of(np.concatenate(all_pair_errors[kind])).as_dict(),
                                           "pairs": len(all_pair_errors[kind])}
+    quality = [r["quality"] for r in done if isinstance(r.get("quality"), dict)]
+    if quality:
+        summary["quality"] = {key: {"mean": float(np.mean([q[key] for q in quality if key in q])),
+                                    "max": float(np.max([q[key] for q in quality if key in q]))}
+                              for key in QUALITY_KEYS if any(key in q for q in quality)}
     maps = [r["correspondence"]["mean_cm"] for r in done if "correspondence" in r]
     if maps:
         summary["map_error_mean_cm"] = float(np.mean(maps))
     return {"summary": summary, "items": per_item, "pairs": pair_rows}
+
+
+#: The fit measures of every report (``fitting.fit_quality``) summarised over a database.
+QUALITY_KEYS = ("surface_distance_fit_to_scan_m", "surface_distance_scan_to_fit_m", "collapsed_faces",
+                "flipped_faces", "snapped_vertices", "most_on_one_scan_vertex")
 
 
 def _flag_quality(done: list) -> dict:
@@ -304,6 +316,14 @@ def markdown_report(metrics: dict, title: str = "bodycorr evaluation") -> str:
         ss = s["shape_distance_mm_successes"]
         if ss["mean"] is not None:
             lines.append(f"- shape distance over successes: mean {ss['mean']:.2f} mm, std {ss['std']:.2f} mm")
+    q = s.get("quality") or {}
+    if q:
+        def mean(key, scale):
+            return f"{scale * q[key]['mean']:.2f}" if key in q else "-"
+        lines.append(f"- surface distance fit -> scan {mean('surface_distance_fit_to_scan_m', 1000)} mm, scan -> fit "
+                     f"{mean('surface_distance_scan_to_fit_m', 1000)} mm; collapsed faces "
+                     f"{mean('collapsed_faces', 100)}%, flipped {mean('flipped_faces', 100)}%, template vertices "
+                     f"snapped onto a scan vertex {mean('snapped_vertices', 100)}% (means)")
     for kind in ("inter", "intra"):
         k = s.get(f"{kind}_subject")
         if k:

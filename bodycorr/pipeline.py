@@ -42,18 +42,21 @@ class PipelineOptions:
         exceeds ``prune_ratio * best + prune_margin`` (meters).
     min_shape_fits, max_shape_fits : at least / at most this many options (best posture distance
         first) are shape-fitted.
-    screen_rounds : rounds of the short shape fit that ranks the surviving options (0: every
-        survivor gets the full fit).
-    refine_margin, max_refined : screened options within this relative margin of the best one (at
-        most ``max_refined``) get the full shape fit; the choice is made among them.
-    flag_distance : a chosen shape distance above this (meters) flags the result.
+    shape_space : fit the template's shape space together with the skeleton (the posture-and-shape
+        stage) when the template has one.
+    dense_fits : the options (by least surface distance after the posture-and-shape stage) that get
+        the dense fit; the least surface distance after it wins.
+    flag_distance : a chosen vertex-to-vertex shape distance above this (meters) flags the result.
+    flag_surface_distance : a chosen symmetric surface distance above this (meters) flags it.
+    flag_collapsed, flag_flipped : fractions of collapsed / flipped faces above which it is flagged.
     mirror_margin : the chosen option must beat the best differently-oriented option by this
         relative margin of shape distance, else the result is flagged as an ambiguous mirror choice.
     repair_crossed_limbs : when a posture fit crosses a pair of limbs (the knees, or elbows, in the
         opposite left/right order from the hips, or shoulders: the landmark model put those labels on
         the wrong sides), refit with the offending labels exchanged and keep the refit unless its
         posture distance exceeds ``repair_tolerance`` times the crossed one.
-    posture, shape : extra keyword arguments for ``fitting.fit_posture`` / ``fitting.fit_shape``.
+    posture, posture_shape, shape : extra keyword arguments for ``fitting.fit_posture`` /
+        ``fitting.fit_posture_shape`` / ``fitting.fit_shape``.
     """
 
     max_options: int = 8
@@ -61,14 +64,17 @@ class PipelineOptions:
     prune_margin: float = 0.003
     min_shape_fits: int = 2
     max_shape_fits: int = 2
-    screen_rounds: int = 0
-    refine_margin: float = 0.1
-    max_refined: int = 2
+    shape_space: bool = True
+    dense_fits: int = 1
     flag_distance: float = 0.01
+    flag_surface_distance: float = 0.005
+    flag_collapsed: float = 0.005
+    flag_flipped: float = 0.05
     mirror_margin: float = 0.05
     repair_crossed_limbs: bool = True
     repair_tolerance: float = 1.25
     posture: dict = field(default_factory=dict)
+    posture_shape: dict = field(default_factory=dict)
     shape: dict = field(default_factory=dict)
 
 
@@ -82,14 +88,22 @@ class OptionOutcome:
     predicted: np.ndarray           # (14, 3) the model's landmarks of this option, meters
     landmarks: np.ndarray           # (14, 3) the posed template's landmark vertices, meters
     posture: object | None = None
+    posture_shape: object | None = None
     shape: object | None = None
+    quality: dict | None = None
     posture_distance: float = float("inf")
+    surface_distance: float = float("inf")
     shape_distance: float = float("inf")
     screen_distance: float = float("inf")
     refined: bool = False
     pruned: bool = False
     note: str = ""
     seconds: float = 0.0
+
+    @property
+    def start_vertices(self) -> np.ndarray:
+        """The dense stage's start: the posture-and-shape fit, else the posture fit."""
+        return (self.posture_shape or self.posture).vertices
 
     @property
     def facing(self) -> np.ndarray:
@@ -104,6 +118,7 @@ class OptionOutcome:
             "posture_distance_m": _finite(self.posture_distance),
             "shape_distance_m": _finite(self.shape_distance),
             "screen_distance_m": _finite(self.screen_distance),
+            "surface_distance_m": _finite(self.surface_distance),
             "refined": bool(self.refined),
             "pruned": bool(self.pruned),
             "note": self.note,
@@ -161,6 +176,9 @@ class PipelineResult:
             "shape_distance_m": float(b.shape_distance),
             "shape_distance_mm": float(1000 * b.shape_distance),
             "posture_distance_m": float(b.posture_distance),
+            "surface_distance_m": _finite(b.surface_distance),
+            "quality": {k: (float(v) if isinstance(v, float) else v) for k, v in (b.quality or {}).items()},
+            "posture_shape": None if b.posture_shape is None else b.posture_shape.summary(),
             "confidence": float(self.confidence),
             "flagged": self.flagged,
             "flags": list(self.flags),
@@ -181,7 +199,7 @@ def _progress(iterable, enabled: bool, **kw):
 
 
 def correspond(scan: Scan, template: Template | None = None, model=None,
-               options: PipelineOptions | None = None, progress: bool = False) -> PipelineResult:
+               options: PipelineOptions | None = None, progress: bool = False, shape_space=None) -> PipelineResult:
     """Landmark-free correspondence of a scan and a rigged template.
 
     Parameters
@@ -191,17 +209,20 @@ def correspond(scan: Scan, template: Template | None = None, model=None,
     model : a fitted ``lmnet.LandmarkModel`` (default: the shipped model).
     options : :class:`PipelineOptions`.
     progress : show progress bars.
+    shape_space : the template's :class:`~data_schema.shape_space.ShapeSpace` (default: the shipped
+        one when the template is the default template; none for other templates).
 
     Returns
     -------
     PipelineResult with every option's outcome, the chosen one, a confidence and failure flags.
     """
-    from .assets import default_template
+    from .assets import default_template, shape_space_for
     from .model_assets import default_model
 
     check_human(scan)
     opts = options or PipelineOptions()
     template = template or default_template()
+    space = shape_space if shape_space is not None else shape_space_for(template)
     model = model or default_model()
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -243,43 +264,59 @@ def correspond(scan: Scan, template: Template | None = None, model=None,
                 f"{1000 * best_posture:.1f} mm (kept: within {opts.prune_ratio:g} x best + "
                 f"{1000 * opts.prune_margin:g} mm, at most {opts.max_shape_fits})"))
     t2 = time.perf_counter()
-    # Screening: a short shape fit of every surviving option ranks them; the full fit is kept for the
-    # best (and any within ``refine_margin`` of it). The short fit already separates a wrong option
-    # (tens of mm) from a right one (a few mm); the long tail of rounds only polishes.
     survivors = [o for o in outcomes if o.index in keep]
-    screen = len(survivors) > 1 and opts.screen_rounds > 0
-    for o in _progress(survivors, progress, desc="shape", unit="option", leave=False):
-        ts = time.perf_counter()
-        kw = dict(opts.shape)
-        if screen:
-            kw["max_rounds"] = min(opts.screen_rounds, kw.get("max_rounds", opts.screen_rounds))
-        shape = fitting.fit_shape(o.posture.vertices, template.faces, scan, **kw)
-        d = fitting.shape_distance(shape.vertices, scan.vertices)
-        outcomes[o.index] = replace(o, shape=shape, shape_distance=float(d), screen_distance=float(d),
-                                    seconds=o.seconds + time.perf_counter() - ts,
-                                    note=", ".join(x for x in (o.note, "screened" if screen else "") if x))
-    if screen:
-        ranked = sorted((o for o in outcomes if np.isfinite(o.shape_distance)), key=lambda o: o.shape_distance)
-        best_screen = ranked[0].shape_distance
-        refine = [o for o in ranked if o.shape_distance <= best_screen * (1 + opts.refine_margin)][: opts.max_refined]
-        for o in refine:
-            ts = time.perf_counter()
-            shape = fitting.fit_shape(o.posture.vertices, template.faces, scan, **opts.shape)
-            d = fitting.shape_distance(shape.vertices, scan.vertices)
-            outcomes[o.index] = replace(o, shape=shape, shape_distance=float(d), refined=True,
-                                        seconds=o.seconds + time.perf_counter() - ts, note=o.note + ", refined")
-    timings["shape"] = time.perf_counter() - t2
+    for o in _progress(survivors, progress, desc="posture+shape", unit="option", leave=False):
+        outcomes[o.index] = fit_posture_shape_stage(o, template, space, scan, opts)
+    timings["posture_shape"] = time.perf_counter() - t2
 
-    # The choice: the least shape distance among fully fitted options (screened-only ones are not
-    # comparable with refined ones: fewer rounds leave a larger distance).
-    final = [o for o in outcomes if o.refined or (not screen and np.isfinite(o.shape_distance))]
-    chosen = min(final, key=lambda o: o.shape_distance).index
+    # The dense fit of the options whose posture-and-shape fit lies closest to the scan (surface to
+    # surface: a measure that cannot be won by landing on scan vertices).
+    t3 = time.perf_counter()
+    ranked = sorted((outcomes[o.index] for o in survivors), key=lambda o: o.screen_distance)
+    for o in _progress(ranked[: max(1, opts.dense_fits)], progress, desc="dense", unit="option", leave=False):
+        outcomes[o.index] = fit_dense_stage(o, template, scan, opts)
+    timings["shape"] = time.perf_counter() - t3
+
+    final = [o for o in outcomes if o.shape is not None]
+    chosen = min(final, key=lambda o: o.surface_distance).index
     confidence, flags = assess(outcomes, chosen, opts)
     # Warnings of the loader (e.g. a second large component: two people in one file) flag the result.
     flags += [f"scan: {line[len('warning: '):]}" for line in scan.report if line.startswith("warning: ")]
     timings["total"] = time.perf_counter() - t0
     return PipelineResult(scan=scan, template=template, options=tuple(outcomes), chosen=chosen,
                           confidence=confidence, flags=tuple(flags), timings=timings)
+
+
+def symmetric_surface_distance(vertices: np.ndarray, faces: np.ndarray, scan: Scan) -> float:
+    """Mean of the two point-to-surface distances (fit -> scan, scan -> fit), meters."""
+    a, b = fitting.surface_distances(vertices, faces, scan.vertices, scan.faces)
+    return 0.5 * (a + b)
+
+
+def fit_posture_shape_stage(o: OptionOutcome, template: Template, space, scan: Scan,
+                            opts: PipelineOptions) -> OptionOutcome:
+    """The posture-and-shape stage of one option (skipped without a shape space); sets its
+    ``screen_distance`` (the surface distance the options are ranked by)."""
+    ts = time.perf_counter()
+    ps = None
+    start = o.posture.vertices
+    if space is not None and opts.shape_space:
+        ps = fitting.fit_posture_shape(template, space, scan, o.predicted, posture=o.posture, **opts.posture_shape)
+        start = ps.vertices
+    d = symmetric_surface_distance(start, template.faces, scan)
+    return replace(o, posture_shape=ps, screen_distance=d, seconds=o.seconds + time.perf_counter() - ts)
+
+
+def fit_dense_stage(o: OptionOutcome, template: Template, scan: Scan, opts: PipelineOptions) -> OptionOutcome:
+    """The dense fit of one option from its posture-and-shape fit, with its quality measures."""
+    ts = time.perf_counter()
+    start = o.start_vertices
+    shape = fitting.fit_shape(start, template.faces, scan, **opts.shape)
+    quality = fitting.fit_quality(shape.vertices, template.faces, scan.vertices, scan.faces, start)
+    surface = 0.5 * (quality["surface_distance_fit_to_scan_m"] + quality["surface_distance_scan_to_fit_m"])
+    d = fitting.shape_distance(shape.vertices, scan.vertices)
+    return replace(o, shape=shape, shape_distance=float(d), surface_distance=float(surface), quality=quality,
+                   refined=True, seconds=o.seconds + time.perf_counter() - ts)
 
 
 #: (root joints, middle joints, end joints, landmarks of the middle, landmarks below it) per limb pair.
@@ -354,11 +391,22 @@ def assess(outcomes: list[OptionOutcome], chosen: int, opts: PipelineOptions) ->
                      "the fit is likely wrong or the scan is not a whole human body")
     if best.posture is not None and crossed_limbs(np.asarray(best.posture.joints)):
         flags.append("the fitted posture crosses a pair of limbs (likely swapped left/right landmark labels)")
-    active = getattr(best.posture, "active_constraints", ()) or ()
+    if np.isfinite(best.surface_distance) and best.surface_distance > opts.flag_surface_distance:
+        flags.append(f"large surface distance ({1000 * best.surface_distance:.1f} mm > "
+                     f"{1000 * opts.flag_surface_distance:.0f} mm): the fit does not follow the scan")
+    q = best.quality or {}
+    if q.get("collapsed_faces", 0.0) > opts.flag_collapsed:
+        flags.append(f"{100 * q['collapsed_faces']:.1f}% of the fitted faces collapsed")
+    if q.get("flipped_faces", 0.0) > opts.flag_flipped:
+        flags.append(f"{100 * q['flipped_faces']:.1f}% of the fitted faces flipped")
+    active = list(getattr(best.posture, "active_constraints", ()) or ())
+    if best.posture_shape is not None:
+        active += [a for a in best.posture_shape.active_constraints
+                   if a not in active and not a.startswith("shape_bound")]
     for name in active:
         flags.append(f"posture limit active: {name}")
-    # The runner-up that faces another way (a front/back or left/right confusion), compared at the
-    # screening stage, where every surviving option had the same number of rounds.
+    # The runner-up that faces another way (a front/back or left/right confusion), compared after the
+    # posture-and-shape stage, which every surviving option had.
     others = [o for o in outcomes if o.index != chosen and np.isfinite(o.screen_distance)
               and np.dot(o.facing, best.facing) < 0.0]
     if others:

@@ -1,28 +1,34 @@
-"""Shape fitting: a 3x4 affine transform per template vertex, after Allen et al. (2003).
+"""The dense stage: a 3x4 affine transform per template vertex, after Allen et al. (2003).
 
 With ``v~_i`` the posed template vertex (homogeneous) and ``A_i`` its affine transform::
 
-    E_shape = alpha * sum_i g_i |A_i v~_i - NN(A_i v~_i)|^2        (data, normal-gated)
-            + beta  * sum_(i,j) in edges |A_i - A_j|_F^2           (smoothness)
-            + gamma * sum_l |A_l v~_l - landmark_l|^2              (optional landmarks)
-            + alpha * alpha_scan * n/m * sum_j h_j |A_k(j) v~_k(j) - p_j|^2   (scan -> template)
+    E_shape = alpha * sum_i g_i |A_i v~_i - CP_scan(A_i v~_i)|^2            (data, normal-gated)
+            + beta  * sum_(i,j) in edges |A_i - A_j|_F^2                   (smoothness, the paper)
+            + kappa * sum_(i,j) |A_i v~_j - A_j v~_j|^2                    (consistency, ours)
+            + gamma * sum_l |A_l v~_l - landmark_l|^2                      (optional landmarks)
+            + alpha * alpha_scan * n/m * sum_j h_j |CP_fit(p_j) - p_j|^2   (scan -> template, ours)
 
-The last term (ours, not the paper's; ``alpha_scan=0`` removes it) pulls, for each scan vertex
-``p_j``, its nearest deformed template vertex ``k(j)``, with the same normal gate ``h_j``.
+Each term is one function of :mod:`fitting.energies`. ``CP_scan`` is the closest point of the scan's
+*surface* (:class:`fitting.surface.SurfaceQuery`), not the nearest scan vertex: nearest-vertex targets
+(the paper's, ``target="point"``) snap half the template's vertices onto scan vertices and collapse
+an eighth of its faces while the paper's vertex-to-vertex distance looks excellent. ``CP_fit(p_j)`` is
+the closest point of the deformed template's surface to scan vertex ``p_j``, a point inside a face
+whose three vertices share the pull by their barycentric weights. The consistency term keeps
+neighbouring affines in agreement where they act, which keeps the template's small triangles from
+flipping (see :func:`fitting.energies.E_consistency`).
 
-``g_i`` is 1 when the normals of the deformed vertex and of its nearest scan vertex differ by at
-most 110 degrees, else 0. ``alpha = 1``, ``beta`` starts at 10 and is halved whenever the energy
-stalls (relative change below ``stall``), down to ``beta_min``. Lengths are measured in
-``length_unit`` (default 1 cm) around the posed mesh's centroid, so the weights do not depend on
-where the body stands or on the file's units.
+``g_i`` (``h_j``) is 1 when the normals of the pair differ by at most 110 degrees, else 0.
+``beta`` starts at :data:`BETA_START` and is halved whenever the energy stalls (relative change
+below ``stall``), down to ``beta_min``. Lengths are measured in ``length_unit`` (default 1 cm)
+around the posed mesh's centroid, so the weights do not depend on where the body stands or on the
+file's units.
 
-With the nearest neighbours fixed, each round is a linear least-squares problem. Its 12 unknowns
-per vertex decouple into 3 independent systems (one per row of ``A``, i.e. per output coordinate)
-of 4 unknowns per vertex that share one matrix ``K = alpha * blockdiag(g_i v~_i v~_i^T) +
-beta * (Laplacian (x) I_4) + gamma * blockdiag(landmarks)``: ``method="direct"`` factors ``K`` once
-per round (SuperLU via ``scipy.sparse.linalg.factorized``; CHOLMOD when scikit-sparse is installed)
-and solves the 3 right-hand sides exactly. ``method="lbfgs"`` minimises the same energy with
-NLopt's LD_LBFGS, as in the paper, for comparison.
+With the closest points fixed, each round is a linear least-squares problem. Its 12 unknowns per
+vertex decouple into 3 independent systems (one per row of ``A``, i.e. per output coordinate) of 4
+unknowns per vertex that share one sparse matrix ``K``: ``method="direct"`` solves them exactly
+(:class:`ReusedFactorSolver`: SuperLU, re-used as the preconditioner of conjugate gradients while
+``K`` changes little between rounds); ``method="lbfgs"`` minimises the same energy with NLopt's
+LD_LBFGS, as in the paper, for comparison.
 """
 from __future__ import annotations
 
@@ -37,6 +43,9 @@ from scipy.spatial import cKDTree
 from data_schema.scan import vertex_normals
 
 from ._nlopt import minimize
+from .energies import NORMAL_GATE_DEGREES, deformed_points, relax_beta
+from .quality import face_areas
+from .surface import SurfaceQuery, face_normals
 
 log = logging.getLogger(__name__)
 
@@ -82,25 +91,111 @@ def _factorize(K: sp.spmatrix):
         return spla.factorized(K.tocsc())
 
 
-class ShapeSystem:
-    """One round's quadratic ``E(X) = sum_r x_r^T K x_r - 2 b_r^T x_r + const`` (X: (4n, 3))."""
+def regularizer_matrix(vh: np.ndarray, edges_lap: sp.spmatrix, beta: float, edges: np.ndarray | None = None,
+                       kappa: float = 0.0) -> sp.csr_matrix:
+    """The (4n, 4n) matrix of ``beta * E_smooth + kappa * E_consistency`` (shared by the 3 coordinates).
 
-    def __init__(self, vh, edges_lap, beta, terms):
-        """``terms``: list of ``(vertex ids (k,), weights (k,), targets (k, 3))`` of data terms
-        ``w |A_i v~_i - target|^2`` (ids may repeat)."""
+    E_smooth is ``beta * (Laplacian (x) I_4)``; E_consistency adds, for both directions ``(i, j)`` of
+    every edge, ``+-kappa v~_j v~_j^T`` to the blocks ``(i, i), (j, j)`` and ``(i, j), (j, i)``.
+    """
+    n = len(vh)
+    R = beta * sp.kron(edges_lap, sp.identity(4), format="csr")
+    if kappa > 0 and edges is not None:
+        base = np.arange(4)
+        i = np.concatenate([edges[:, 0], edges[:, 1]])
+        j = np.concatenate([edges[:, 1], edges[:, 0]])
+        blk = kappa * np.einsum("ej,ek->ejk", vh[j], vh[j]).ravel()
+        rows, cols, vals = [], [], []
+        for a, b, sign in ((i, i, 1.0), (j, j, 1.0), (i, j, -1.0), (j, i, -1.0)):
+            rows.append((4 * a[:, None, None] + base[None, :, None]).repeat(4, 2).ravel())
+            cols.append((4 * b[:, None, None] + base[None, None, :]).repeat(4, 1).ravel())
+            vals.append(sign * blk)
+        R = R + sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(4 * n, 4 * n))
+    return R.tocsr()
+
+
+class ReusedFactorSolver:
+    """Solves one round's ``K X = B`` after another, factoring ``K`` only when it has changed too much.
+
+    Between rounds ``K`` changes only where the normal gate or the closest points change (and when
+    beta is halved), so the last factorisation is an excellent preconditioner: conjugate gradients
+    with it converge in a few steps, each costing one triangular solve, where a new SuperLU
+    factorisation of the 50k-unknown system costs as much as ~25 of them. When CG needs more than
+    ``max_iterations`` the system is factored anew and solved directly.
+    """
+
+    def __init__(self, rtol: float = 1e-4, max_iterations: int = 8):
+        self.rtol = rtol
+        self.max_iterations = max_iterations
+        self.factor = None
+        self.factorizations = 0
+        self.iterations = 0
+
+    def solve(self, K: sp.spmatrix, B: np.ndarray, X0: np.ndarray | None = None) -> np.ndarray:
+        import scipy.sparse.linalg as spla
+
+        if self.factor is not None and X0 is not None:
+            out = np.empty_like(B)
+            M = spla.LinearOperator(K.shape, matvec=self.factor, dtype=float)
+            ok = True
+            for r in range(B.shape[1]):
+                count = [0]
+
+                def tick(_x, count=count):
+                    count[0] += 1
+                x, info = spla.cg(K, B[:, r], x0=X0[:, r], rtol=self.rtol, maxiter=self.max_iterations, M=M,
+                                  callback=tick)
+                self.iterations += count[0]
+                if info != 0:
+                    ok = False
+                    break
+                out[:, r] = x
+            if ok:
+                return out
+        self.factor = _factorize(K)
+        self.factorizations += 1
+        return np.column_stack([self.factor(B[:, r]) for r in range(B.shape[1])])
+
+
+class ShapeSystem:
+    """One round's quadratic ``E(X) = sum_r x_r^T K x_r - 2 b_r^T x_r + const`` (X: (4n, 3)).
+
+    ``E = sum of alpha-weighted`` :func:`~fitting.energies.E_data` ``terms + beta *``
+    :func:`~fitting.energies.E_smooth`, with the points and targets of each data term fixed for the
+    round. The 3 output coordinates share ``K``, so one factorisation solves all of them.
+    """
+
+    def __init__(self, vh, edges_lap, beta, terms, edges=None, kappa: float = 0.0, regularizer=None):
+        """``terms``: list of ``(ids (k,) or (k, c), bary None or (k, c), weights (k,), targets (k, 3))``
+        data terms ``w |sum_a b_a A_(i_a) v~_(i_a) - target|^2`` (ids may repeat). ``regularizer``:
+        the matrix of ``beta * E_smooth + kappa * E_consistency`` if already built
+        (:func:`regularizer_matrix`)."""
         n = len(vh)
         self.n = n
-        blocks = np.zeros((n, 4, 4))
+        rows, cols, vals = [], [], []
         rhs = np.zeros((n, 4, 3))
         const = 0.0
-        for idx, w, t in terms:
-            np.add.at(blocks, idx, np.einsum("i,ij,ik->ijk", w, vh[idx], vh[idx]))
-            np.add.at(rhs, idx, np.einsum("i,ij,ik->ijk", w, vh[idx], t))
+        base = np.arange(4)
+        for idx, bary, w, t in terms:
+            idx = np.asarray(idx, np.int64)
+            if idx.ndim == 1:
+                idx = idx[:, None]
+                bary = np.ones((len(idx), 1))
+            c = idx.shape[1]
+            for a in range(c):
+                wa = w * bary[:, a]
+                np.add.at(rhs, idx[:, a], np.einsum("i,ij,ik->ijk", wa, vh[idx[:, a]], t))
+                for b in range(c):
+                    blk = np.einsum("i,ij,ik->ijk", wa * bary[:, b], vh[idx[:, a]], vh[idx[:, b]])
+                    rows.append((4 * idx[:, a, None, None] + base[None, :, None]).repeat(4, 2).ravel())
+                    cols.append((4 * idx[:, b, None, None] + base[None, None, :]).repeat(4, 1).ravel())
+                    vals.append(blk.ravel())
             const += float(np.sum(w * np.einsum("ij,ij->i", t, t)))
-        rows = (4 * np.arange(n)[:, None, None] + np.arange(4)[None, :, None]).repeat(4, 2)
-        cols = (4 * np.arange(n)[:, None, None] + np.arange(4)[None, None, :]).repeat(4, 1)
-        B = sp.coo_matrix((blocks.ravel(), (rows.ravel(), cols.ravel())), shape=(4 * n, 4 * n))
-        self.K = (B + beta * sp.kron(edges_lap, sp.identity(4), format="csr")).tocsr()
+        B = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                          shape=(4 * n, 4 * n))
+        if regularizer is None:
+            regularizer = regularizer_matrix(vh, edges_lap, beta, edges, kappa)
+        self.K = (B + regularizer).tocsr()
         self.b = rhs.reshape(4 * n, 3)
         self.const = const
 
@@ -127,18 +222,86 @@ def _scan_arrays(scan):
     if isinstance(scan, tuple):
         v = np.asarray(scan[0], float)
         f = np.asarray(scan[1], np.int64)
-        return v, vertex_normals(v, f)
+        return v, f, vertex_normals(v, f)
     v = np.asarray(scan.vertices, float)
+    f = np.asarray(scan.faces, np.int64)
     n = getattr(scan, "normals", None)
-    return v, (vertex_normals(v, scan.faces) if n is None else np.asarray(n, float))
+    return v, f, (vertex_normals(v, f) if n is None else np.asarray(n, float))
+
+
+#: The targets of the dense stage.
+TARGETS = ("surface", "point", "plane")
+
+
+def data_terms(cur: np.ndarray, cur_normals: np.ndarray, faces: np.ndarray, scan_query: SurfaceQuery,
+               scan_vertices: np.ndarray, scan_normals: np.ndarray, target: str, alpha: float,
+               alpha_scan: float, cos_gate: float, w_area=1.0) -> tuple[list, float]:
+    """The data terms of one round (both directions) and the fraction of template vertices gated in.
+
+    ``target="surface"``: each template vertex pulled to the closest point of the scan's surface, and
+    each scan vertex pulls the closest point of the template's surface (a point inside a face: its
+    three vertices share the pull by their barycentric weights); ``"point"``: nearest vertices both
+    ways (the paper; snaps template vertices onto scan vertices); ``"plane"``: the nearest scan
+    vertex's tangent plane.
+    """
+    n = len(cur)
+    terms = []
+    if target == "surface":
+        hit = scan_query.closest(cur)
+        g = (np.einsum("ij,ij->i", cur_normals, hit.normals) >= cos_gate).astype(float)
+        terms.append((np.arange(n), None, alpha * g * w_area, hit.points))
+    else:
+        _, nn = scan_query.tree.query(cur)
+        sn = scan_normals[nn]
+        g = (np.einsum("ij,ij->i", cur_normals, sn) >= cos_gate).astype(float)
+        tgt = scan_vertices[nn]
+        if target == "plane":
+            tgt = cur - sn * np.einsum("ij,ij->i", cur - tgt, sn)[:, None]
+        terms.append((np.arange(n), None, alpha * g * w_area, tgt))
+    if alpha_scan > 0:  # scan -> template: every scan vertex pulls the template towards it
+        w_back = alpha * alpha_scan * (n / len(scan_vertices))
+        if target == "surface":
+            back = SurfaceQuery(cur, faces, cur_normals).closest(scan_vertices)
+            gb = (np.einsum("ij,ij->i", back.normals, scan_normals) >= cos_gate).astype(float)
+            terms.append((faces[back.faces], back.bary, w_back * gb, scan_vertices))
+        else:
+            _, back = cKDTree(cur).query(scan_vertices)
+            gb = (np.einsum("ij,ij->i", cur_normals[back], scan_normals) >= cos_gate).astype(float)
+            btgt = scan_vertices
+            if target == "plane":
+                btgt = cur[back] - scan_normals * np.einsum("ij,ij->i", cur[back] - scan_vertices,
+                                                            scan_normals)[:, None]
+            terms.append((back, None, w_back * gb, btgt))
+    return terms, float(g.mean())
+
+
+def _fold_vertices(cur: np.ndarray, faces: np.ndarray, ref_normals: np.ndarray, n: int) -> np.ndarray:
+    """Vertices of faces turned over relative to the posed template (bool (n,))."""
+    flipped = np.einsum("ij,ij->i", face_normals(cur, faces), ref_normals) < 0.0
+    out = np.zeros(n, bool)
+    out[faces[flipped].ravel()] = True
+    return out
+
+
+#: Defaults of the dense stage, chosen by measurement on FAUST (benchmarks/RESULTS.md, "A faithful
+#: fit"): surface targets, E_consistency at KAPPA, and the paper's beta relaxation started lower and
+#: halved sooner (the consistency term, not beta, keeps the triangles from folding).
+KAPPA = 1.0
+BETA_START = 2.0
+BETA_MIN = 0.1
+STALL = 0.05
+MAX_ROUNDS = 12
 
 
 def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: float = 1.0,
-              beta: float = 10.0, beta_min: float = 0.05, stall: float = 0.02, max_rounds: int = 40,
-              normal_angle: float = 110.0, landmark_ids: np.ndarray | None = None,
+              beta: float = BETA_START, beta_min: float = BETA_MIN, stall: float = STALL,
+              max_rounds: int = MAX_ROUNDS,
+              normal_angle: float = NORMAL_GATE_DEGREES, landmark_ids: np.ndarray | None = None,
               landmarks: np.ndarray | None = None, gamma: float = 1.0, length_unit: float = 0.01,
               alpha_scan: float = 1.0, method: str = "direct", lbfgs_maxeval: int = 200,
-              target: str = "point", area_weighted: bool = False, progress: bool = False) -> ShapeFit:
+              target: str = "surface", area_weighted: bool = False, release_folds: bool = False,
+              kappa: float = KAPPA,
+              progress: bool = False) -> ShapeFit:
     """Fit the posed template's detailed shape to a scan.
 
     Parameters
@@ -146,54 +309,53 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
     posed_vertices : (n, 3) template after posture fitting, meters.
     faces : (m, 3) template faces.
     scan : :class:`data_schema.scan.Scan` or ``(vertices, faces)`` in meters.
-    alpha, beta : weights of the data and smoothness terms (the paper's 1 and 10).
+    alpha, beta : weights of the data and smoothness terms (the paper's 1 and 10; ``beta`` starts at
+        :data:`BETA_START` here, see ``kappa``).
     beta_min : the relaxation stops once ``beta`` falls below this.
     stall : ``beta`` is halved when the energy changes by less than this fraction in a round.
-    max_rounds : bound on the rounds (nearest neighbours re-queried before each).
+    max_rounds : bound on the rounds (closest points re-queried before each).
     normal_angle : the normal gate in degrees.
     landmark_ids, landmarks, gamma : optional landmark term: template vertex ids (14,) and their
         target points (14, 3) on the scan, weight ``gamma``.
     length_unit : meters per unit of length in the energy (0.01: centimeters).
-    alpha_scan : weight of a second data term, beyond the paper: each scan vertex pulls its nearest
-        template vertex (normal-gated, weighted so that both directions count alike at 1.0). It
-        makes the template cover the whole scan instead of only the parts nearest to it; 0 gives
-        the paper's energy.
+    alpha_scan : weight of the scan -> template data term (beyond the paper): each scan vertex pulls
+        the template towards it, weighted so that both directions count alike at 1.0. It makes the
+        template cover the whole scan instead of only the parts nearest to it; 0 gives the paper's
+        energy.
     method : ``"direct"`` (exact sparse solve per round) or ``"lbfgs"`` (NLopt LD_LBFGS per round).
-    target : ``"point"`` (default, the paper: each vertex pulled to its nearest scan vertex) or
-        ``"plane"`` (beyond the paper: pulled to the foot of its perpendicular on the tangent plane of
-        that scan vertex, i.e. point-to-plane with the targets fixed per round). Point targets snap
-        template vertices onto the (noisy, coarser) scan vertices and fold some triangles (9% of them
-        flipped on the 10k-vertex demo scan, seen as slits in pictures); plane targets only move
-        vertices along the scan's normal (2% flipped) and look smoother, for the same correspondence
-        error (1.42 vs 1.44 cm on the demo scan) but a larger vertex-to-vertex shape distance (5.9 vs
-        3.0 mm: the paper's measure rewards landing on scan vertices) and about twice the rounds.
+    target : ``"surface"`` (default): closest points of the surfaces both ways, so template vertices
+        slide over the scan instead of landing on its vertices; ``"point"``: the paper's nearest
+        vertices (snaps and collapses the template: see ``benchmarks/RESULTS.md``); ``"plane"``: the
+        nearest scan vertex's tangent plane.
     area_weighted : weight each vertex's data term by its share of the surface (barycentric area
-        over the mean) so densely meshed parts do not dominate; it did not reduce the folds above.
+        over the mean) so densely meshed parts do not dominate.
+    release_folds : drop the data term of vertices of faces that turned over (they follow their
+        neighbours instead); measured: it does not remove folds, E_consistency does.
+    kappa : weight of :func:`~fitting.energies.E_consistency` (0: the paper's energy).
     lbfgs_maxeval : evaluations per round for ``"lbfgs"``.
     """
     if method not in ("direct", "lbfgs"):
         raise ValueError(f"method must be 'direct' or 'lbfgs', got {method!r}")
-    if target not in ("point", "plane"):
-        raise ValueError(f"target must be 'point' or 'plane', got {target!r}")
-    plane = target == "plane"
+    if target not in TARGETS:
+        raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
     t_start = time.perf_counter()
     pv = np.asarray(posed_vertices, float)
     f = np.asarray(faces, np.int64)
-    sv, sn = _scan_arrays(scan)
+    sv, sf, sn = _scan_arrays(scan)
     w_area = 1.0
     if area_weighted:
-        # Each template vertex pulls with the share of the surface it stands for (its barycentric
-        # area over the mean), so densely meshed parts (head, hands) do not outweigh the rest.
-        fa = 0.5 * np.linalg.norm(np.cross(pv[f[:, 1]] - pv[f[:, 0]], pv[f[:, 2]] - pv[f[:, 0]]), axis=1)
-        va = np.bincount(f.ravel(), weights=np.repeat(fa / 3.0, 3), minlength=len(pv))
+        va = np.bincount(f.ravel(), weights=np.repeat(face_areas(pv, f) / 3.0, 3), minlength=len(pv))
         w_area = va / va.mean()
     n = len(pv)
     center = pv.mean(axis=0)
     u = float(length_unit)
     vh = np.concatenate([(pv - center) / u, np.ones((n, 1))], axis=1)
     svu = (sv - center) / u
-    tree = cKDTree(svu)
-    lap = _laplacian(n, mesh_edges(f))
+    query = SurfaceQuery(svu, sf, sn)
+    edges = mesh_edges(f)
+    lap = _laplacian(n, edges)
+    solver = ReusedFactorSolver()
+    reg, reg_beta = None, None
     lm_idx = lm_t = None
     if landmarks is not None and landmark_ids is not None and gamma > 0:
         lm_idx = np.asarray(landmark_ids, np.int64)
@@ -205,54 +367,49 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
     energies, betas, gated = [], [], []
     t_solve = 0.0
     prev = None
-    rounds = range(max_rounds)
     bar = None
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=max_rounds, desc="shape fit", leave=False)
-    for _ in rounds:
-        cur = np.einsum("nkr,nk->nr", X.reshape(n, 4, 3), vh)
-        cn = vertex_normals(cur, f)
-        _, nn = tree.query(cur)
-        g = (np.einsum("ij,ij->i", cn, sn[nn]) >= cos_gate).astype(float)
-        tgt = svu[nn]
-        if plane:
-            tgt = cur - sn[nn] * np.einsum("ij,ij->i", cur - tgt, sn[nn])[:, None]
-        terms = [(np.arange(n), alpha * g * w_area, tgt)]
-        if alpha_scan > 0:  # scan -> template: every scan point pulls its nearest template vertex
-            _, back = cKDTree(cur).query(svu)
-            gb = (np.einsum("ij,ij->i", cn[back], sn) >= cos_gate).astype(float)
-            btgt = svu
-            if plane:
-                btgt = cur[back] - sn * np.einsum("ij,ij->i", cur[back] - svu, sn)[:, None]
-            terms.append((back, alpha * alpha_scan * (n / len(svu)) * gb, btgt))
+    ref_normals = face_normals(pv, f)
+    released = np.zeros(n, bool)
+    for _ in range(max_rounds):
+        cur = deformed_points(X, vh, np.arange(n))
+        if release_folds:
+            released |= _fold_vertices(cur, f, ref_normals, n)
+        terms, g = data_terms(cur, vertex_normals(cur, f), f, query, svu, sn, target, alpha, alpha_scan,
+                              cos_gate, w_area * (~released))
         if lm_idx is not None:
-            terms.append((lm_idx, np.full(len(lm_idx), gamma), lm_t))
-        system = ShapeSystem(vh, lap, beta, terms)
+            terms.append((lm_idx, None, np.full(len(lm_idx), gamma), lm_t))
+        if reg_beta != beta:
+            reg, reg_beta = regularizer_matrix(vh, lap, beta, edges, kappa), beta
+        system = ShapeSystem(vh, lap, beta, terms, regularizer=reg)
         t0 = time.perf_counter()
         if method == "direct":
-            X = system.solve()
+            X = solver.solve(system.K, system.b, X)
         else:
             X, _status = system.solve_lbfgs(X, lbfgs_maxeval, 1e-9)
         t_solve += time.perf_counter() - t0
         e = system.energy(X)
         energies.append(e)
         betas.append(beta)
-        gated.append(float(g.mean()))
+        gated.append(g)
         if bar is not None:
             bar.update(1)
-        if prev is not None and abs(prev - e) <= stall * abs(prev):
-            beta *= 0.5
-            if beta < beta_min:
-                break
+        beta_next = relax_beta(beta, prev, e, stall)
+        if beta_next < beta_min:
+            break
+        beta = beta_next
         prev = e
     if bar is not None:
         bar.close()
     Xn = X.reshape(n, 4, 3)
-    out = np.einsum("nkr,nk->nr", Xn, vh) * u + center
+    out = deformed_points(X, vh, np.arange(n)) * u + center
     return ShapeFit(vertices=out, affines=np.transpose(Xn, (0, 2, 1)).copy(), energies=energies, betas=betas,
                     gated=gated, method=method,
-                    timings={"solve": t_solve, "total": time.perf_counter() - t_start}, center=center,
+                    timings={"solve": t_solve, "total": time.perf_counter() - t_start,
+                             "factorizations": solver.factorizations, "cg_iterations": solver.iterations},
+                    center=center,
                     length_unit=u)
 
 

@@ -41,8 +41,9 @@ def add_arguments(p):
     p.add_argument("--allow-head-backward", action="store_true", help="drop the head-not-backwards constraint")
     p.add_argument("--method", choices=("direct", "lbfgs"), default="direct",
                    help="shape-fit solver: exact sparse solve (default) or NLopt LBFGS")
-    p.add_argument("--max-rounds", type=int, default=40, metavar="N",
-                   help="at most N shape-fit rounds (nearest neighbours re-queried each; default 40)")
+    p.add_argument("--max-rounds", type=int, default=None, metavar="N",
+                   help="at most N rounds of the dense fit (closest surface points re-queried each; "
+                        "default 12)")
     p.add_argument("--no-png", action="store_true", help="do not draw fit.png")
 
 
@@ -64,7 +65,7 @@ def run(args) -> int:
     t0 = time.perf_counter()
     # Everything cheap first: arguments, the output folder, the files' formats; then the fit.
     hmin, hmax = args.height
-    if args.max_rounds < 1:
+    if args.max_rounds is not None and args.max_rounds < 1:
         raise InputError(f"--max-rounds {args.max_rounds}: need at least 1")
     if not (np.isfinite(hmin) and np.isfinite(hmax) and 0 < hmin <= hmax):
         raise InputError(f"--height {hmin} {hmax}: need 0 < MIN <= MAX (meters)")
@@ -84,9 +85,15 @@ def run(args) -> int:
     limits = fitting.PostureLimits(height=(hmin, hmax), forbid_head_backward=not args.allow_head_backward)
     progress = not args.quiet
     posture = fitting.fit_posture(template, scan, landmarks, limits=limits, progress=progress)
-    shape = fitting.fit_shape(posture.vertices, template.faces, scan, landmark_ids=template.landmark_ids,
-                              landmarks=landmarks, method=args.method, max_rounds=args.max_rounds,
-                              progress=progress)
+    from ..assets import shape_space_for
+    space = shape_space_for(template)
+    both = None if space is None else fitting.fit_posture_shape(template, space, scan, landmarks, posture=posture,
+                                                                 limits=limits)
+    start = posture.vertices if both is None else both.vertices
+    shape = fitting.fit_shape(start, template.faces, scan, landmark_ids=template.landmark_ids,
+                              landmarks=landmarks, method=args.method, progress=progress,
+                              **({} if args.max_rounds is None else {"max_rounds": args.max_rounds}))
+    quality = fitting.fit_quality(shape.vertices, template.faces, scan.vertices, scan.faces, start)
     t_fit = time.perf_counter() - t0
     t1 = time.perf_counter()
     corr = fitting.correspondence(shape.vertices, template.faces, scan,
@@ -111,6 +118,10 @@ def run(args) -> int:
             "posture_distance": fitting.shape_distance(posture.vertices, scan.vertices) / scan.scale,
             "params": posture.params, "status": posture.status, "nevals": posture.nevals,
             "shape_method": shape.method, "scan_report": list(scan.report),
+            "quality": quality,
+            "surface_distance_m": 0.5 * (quality["surface_distance_fit_to_scan_m"]
+                                         + quality["surface_distance_scan_to_fit_m"]),
+            "posture_shape": None if both is None else both.summary(),
             "landmark_warnings": landmark_warnings, "flags": [f"landmarks: {w}" for w in landmark_warnings]
                      + [f"scan: {x[len('warning: '):]}" for x in scan.report if x.startswith("warning: ")],
         }

@@ -136,23 +136,25 @@ def test_the_demo_result_opens_in_the_viewer(demo_result):
     assert float(run.status["data-nonblank"]) > 0.05
 
 
-def test_screening_ranks_short_fits_and_refines_the_best(default_template):
-    """The optional screening path (screen_rounds > 0): every surviving option gets a short shape fit,
-    only the best is fitted in full, and the choice is among the fully fitted ones."""
+def test_stages_posture_shape_for_survivors_dense_for_the_best(default_template):
+    """Every surviving option gets the posture-and-shape stage; only the one closest to the scan after it
+    gets the dense fit, and the result is a faithful map (no collapsed faces, nothing snapped)."""
     from bodycorr.assets import demo_scan_paths
     from bodycorr.pipeline import correspond
 
     scan_path, _ = demo_scan_paths()
     scan = load_scan(scan_path)
-    opts = PipelineOptions(max_options=3, max_shape_fits=3, min_shape_fits=2, screen_rounds=2, max_refined=1,
-                           refine_margin=0.0, posture={"nn_rounds": 3})
+    opts = PipelineOptions(max_options=3, max_shape_fits=2, min_shape_fits=2, dense_fits=1,
+                           posture={"nn_rounds": 3})
     res = correspond(scan, default_template, options=opts)
-    screened = [o for o in res.options if "screened" in o.note]
-    refined = [o for o in res.options if o.refined]
-    assert len(screened) >= 2 and len(refined) == 1
-    assert res.chosen == refined[0].index
-    # the refined option was the best screened one, and its full fit improved on its short one
-    best_short = min(screened, key=lambda o: o.screen_distance)
-    assert best_short.index == res.chosen
-    assert res.best.shape_distance < res.best.screen_distance
-    assert res.best.shape_distance < 0.006
+    staged = [o for o in res.options if o.posture_shape is not None]
+    dense = [o for o in res.options if o.shape is not None]
+    assert len(staged) == 2 and len(dense) == 1
+    assert res.chosen == dense[0].index == min(staged, key=lambda o: o.screen_distance).index
+    # the dense stage improves on its start, surface to surface
+    assert res.best.surface_distance < 0.5 * res.best.screen_distance
+    q = res.best.quality
+    assert q["collapsed_faces"] <= 0.005 and q["snapped_vertices"] <= 0.05 and q["flipped_faces"] <= 0.05, q
+    assert q["surface_distance_fit_to_scan_m"] < 0.002 and q["surface_distance_scan_to_fit_m"] < 0.002, q
+    report = res.report()
+    assert report["quality"] == q and len(report["posture_shape"]["coefficients"]) > 0

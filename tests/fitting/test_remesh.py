@@ -37,14 +37,17 @@ def test_remeshed_template_keeps_the_body_and_its_rig(templates):
 
 
 def test_even_template_fits_a_real_scan_within_3mm(templates, faust_scan, faust_ids):
-    """Posture + shape with the ground-truth landmarks of a FAUST scan (subject 1, pose 5)."""
-    from fitting import fit_posture, fit_shape, shape_distance
+    """Posture + shape with the ground-truth landmarks of a FAUST scan (subject 1, pose 5): the surfaces
+    within 3 mm both ways, no collapsed or flipped faces."""
+    from fitting import fit_posture, fit_quality, fit_shape
 
     _, e = templates
     lm = faust_scan.vertices[faust_ids]
     post = fit_posture(e, faust_scan, lm)
     shp = fit_shape(post.vertices, e.faces, faust_scan, landmark_ids=e.landmark_ids, landmarks=lm)
-    assert shape_distance(shp.vertices, faust_scan.vertices) < 0.003
+    q = fit_quality(shp.vertices, e.faces, faust_scan.vertices, faust_scan.faces, post.vertices)
+    assert q["surface_distance_fit_to_scan_m"] < 0.003 and q["surface_distance_scan_to_fit_m"] < 0.003, q
+    assert q["collapsed_faces"] <= 0.005 and q["flipped_faces"] <= 0.01, q
     # and the landmarks of the fitted template sit near the scan's
     assert np.linalg.norm(shp.vertices[e.landmark_ids] - lm, axis=1).mean() < 0.02
 

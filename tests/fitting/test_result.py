@@ -57,7 +57,7 @@ def test_cli_fit_on_a_real_scan_in_centimeters(tmp_path, shared_data, faust_ids,
     from data_schema.landmark_io import write_landmarks
     from data_schema.scan import load_scan
     from data_schema.template import save_template
-    from fitting import shape_distance
+    from fitting import surface_distances
 
     src = load_scan(shared_data / "faust_dev/remeshed_10k/tr_reg_023.ply")
     scan_cm = tmp_path / "scan_cm.ply"
@@ -74,7 +74,9 @@ def test_cli_fit_on_a_real_scan_in_centimeters(tmp_path, shared_data, faust_ids,
     assert len(fitted.vertices) == len(faust_template.vertices)
     assert np.array_equal(np.asarray(fitted.faces), faust_template.faces)
     # In centimeters and in the scan's frame: close to the scan as given.
-    assert shape_distance(np.asarray(fitted.vertices), src.vertices * 100) < 0.6
+    to_scan, to_fit = surface_distances(np.asarray(fitted.vertices), faust_template.faces, src.vertices * 100,
+                                        src.faces)
+    assert to_scan < 0.3 and to_fit < 0.3, (to_scan, to_fit)   # cm
     corr, rep = read_result(out)
     assert corr.units == "cm"
     assert np.allclose(corr.fitted_vertices, fitted.vertices, atol=1e-4)

@@ -19,7 +19,8 @@ def test_shape_fit_reduces_shape_distance(faust_posture, faust_template, faust_s
     P = faust_posture
     d0 = shape_distance(P.vertices, faust_scan.vertices)
     S = fit_shape(P.vertices, faust_template.faces, faust_scan, landmark_ids=faust_ids,
-                  landmarks=faust_scan.vertices[faust_ids], max_rounds=10, beta_min=0.5)
+                  landmarks=faust_scan.vertices[faust_ids], max_rounds=10, beta_min=0.5, beta=10.0, stall=0.02,
+                  target="point", kappa=0.0)
     d1 = shape_distance(S.vertices, faust_scan.vertices)
     assert d1 < 0.6 * d0 and d1 < 0.006, (d0, d1)
     gt = faust_scan.vertices[:6890]
@@ -28,9 +29,30 @@ def test_shape_fit_reduces_shape_distance(faust_posture, faust_template, faust_s
     assert S.affines.shape == (len(P.vertices), 3, 4)
 
 
+def test_surface_targets_do_not_snap_or_collapse(faust_posture, faust_template, faust_scan, faust_ids):
+    """The paper's nearest-vertex targets snap template vertices onto scan vertices and collapse faces;
+    the default (closest surface points + E_consistency) does neither and lies as close to the surface."""
+    from fitting import fit_quality
+
+    P = faust_posture
+    lm = faust_scan.vertices[faust_ids]
+    kw = dict(landmark_ids=faust_ids, landmarks=lm)
+    paper = fit_shape(P.vertices, faust_template.faces, faust_scan, target="point", kappa=0.0, beta=10.0,
+                      beta_min=0.05, stall=0.02, max_rounds=20, **kw)
+    ours = fit_shape(P.vertices, faust_template.faces, faust_scan, **kw)
+    qp = fit_quality(paper.vertices, faust_template.faces, faust_scan.vertices, faust_scan.faces, P.vertices)
+    qo = fit_quality(ours.vertices, faust_template.faces, faust_scan.vertices, faust_scan.faces, P.vertices)
+    assert qp["snapped_vertices"] > 0.2 and qp["collapsed_faces"] > 0.02, qp     # what the issue measured
+    assert qo["snapped_vertices"] < 0.05 and qo["collapsed_faces"] <= 0.005 and qo["flipped_faces"] <= 0.01, qo
+    assert qo["surface_distance_fit_to_scan_m"] < 0.003 and qo["surface_distance_scan_to_fit_m"] < 0.003, qo
+    # and it is closer to the truth (the scan's first 6890 vertices are the registration's)
+    gt = faust_scan.vertices[:6890]
+    assert np.linalg.norm(ours.vertices - gt, axis=1).mean() < np.linalg.norm(P.vertices - gt, axis=1).mean()
+
+
 def test_lbfgs_variant_minimises_the_same_energy(faust_posture, faust_template, faust_scan):
     P = faust_posture
-    kw = dict(max_rounds=1, alpha_scan=0.0)
+    kw = dict(max_rounds=1, alpha_scan=0.0, target="point", kappa=0.0)
     direct = fit_shape(P.vertices, faust_template.faces, faust_scan, **kw)
     lbfgs = fit_shape(P.vertices, faust_template.faces, faust_scan, method="lbfgs", lbfgs_maxeval=40, **kw)
     # The direct solve is the exact minimiser of each round: LBFGS can only approach it.

@@ -1,0 +1,89 @@
+"""Measures of a fit that cannot be gamed by snapping onto scan vertices.
+
+The paper's shape distance (:func:`fitting.shape_distance`, vertex to nearest vertex) is smallest
+when template vertices land exactly on scan vertices, which is also how a registration collapses
+(several template vertices on one scan vertex, zero-area triangles). A fit is therefore judged by
+
+* :func:`surface_distances`: the mean point-to-surface distance both ways (fitted vertices to the
+  scan's surface, scan vertices to the fitted surface);
+* :func:`collapsed_fraction`: faces whose area is (nearly) zero;
+* :func:`flipped_fraction`: faces turned over relative to the same face before the dense fit;
+* :func:`snapped_fraction`: template vertices sitting on a scan vertex;
+
+gathered by :func:`fit_quality` into one dict (the keys of ``report.json``'s ``"quality"``).
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .surface import SurfaceQuery, face_normals
+
+#: A face is collapsed below this area (0.01 mm^2: a triangle with ~0.1 mm sides; the default
+#: template's median face has ~100 mm^2).
+COLLAPSED_AREA_M2 = 1e-8
+#: A template vertex closer than this to a scan vertex is "snapped" onto it (0.01 mm).
+SNAP_DISTANCE_M = 1e-5
+
+
+def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Triangle areas (m,)."""
+    v = np.asarray(vertices, float)
+    f = np.asarray(faces, np.int64)
+    return 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+
+
+def surface_distances(fit_vertices: np.ndarray, fit_faces: np.ndarray, scan_vertices: np.ndarray,
+                      scan_faces: np.ndarray) -> tuple[float, float]:
+    """Mean point-to-surface distances ``(fit -> scan, scan -> fit)`` (input units)."""
+    to_scan = SurfaceQuery(scan_vertices, scan_faces).closest(fit_vertices).distances
+    to_fit = SurfaceQuery(fit_vertices, fit_faces).closest(scan_vertices).distances
+    return float(to_scan.mean()), float(to_fit.mean())
+
+
+def collapsed_fraction(vertices: np.ndarray, faces: np.ndarray, min_area: float = COLLAPSED_AREA_M2) -> float:
+    """Fraction of faces with area below ``min_area`` (meters^2)."""
+    return float(np.mean(face_areas(vertices, faces) < min_area))
+
+
+def flipped_fraction(vertices: np.ndarray, reference_vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Fraction of faces whose normal points against the same face's normal in ``reference_vertices``
+    (the mesh before the dense fit). Collapsed faces, which have no normal, are not counted here."""
+    n = face_normals(vertices, faces)
+    n0 = face_normals(reference_vertices, faces)
+    has = np.linalg.norm(n, axis=1) > 0
+    return float(np.mean(has & (np.einsum("ij,ij->i", n, n0) < 0.0)))
+
+
+def snapped_fraction(vertices: np.ndarray, scan_vertices: np.ndarray, tol: float = SNAP_DISTANCE_M
+                     ) -> tuple[float, int]:
+    """Fraction of ``vertices`` within ``tol`` of a scan vertex, and the most of them on one scan vertex."""
+    d, nn = cKDTree(np.asarray(scan_vertices, float)).query(np.asarray(vertices, float))
+    on = d < tol
+    most = int(np.bincount(nn[on]).max()) if on.any() else 0
+    return float(on.mean()), most
+
+
+def fit_quality(fit_vertices: np.ndarray, faces: np.ndarray, scan_vertices: np.ndarray, scan_faces: np.ndarray,
+                reference_vertices: np.ndarray | None = None) -> dict:
+    """All measures of one fit (lengths in meters): a JSON-ready dict.
+
+    ``reference_vertices``: the template before the dense stage (for flipped faces); without it
+    flipped faces are not reported.
+    """
+    to_scan, to_fit = surface_distances(fit_vertices, faces, scan_vertices, scan_faces)
+    snapped, most = snapped_fraction(fit_vertices, scan_vertices)
+    out = {
+        "surface_distance_fit_to_scan_m": to_scan,
+        "surface_distance_scan_to_fit_m": to_fit,
+        "collapsed_faces": collapsed_fraction(fit_vertices, faces),
+        "snapped_vertices": snapped,
+        "most_on_one_scan_vertex": most,
+    }
+    if reference_vertices is not None:
+        out["flipped_faces"] = flipped_fraction(fit_vertices, reference_vertices, faces)
+    return out
+
+
+__all__ = ["COLLAPSED_AREA_M2", "SNAP_DISTANCE_M", "face_areas", "surface_distances", "collapsed_fraction",
+           "flipped_fraction", "snapped_fraction", "fit_quality"]
