@@ -92,11 +92,12 @@ def _factorize(K: sp.spmatrix):
 
 
 def regularizer_matrix(vh: np.ndarray, edges_lap: sp.spmatrix, beta: float, edges: np.ndarray | None = None,
-                       kappa: float = 0.0) -> sp.csr_matrix:
+                       kappa: float = 0.0, edge_weights: np.ndarray | None = None) -> sp.csr_matrix:
     """The (4n, 4n) matrix of ``beta * E_smooth + kappa * E_consistency`` (shared by the 3 coordinates).
 
     E_smooth is ``beta * (Laplacian (x) I_4)``; E_consistency adds, for both directions ``(i, j)`` of
-    every edge, ``+-kappa v~_j v~_j^T`` to the blocks ``(i, i), (j, j)`` and ``(i, j), (j, i)``.
+    every edge, ``+-kappa w_e v~_j v~_j^T`` to the blocks ``(i, i), (j, j)`` and ``(i, j), (j, i)``
+    (``edge_weights`` ``w_e``, default 1).
     """
     n = len(vh)
     R = beta * sp.kron(edges_lap, sp.identity(4), format="csr")
@@ -104,7 +105,9 @@ def regularizer_matrix(vh: np.ndarray, edges_lap: sp.spmatrix, beta: float, edge
         base = np.arange(4)
         i = np.concatenate([edges[:, 0], edges[:, 1]])
         j = np.concatenate([edges[:, 1], edges[:, 0]])
-        blk = kappa * np.einsum("ej,ek->ejk", vh[j], vh[j]).ravel()
+        w = np.full(len(edges), float(kappa)) if edge_weights is None else kappa * np.asarray(edge_weights, float)
+        w = np.concatenate([w, w])
+        blk = (w[:, None, None] * np.einsum("ej,ek->ejk", vh[j], vh[j])).ravel()
         rows, cols, vals = [], [], []
         for a, b, sign in ((i, i, 1.0), (j, j, 1.0), (i, j, -1.0), (j, i, -1.0)):
             rows.append((4 * a[:, None, None] + base[None, :, None]).repeat(4, 2).ravel())
@@ -290,7 +293,9 @@ KAPPA = 1.0
 BETA_START = 2.0
 BETA_MIN = 0.1
 STALL = 0.05
-MAX_ROUNDS = 12
+MAX_ROUNDS = 10
+#: Bounds of the per-edge weight ``(median edge / edge)^2`` of the scale-invariant E_consistency.
+EDGE_WEIGHT_RANGE = (0.25, 100.0)
 
 
 def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: float = 1.0,
@@ -300,7 +305,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
               landmarks: np.ndarray | None = None, gamma: float = 1.0, length_unit: float = 0.01,
               alpha_scan: float = 1.0, method: str = "direct", lbfgs_maxeval: int = 200,
               target: str = "surface", area_weighted: bool = False, release_folds: bool = False,
-              kappa: float = KAPPA,
+              kappa: float = KAPPA, scale_invariant: bool = True,
               progress: bool = False) -> ShapeFit:
     """Fit the posed template's detailed shape to a scan.
 
@@ -332,6 +337,8 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
     release_folds : drop the data term of vertices of faces that turned over (they follow their
         neighbours instead); measured: it does not remove folds, E_consistency does.
     kappa : weight of :func:`~fitting.energies.E_consistency` (0: the paper's energy).
+    scale_invariant : weight each edge's consistency by ``(median edge length / its length)^2``, so
+        short edges (the face's, the fingers') resist the same relative distortion as long ones.
     lbfgs_maxeval : evaluations per round for ``"lbfgs"``.
     """
     if method not in ("direct", "lbfgs"):
@@ -356,6 +363,11 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
     lap = _laplacian(n, edges)
     solver = ReusedFactorSolver()
     reg, reg_beta = None, None
+    edge_w = None
+    if scale_invariant:
+        # the same relative mismatch costs the same on a 1-mm triangle (face, fingers) as on a 2-cm one
+        length = np.linalg.norm(pv[edges[:, 0]] - pv[edges[:, 1]], axis=1)
+        edge_w = np.clip((np.median(length) / np.maximum(length, 1e-9)) ** 2, *EDGE_WEIGHT_RANGE)
     lm_idx = lm_t = None
     if landmarks is not None and landmark_ids is not None and gamma > 0:
         lm_idx = np.asarray(landmark_ids, np.int64)
@@ -382,7 +394,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
         if lm_idx is not None:
             terms.append((lm_idx, None, np.full(len(lm_idx), gamma), lm_t))
         if reg_beta != beta:
-            reg, reg_beta = regularizer_matrix(vh, lap, beta, edges, kappa), beta
+            reg, reg_beta = regularizer_matrix(vh, lap, beta, edges, kappa, edge_w), beta
         system = ShapeSystem(vh, lap, beta, terms, regularizer=reg)
         t0 = time.perf_counter()
         if method == "direct":

@@ -43,7 +43,7 @@ def add_arguments(p):
                    help="shape-fit solver: exact sparse solve (default) or NLopt LBFGS")
     p.add_argument("--max-rounds", type=int, default=None, metavar="N",
                    help="at most N rounds of the dense fit (closest surface points re-queried each; "
-                        "default 12)")
+                        "default 10)")
     p.add_argument("--no-png", action="store_true", help="do not draw fit.png")
 
 
