@@ -141,6 +141,18 @@ def read_result(out_dir: str | Path):
     return report, fitted, points * s, options
 
 
+def read_landmarks_from_fit(out_dir: str | Path) -> np.ndarray | None:
+    """The landmarks read off the final fit (``landmarks.json`` ``"from_fit"``), meters, or None."""
+    from data_schema.landmark_io import read_landmarks
+    from data_schema.landmarks import as_array
+    from data_schema.units import UNIT_SCALE
+
+    _, units, doc = read_landmarks(Path(out_dir) / "landmarks.json")
+    if not isinstance(doc.get("from_fit"), dict):
+        return None
+    return as_array(doc["from_fit"]) * UNIT_SCALE[units]
+
+
 def evaluate_results(db, results: dict, faces: np.ndarray, gt_stride: int = 1, progress: bool = False) -> dict:
     """Metrics of finished pipeline results.
 
@@ -157,7 +169,7 @@ def evaluate_results(db, results: dict, faces: np.ndarray, gt_stride: int = 1, p
     from data_schema.landmarks import LANDMARK_NAMES
 
     items = list(db)
-    per_item, fits, auto_err, best_err = [], {}, [], []
+    per_item, fits, auto_err, best_err, fit_err = [], {}, [], [], []
     iterator = items
     if progress:
         from tqdm import tqdm
@@ -176,6 +188,9 @@ def evaluate_results(db, results: dict, faces: np.ndarray, gt_stride: int = 1, p
         e_best = min(e_opts, key=lambda e: e.mean())
         auto_err.append(e_auto)
         best_err.append(e_best)
+        from_fit = read_landmarks_from_fit(out)
+        if from_fit is not None:
+            fit_err.append(landmark_errors(from_fit, truth))
         row.update(status=report.get("status"), flagged=bool(report.get("flagged")), flags=report.get("flags", []),
                    shape_distance_mm=1000 * float(report["shape_distance_m"]),
                    landmark_error_mm=float(1000 * e_auto.mean()), best_landmark_error_mm=float(1000 * e_best.mean()),
@@ -265,6 +280,8 @@ def evaluate_results(db, results: dict, faces: np.ndarray, gt_stride: int = 1, p
                                         "std": float(sd_succ.std()) if sd_succ.size else None},
         "landmarks_auto": table(auto_err),
         "landmarks_best_of_8": table(best_err),
+        "landmarks_from_fit": table(fit_err),
+        "landmarks_from_fit_mean_mm": float(1000 * np.mean(fit_err)) if fit_err else None,
         "landmarks_auto_mean_mm": float(1000 * np.mean(auto_err)) if auto_err else None,
         "landmarks_best_mean_mm": float(1000 * np.mean(best_err)) if best_err else None,
         "auto_is_best_rate": float(np.mean([r["auto_is_best"] for r in done])) if done else None,
@@ -339,6 +356,8 @@ def markdown_report(metrics: dict, title: str = "bodycorr evaluation") -> str:
     fq = s.get("flag_precision") or {}
     if fq:
         lines.append(f"- failure flag: {fq['flagged']} flagged, {fq['failed']} failed, {fq['flagged_and_failed']} both")
+    if s.get("landmarks_from_fit_mean_mm") is not None:
+        lines.append(f"- landmarks read off the final fit: {s['landmarks_from_fit_mean_mm']:.1f} mm")
     lines += ["", "## Landmark error (mm), the paper's Table 1", "",
               "| landmark | auto mean | auto std | auto max | best-of-8 mean | best-of-8 std | best-of-8 max |",
               "|---|---|---|---|---|---|---|"]
@@ -346,6 +365,11 @@ def markdown_report(metrics: dict, title: str = "bodycorr evaluation") -> str:
         b = s["landmarks_best_of_8"][name]
         lines.append(f"| {name} | {a['mean_mm']:.1f} | {a['std_mm']:.1f} | {a['max_mm']:.1f} | "
                      f"{b['mean_mm']:.1f} | {b['std_mm']:.1f} | {b['max_mm']:.1f} |")
+    if s.get("landmarks_from_fit"):
+        lines += ["", "Read off the final fit (the fitted template's landmark vertices):", "",
+                  "| landmark | mean | std | max |", "|---|---|---|---|"]
+        for name, a in s["landmarks_from_fit"].items():
+            lines.append(f"| {name} | {a['mean_mm']:.1f} | {a['std_mm']:.1f} | {a['max_mm']:.1f} |")
     lines += ["", "## Success", "", s["success_definition"], ""]
     worst = sorted([r for r in metrics["items"] if "shape_distance_mm" in r], key=lambda r: -r["shape_distance_mm"])[:5]
     if worst:

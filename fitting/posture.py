@@ -244,6 +244,29 @@ class _PostureProblem:
         return e, g
 
 
+#: Bounds of the raw quaternion components and of the translation (meters) in the solvers.
+QUATERNION_BOUND = 2.0
+TRANSLATION_BOUND = 1e3
+
+
+def solver_limits(limits: PostureLimits) -> tuple[np.ndarray, np.ndarray, list]:
+    """Lower and upper bounds (72,) of the skeleton parameters (scale unbounded: set it from the
+    height limits) and the head-not-backwards inequality ``c(x) <= 0`` with its gradient."""
+    lo = np.full(sk.N_PARAMS, -QUATERNION_BOUND)
+    hi = np.full(sk.N_PARAMS, QUATERNION_BOUND)
+    lo[sk.TRANSLATION_SLICE], hi[sk.TRANSLATION_SLICE] = -TRANSLATION_BOUND, TRANSLATION_BOUND
+    lo[sk.SCALE_INDEX], hi[sk.SCALE_INDEX] = 1e-3, 1e3
+    cons = []
+    if limits.forbid_head_backward:
+        cmin = float(np.cos(np.radians(limits.max_head_angle)))
+
+        def head_con(xx):
+            c, g = _head_cos(xx)
+            return cmin - c, -g
+        cons.append(head_con)
+    return lo, hi, cons
+
+
 def _gate(normals_a, normals_b, max_angle_deg):
     return np.einsum("ij,ij->i", normals_a, normals_b) >= np.cos(np.radians(max_angle_deg))
 
@@ -289,18 +312,8 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = PostureLimits
     lid = np.asarray(template.landmark_ids)
     prob = _PostureProblem(template, init.params, regularizer)
 
-    lo = np.full(sk.N_PARAMS, -2.0)
-    hi = np.full(sk.N_PARAMS, 2.0)
-    lo[sk.TRANSLATION_SLICE], hi[sk.TRANSLATION_SLICE] = -1e3, 1e3
+    lo, hi, cons = solver_limits(limits)
     lo[sk.SCALE_INDEX], hi[sk.SCALE_INDEX] = scale_bounds(template, limits)
-    cons = []
-    if limits.forbid_head_backward:
-        cmin = float(np.cos(np.radians(limits.max_head_angle)))
-
-        def head_con(xx):
-            c, g = _head_cos(xx)
-            return cmin - c, -g
-        cons.append(head_con)
 
     lm_term = (TV[lid], TW[lid], lm, np.full(N_LANDMARKS, 1.0 / N_LANDMARKS))
 

@@ -33,7 +33,8 @@ from data_schema.scan import vertex_normals
 from . import skeleton as sk
 from ._nlopt import minimize
 from .energies import NORMAL_GATE_DEGREES, normal_gate, skinned_points_energy
-from .posture import (_E_SCALE, PostureFit, PostureLimits, _as_landmarks, _head_cos, _scan_arrays, head_angle)
+from .posture import (_E_SCALE, PostureFit, PostureLimits, _as_landmarks, _PostureProblem, _scan_arrays, head_angle,
+                      solver_limits)
 from .surface import SurfaceQuery
 
 #: Standard deviations allowed for each shape coefficient.
@@ -193,33 +194,14 @@ def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | No
     sub = np.arange(0, n, max(1, int(np.ceil(n / max_points))))
     scan_sub = np.arange(0, len(sv), max(1, int(np.ceil(len(sv) / max_points))))
     x_ref = np.asarray(posture.params, float)
-    qidx = sk.QUAT_INDEX[1:].ravel()
     x = x_ref.copy()
     beta = np.zeros(k)
     # the posture fit scaled the template; keep the same height for the mean body to start
     h0, _ = model.rest_height(beta)
     x[sk.SCALE_INDEX] *= float(template.height) / h0
 
-    def regularizer_(xx):
-        d = xx[qidx] - x_ref[qidx]
-        q0 = xx[sk.quat_slice(0)]
-        n0 = float(q0 @ q0) - 1.0
-        g = np.zeros_like(xx)
-        g[qidx] = 2 * regularizer * d
-        g[sk.quat_slice(0)] = 4 * regularizer * n0 * q0
-        return regularizer * (float(d @ d) + n0 * n0), g
-
-    lo = np.full(sk.N_PARAMS, -2.0)
-    hi = np.full(sk.N_PARAMS, 2.0)
-    lo[sk.TRANSLATION_SLICE], hi[sk.TRANSLATION_SLICE] = -1e3, 1e3
-    cons = []
-    if limits.forbid_head_backward:
-        cmin = float(np.cos(np.radians(limits.max_head_angle)))
-
-        def head_con(xx):
-            c, g = _head_cos(xx)
-            return cmin - c, -g
-        cons.append(head_con)
+    regularizer_ = _PostureProblem(template, x_ref, regularizer).regularizer
+    lo, hi, cons = solver_limits(limits)
 
     energies, nevals = [], 0
     cos_gate = np.cos(np.radians(normal_angle))

@@ -34,7 +34,13 @@ def test_correspond_on_the_demo_scan_is_right(demo_result, default_template):
         assert (out / name).is_file(), name
     report = json.loads((out / "report.json").read_text())
     assert code == 0 and report["flagged"] is False, report["flags"]
-    assert report["shape_distance_mm"] < 6.0
+    assert report["shape_distance_mm"] < 8.0          # vertex to vertex: no longer won by snapping
+    q = report["quality"]
+    assert q["surface_distance_fit_to_scan_m"] < 0.002 and q["surface_distance_scan_to_fit_m"] < 0.002, q
+    assert q["collapsed_faces"] <= 0.005 and q["snapped_vertices"] <= 0.05 and q["flipped_faces"] <= 0.02, q
+    # the landmarks read off the fit are written beside the predicted ones
+    doc = json.loads((out / "landmarks.json").read_text())
+    assert set(doc["from_fit"]) == set(doc["landmarks"])
     assert len(report["options"]) == 8
     assert any(o["pruned"] for o in report["options"]), "no hopeless option was pruned"
     # The chosen landmarks are the right ones, not their mirror image.
