@@ -112,7 +112,7 @@ def make_batch_dir(folder: Path, n_done: int = 4) -> Path:
         make_result_dir(folder / sid, k, shift_mm=2.0 + 3 * i, flagged=flagged, rng_seed=i)
         entries.append({"id": sid, "input": f"/data/{sid}.ply", "out": sid, "status": "done", "reason": None,
                         "input_size": 123456, "input_mtime_ns": 1797198188247252581,
-                        "shape_distance": 0.002 + 0.0015 * i, "flagged": flagged,
+                        "shape_distance_m": 0.002 + 0.0015 * i, "flagged": flagged,
                         "flags": ["mirrored option chosen"] if flagged else [], "confidence": 0.9 - 0.1 * i,
                         "timings": {"total_s": 20.0 + i, "job": {}}, "worker_peak_rss_mb": 300.0})
     (folder / "broken_scan").mkdir(parents=True)
@@ -437,12 +437,12 @@ def test_real_fit_output_of_the_demo_scan_in_chromium(tmp_path):
     out = tmp_path / "fit"
     # few shape rounds: the test is about what fit writes, not about how well it fits
     assert main(["fit", str(scan), "--landmarks", str(lm), "--out", str(out), "-q", "--no-png", "--max-rounds", "6"]) == 0
-    r = read_result(out, ground_truth=lm)
+    r = read_result(out, ground_truth=lm, scan=scan)  # the scan lies outside the folder: named explicitly
     assert r.warnings == [] and r.landmarks is None, r.warnings  # fit writes no landmarks.json
     assert r.scan is not None and list(r.stages) == ["posture", "shape"]
     assert "correspondence.npz" in r.files
     page = tmp_path / "view.html"
-    assert main(["view", str(out), "--ground-truth", str(lm), "--out", str(page), "-q"]) == 0
+    assert main(["view", str(out), "--ground-truth", str(lm), "--scan", str(scan), "--out", str(page), "-q"]) == 0
     scene = _scene(page)
     # the shape fit is close to the scan (millimetres, not centimetres), and closer than the posture fit
     assert scene["heat_stats"]["shape"]["mean"] < 10.0
