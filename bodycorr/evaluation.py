@@ -123,16 +123,16 @@ def is_mirrored(predicted_m: np.ndarray, truth_m: np.ndarray) -> bool:
 
 def read_result(out_dir: str | Path):
     """(report dict, fitted vertices in meters, chosen landmarks (14,3) m, option landmarks list) of a result."""
-    import json
-
     import trimesh
 
     from data_schema.landmark_io import read_landmarks
     from data_schema.landmarks import as_array
     from data_schema.units import UNIT_SCALE
 
+    from data_schema.result_folder import read_report
+
     out_dir = Path(out_dir)
-    report = json.loads((out_dir / "report.json").read_text())
+    report = read_report(out_dir)
     points, units, doc = read_landmarks(out_dir / "landmarks.json")
     s = UNIT_SCALE[units]
     options = [as_array(o["landmarks"]) * s for o in doc.get("options", [])] or [points * s]
