@@ -81,7 +81,7 @@ class PostureShapeFit:
 
 
 class ShapedSkeleton:
-    """Skinning of the shape space's body: points and exact gradients w.r.t. ``(x, beta)``."""
+    """Skinning of the shape space's body and its exact linearisation in the coefficients."""
 
     def __init__(self, template, space, k: int):
         self.weights = np.asarray(template.weights, float)
@@ -101,28 +101,6 @@ class ShapedSkeleton:
         g = self.U[:, self.top, 1] - self.U[:, self.bottom, 1]
         h = self.mean_v[self.top, 1] - self.mean_v[self.bottom, 1] + float(beta @ g)
         return h, g
-
-    def energy(self, z, ids, targets, c):
-        """``sum_i c_i |skin_i(z) - t_i|^2`` for vertex ids (m,), and its gradient (72 + k,)."""
-        x, beta = z[: sk.N_PARAMS], z[sk.N_PARAMS:]
-        V, J = self.rest(beta)
-        G, dG = sk.forward_kinematics(x, J, jacobian=True)
-        v, w = V[ids], self.weights[ids]
-        A = np.einsum("nb,bij->nij", w, G)
-        r = np.einsum("nij,nj->ni", A[:, :, :3], v) + A[:, :, 3] - targets
-        cr = r * c[:, None]
-        e = float(np.sum(cr * r))
-        vh = np.concatenate([v, np.ones((len(v), 1))], axis=1)
-        M = np.einsum("nb,ni,nj->bij", w, cr, vh, optimize=True)          # (17, 3, 4)
-        gx = 2.0 * np.einsum("kbij,bij->k", dG, M, optimize=True)
-        # through the rest vertices: d skin_i / d beta_c = A_i[:, :3] U_c,i
-        AU = np.einsum("nij,knj->kni", A[:, :, :3], self.U[:, ids])
-        gb = 2.0 * np.einsum("kni,ni->k", AU, cr)
-        # through the joints (G is affine-linear in the joints for fixed rotations)
-        for ci in range(self.k):
-            dGc = sk.forward_kinematics(x, J + self.UJ[ci]) - G
-            gb[ci] += 2.0 * float(np.sum(dGc * M))
-        return e, np.concatenate([gx, gb])
 
     def linearised(self, x, beta, ids):
         """Skinned points (m, 3) of vertex ids at ``(x, beta)`` and their derivatives (m, 3, k) w.r.t. beta."""

@@ -45,7 +45,7 @@ from data_schema.scan import vertex_normals
 from ._nlopt import minimize
 from .energies import NORMAL_GATE_DEGREES, deformed_points, relax_beta
 from .quality import face_areas
-from .surface import SurfaceQuery, face_normals
+from .surface import SurfaceQuery
 
 log = logging.getLogger(__name__)
 
@@ -278,14 +278,6 @@ def data_terms(cur: np.ndarray, cur_normals: np.ndarray, faces: np.ndarray, scan
     return terms, float(g.mean())
 
 
-def _fold_vertices(cur: np.ndarray, faces: np.ndarray, ref_normals: np.ndarray, n: int) -> np.ndarray:
-    """Vertices of faces turned over relative to the posed template (bool (n,))."""
-    flipped = np.einsum("ij,ij->i", face_normals(cur, faces), ref_normals) < 0.0
-    out = np.zeros(n, bool)
-    out[faces[flipped].ravel()] = True
-    return out
-
-
 #: Defaults of the dense stage, chosen by measurement on FAUST (benchmarks/RESULTS.md, "A faithful
 #: fit"): surface targets, E_consistency at KAPPA, and the paper's beta relaxation started lower and
 #: halved sooner (the consistency term, not beta, keeps the triangles from folding).
@@ -304,7 +296,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
               normal_angle: float = NORMAL_GATE_DEGREES, landmark_ids: np.ndarray | None = None,
               landmarks: np.ndarray | None = None, gamma: float = 1.0, length_unit: float = 0.01,
               alpha_scan: float = 1.0, method: str = "direct", lbfgs_maxeval: int = 200,
-              target: str = "surface", area_weighted: bool = False, release_folds: bool = False,
+              target: str = "surface", area_weighted: bool = False,
               kappa: float = KAPPA, scale_invariant: bool = True,
               progress: bool = False) -> ShapeFit:
     """Fit the posed template's detailed shape to a scan.
@@ -334,8 +326,6 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
         nearest scan vertex's tangent plane.
     area_weighted : weight each vertex's data term by its share of the surface (barycentric area
         over the mean) so densely meshed parts do not dominate.
-    release_folds : drop the data term of vertices of faces that turned over (they follow their
-        neighbours instead); measured: it does not remove folds, E_consistency does.
     kappa : weight of :func:`~fitting.energies.E_consistency` (0: the paper's energy).
     scale_invariant : weight each edge's consistency by ``(median edge length / its length)^2``, so
         short edges (the face's, the fingers') resist the same relative distortion as long ones.
@@ -383,14 +373,10 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=max_rounds, desc="shape fit", leave=False)
-    ref_normals = face_normals(pv, f)
-    released = np.zeros(n, bool)
     for _ in range(max_rounds):
         cur = deformed_points(X, vh, np.arange(n))
-        if release_folds:
-            released |= _fold_vertices(cur, f, ref_normals, n)
         terms, g = data_terms(cur, vertex_normals(cur, f), f, query, svu, sn, target, alpha, alpha_scan,
-                              cos_gate, w_area * (~released))
+                              cos_gate, w_area)
         if lm_idx is not None:
             terms.append((lm_idx, None, np.full(len(lm_idx), gamma), lm_t))
         if reg_beta != beta:
