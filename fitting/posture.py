@@ -35,6 +35,7 @@ from data_schema.skeleton import BONE_JOINTS, BONE_PARENTS, JOINT_INDEX as J, N_
 
 from . import skeleton as sk
 from ._nlopt import minimize
+from .energies import normal_gate
 
 log = logging.getLogger(__name__)
 
@@ -267,10 +268,6 @@ def solver_limits(limits: PostureLimits) -> tuple[np.ndarray, np.ndarray, list]:
     return lo, hi, cons
 
 
-def _gate(normals_a, normals_b, max_angle_deg):
-    return np.einsum("ij,ij->i", normals_a, normals_b) >= np.cos(np.radians(max_angle_deg))
-
-
 def fit_posture(template, scan, landmarks, limits: PostureLimits = PostureLimits(), *,
                 initial: InitialSkeleton | None = None, algorithm: str = "AUGLAG:LD_LBFGS",
                 landmark_maxeval: int = 300, nn_rounds: int = 8, nn_maxeval: int = 60,
@@ -356,7 +353,7 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = PostureLimits
         posed = sk.skin(TV, TW, G)
         pn = vertex_normals(posed, TF)[sub]
         _, nn = tree.query(posed[sub])
-        keep = _gate(pn, sn[nn], normal_angle)
+        keep = normal_gate(pn, sn[nn], normal_angle)
         if keep.sum() < 10:
             log.warning("posture: only %d template points pass the normal gate; stopping E_nn", keep.sum())
             break
