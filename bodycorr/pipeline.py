@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -29,6 +30,13 @@ from data_schema.template import Template
 from .human import check_human  # the human check shared by every command (kept importable from here)
 
 log = logging.getLogger(__name__)
+
+
+#: The posture fit that screens every landmark option (keyword arguments of ``fitting.fit_posture``): a
+#: coarse E_nn (an even subsample of 500 template vertices, 3 rounds) ranks the options as the full fit
+#: does at a third of its cost; the posture-and-shape stage then refines the survivors' postures on the
+#: scan's surface (benchmarks/RESULTS.md, "Ten seconds a scan").
+SCREENING_POSTURE = {"max_points": 500, "nn_rounds": 3, "landmark_maxeval": 150}
 
 
 @dataclass(frozen=True)
@@ -55,8 +63,8 @@ class PipelineOptions:
         opposite left/right order from the hips, or shoulders: the landmark model put those labels on
         the wrong sides), refit with the offending labels exchanged and keep the refit unless its
         posture distance exceeds ``repair_tolerance`` times the crossed one.
-    posture, posture_shape, shape : extra keyword arguments for ``fitting.fit_posture`` /
-        ``fitting.fit_posture_shape`` / ``fitting.fit_shape``.
+    posture, posture_shape, shape : extra keyword arguments for ``fitting.fit_posture`` (over
+        :data:`SCREENING_POSTURE`) / ``fitting.fit_posture_shape`` / ``fitting.fit_shape``.
     """
 
     max_options: int = 8
@@ -198,9 +206,26 @@ def _progress(iterable, enabled: bool, **kw):
     return tqdm(iterable, **kw)
 
 
+@contextmanager
+def _stage(timings: dict, name: str):
+    """Record a stage's wall time as ``timings[name]`` and its CPU time as ``timings[name + "_cpu"]``."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    try:
+        yield
+    finally:
+        timings[name] = timings.get(name, 0.0) + time.perf_counter() - t0
+        timings[name + "_cpu"] = timings.get(name + "_cpu", 0.0) + time.process_time() - c0
+
+
 def correspond(scan: Scan, template: Template | None = None, model=None,
                options: PipelineOptions | None = None, progress: bool = False, shape_space=None) -> PipelineResult:
     """Landmark-free correspondence of a scan and a rigged template.
+
+    The stages, each one function: :func:`predict_options` (the landmark model's 8 options),
+    :func:`screen_postures` (a coarse posture fit of every option, crossed limbs repaired),
+    :func:`prune` (keep the options that can win), :func:`fit_posture_shape_stage` (skeleton and
+    shape space of each survivor), :func:`fit_dense_stage` (the closest survivor's detailed shape),
+    then the fit closest to the scan is chosen and :func:`assess` flags likely failures.
 
     Parameters
     ----------
@@ -225,66 +250,76 @@ def correspond(scan: Scan, template: Template | None = None, model=None,
     space = shape_space if shape_space is not None else shape_space_for(template)
     model = model or default_model()
     timings: dict[str, float] = {}
-    t0 = time.perf_counter()
+    with _stage(timings, "total"):
+        with _stage(timings, "landmarks"):
+            predicted = predict_options(scan, model, opts)
+        with _stage(timings, "posture"):
+            outcomes = screen_postures(predicted, template, scan, opts, progress)
+        outcomes = prune(outcomes, opts)
+        survivors = [o.index for o in outcomes if not o.pruned]
+        with _stage(timings, "posture_shape"):
+            for i in _progress(survivors, progress, desc="posture+shape", unit="option", leave=False):
+                outcomes[i] = fit_posture_shape_stage(outcomes[i], template, space, scan, opts)
+        # the dense fit of the options whose posture-and-shape fit lies closest to the scan (surface
+        # to surface: a measure that cannot be won by landing on scan vertices)
+        ranked = sorted(survivors, key=lambda i: outcomes[i].screen_distance)[: max(1, opts.dense_fits)]
+        with _stage(timings, "shape"):
+            for i in _progress(ranked, progress, desc="dense", unit="option", leave=False):
+                outcomes[i] = fit_dense_stage(outcomes[i], template, scan, opts)
+        chosen = min(ranked, key=lambda i: outcomes[i].surface_distance)
+        confidence, flags = assess(outcomes, chosen, opts)
+    # Warnings of the loader (e.g. a second large component: two people in one file) flag the result.
+    flags += [f"scan: {line[len('warning: '):]}" for line in scan.report if line.startswith("warning: ")]
+    return PipelineResult(scan=scan, template=template, options=tuple(outcomes), chosen=chosen,
+                          confidence=confidence, flags=tuple(flags), timings=timings)
+
+
+def predict_options(scan: Scan, model, opts: PipelineOptions) -> list:
+    """The landmark model's options, best-ranked first, at most ``opts.max_options``."""
     predicted = list(model.predict(scan))[: max(1, min(8, opts.max_options))]
-    timings["landmarks"] = time.perf_counter() - t0
     if not predicted:
         raise NotHumanError("no landmark option could be predicted", path=scan.path,
                             hint="is this a scan of one whole human body?")
+    return predicted
 
-    outcomes: list[OptionOutcome] = []
-    t1 = time.perf_counter()
+
+def screen_postures(predicted: list, template: Template, scan: Scan, opts: PipelineOptions,
+                    progress: bool = False) -> list[OptionOutcome]:
+    """A screening posture fit (:data:`SCREENING_POSTURE` updated by ``opts.posture``) of every option,
+    with crossed limbs repaired; each outcome's ``posture_distance`` ranks it for :func:`prune`."""
+    settings = {**SCREENING_POSTURE, **opts.posture}
+    outcomes = []
     for k, opt in enumerate(_progress(predicted, progress, desc="posture", unit="option", leave=False)):
         ts = time.perf_counter()
-        posture = fitting.fit_posture(template, scan, opt.points, **opts.posture)
-        d = fitting.shape_distance(posture.vertices, scan.vertices)
-        outcomes.append(OptionOutcome(index=k, flip=tuple(getattr(opt, "flip", (1, 1, 1))),
-                                      landmark_score=float(getattr(opt, "score", 0.0)),
-                                      predicted=np.asarray(opt.points, float),
-                                      landmarks=np.asarray(posture.vertices)[template.landmark_ids],
-                                      posture=posture, posture_distance=float(d),
-                                      seconds=time.perf_counter() - ts))
-    if opts.repair_crossed_limbs:
-        for k, o in enumerate(outcomes):
-            outcomes[k] = repair_crossed_limbs(o, template, scan, opts)
-    timings["posture"] = time.perf_counter() - t1
+        posture = fitting.fit_posture(template, scan, opt.points, **settings)
+        o = OptionOutcome(index=k, flip=tuple(opt.flip), landmark_score=float(opt.score),
+                          predicted=np.asarray(opt.points, float),
+                          landmarks=np.asarray(posture.vertices)[template.landmark_ids], posture=posture,
+                          posture_distance=float(fitting.shape_distance(posture.vertices, scan.vertices)),
+                          seconds=time.perf_counter() - ts)
+        if opts.repair_crossed_limbs:
+            o = repair_crossed_limbs(o, template, scan, opts, settings)
+        outcomes.append(o)
+    return outcomes
 
-    # Prune hopeless options before shape fitting.
-    order = np.argsort([o.posture_distance for o in outcomes])
-    best_posture = outcomes[order[0]].posture_distance
-    limit = opts.prune_ratio * best_posture + opts.prune_margin
-    keep = {int(i) for i in order[: max(1, opts.min_shape_fits)]}
-    keep |= {o.index for o in outcomes if o.posture_distance <= limit}
-    keep = {int(i) for i in order if int(i) in keep}
-    keep = set(sorted(keep, key=lambda i: outcomes[i].posture_distance)[: max(1, opts.max_shape_fits)])
-    for o in outcomes:
-        if o.index not in keep:
-            outcomes[o.index] = replace(o, pruned=True, note=(
+
+def prune(outcomes: list[OptionOutcome], opts: PipelineOptions) -> list[OptionOutcome]:
+    """Mark the options that cannot win as pruned: all but the ``max_shape_fits`` with the least
+    posture distance, and of those any beyond the first ``min_shape_fits`` that lie farther than
+    ``prune_ratio * best + prune_margin``."""
+    order = sorted(range(len(outcomes)), key=lambda i: outcomes[i].posture_distance)
+    best = outcomes[order[0]].posture_distance
+    limit = opts.prune_ratio * best + opts.prune_margin
+    keep = [i for rank, i in enumerate(order)
+            if rank < max(1, opts.min_shape_fits) or outcomes[i].posture_distance <= limit][: max(1, opts.max_shape_fits)]
+    out = list(outcomes)
+    for i, o in enumerate(outcomes):
+        if i not in keep:
+            out[i] = replace(o, pruned=True, note=(
                 f"pruned after posture fitting: distance {1000 * o.posture_distance:.1f} mm, best "
-                f"{1000 * best_posture:.1f} mm (kept: within {opts.prune_ratio:g} x best + "
+                f"{1000 * best:.1f} mm (kept: within {opts.prune_ratio:g} x best + "
                 f"{1000 * opts.prune_margin:g} mm, at most {opts.max_shape_fits})"))
-    t2 = time.perf_counter()
-    survivors = [o for o in outcomes if o.index in keep]
-    for o in _progress(survivors, progress, desc="posture+shape", unit="option", leave=False):
-        outcomes[o.index] = fit_posture_shape_stage(o, template, space, scan, opts)
-    timings["posture_shape"] = time.perf_counter() - t2
-
-    # The dense fit of the options whose posture-and-shape fit lies closest to the scan (surface to
-    # surface: a measure that cannot be won by landing on scan vertices).
-    t3 = time.perf_counter()
-    ranked = sorted((outcomes[o.index] for o in survivors), key=lambda o: o.screen_distance)
-    for o in _progress(ranked[: max(1, opts.dense_fits)], progress, desc="dense", unit="option", leave=False):
-        outcomes[o.index] = fit_dense_stage(o, template, scan, opts)
-    timings["shape"] = time.perf_counter() - t3
-
-    final = [o for o in outcomes if o.shape is not None]
-    chosen = min(final, key=lambda o: o.surface_distance).index
-    confidence, flags = assess(outcomes, chosen, opts)
-    # Warnings of the loader (e.g. a second large component: two people in one file) flag the result.
-    flags += [f"scan: {line[len('warning: '):]}" for line in scan.report if line.startswith("warning: ")]
-    timings["total"] = time.perf_counter() - t0
-    return PipelineResult(scan=scan, template=template, options=tuple(outcomes), chosen=chosen,
-                          confidence=confidence, flags=tuple(flags), timings=timings)
+    return out
 
 
 def symmetric_surface_distance(vertices: np.ndarray, faces: np.ndarray, scan: Scan) -> float:
@@ -355,8 +390,10 @@ def crossed_limbs(joints: np.ndarray) -> list[tuple[str, str]]:
     return out
 
 
-def repair_crossed_limbs(o: OptionOutcome, template: Template, scan: Scan, opts: PipelineOptions) -> OptionOutcome:
-    """Refit an option whose posture crosses limbs in an X with the offending labels exchanged."""
+def repair_crossed_limbs(o: OptionOutcome, template: Template, scan: Scan, opts: PipelineOptions,
+                         settings: dict | None = None) -> OptionOutcome:
+    """Refit an option whose posture crosses limbs in an X with the offending labels exchanged
+    (``settings``: the keyword arguments of ``fitting.fit_posture``, default ``opts.posture``)."""
     from data_schema.landmarks import LANDMARK_INDEX
 
     pairs = crossed_limbs(np.asarray(o.posture.joints))
@@ -367,7 +404,7 @@ def repair_crossed_limbs(o: OptionOutcome, template: Template, scan: Scan, opts:
     for a, b in pairs:
         ia, ib = LANDMARK_INDEX[a], LANDMARK_INDEX[b]
         pts[[ia, ib]] = pts[[ib, ia]]
-    posture = fitting.fit_posture(template, scan, pts, **opts.posture)
+    posture = fitting.fit_posture(template, scan, pts, **(opts.posture if settings is None else settings))
     d = float(fitting.shape_distance(posture.vertices, scan.vertices))
     names = ", ".join(f"{a}/{b}" for a, b in pairs)
     # Crossed limbs are not a human posture, so the uncrossed refit is kept unless it fits clearly

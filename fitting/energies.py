@@ -38,26 +38,26 @@ def normal_gate(normals_a: np.ndarray, normals_b: np.ndarray, max_angle: float =
     return np.einsum("ij,ij->i", normals_a, normals_b) >= np.cos(np.radians(max_angle))
 
 
-def skinned_points_energy(x: np.ndarray, joints: np.ndarray, vertices: np.ndarray, weights: np.ndarray,
-                          targets: np.ndarray, point_weights: np.ndarray, G_dG=None) -> tuple[float, np.ndarray]:
+def skinned_points_energy(x: np.ndarray, joints: np.ndarray, points: sk.SkinnedPoints, targets: np.ndarray,
+                          point_weights: np.ndarray, G_dG=None) -> tuple[float, np.ndarray]:
     """``sum_i c_i |skin(v_i; x) - t_i|^2`` and its gradient (72,) w.r.t. the skeleton parameters.
 
-    vertices (k, 3) rest positions, weights (k, 17) skinning weights, targets (k, 3), point_weights
-    (k,) ``c_i``. ``G_dG``: forward kinematics ``(G, dG)`` of ``x`` if already computed.
+    points: the rest positions and skinning weights (:class:`fitting.skeleton.SkinnedPoints`), targets
+    (k, 3), point_weights (k,) ``c_i``. ``G_dG``: forward kinematics ``(G, dG)`` of ``x`` if already computed.
     """
     G, dG = G_dG if G_dG is not None else sk.forward_kinematics(x, joints, jacobian=True)
-    r = sk.skin(vertices, weights, G) - targets
+    r = points.points(G) - targets
     c = np.asarray(point_weights, float)
     e = float(np.sum(c * np.einsum("ij,ij->i", r, r)))
-    return e, sk.skin_energy_gradient(vertices, weights, dG, r * c[:, None])
+    return e, points.energy_gradient(dG, r * c[:, None])
 
 
 def E_lnd(x: np.ndarray, template, landmarks: np.ndarray, G_dG=None) -> tuple[float, np.ndarray]:
     """The landmark energy: mean over the 14 landmarks of ``|skinned landmark vertex - landmark|^2``."""
     lid = np.asarray(template.landmark_ids)
     k = len(lid)
-    return skinned_points_energy(x, template.joints, np.asarray(template.vertices)[lid],
-                                 np.asarray(template.weights)[lid], landmarks, np.full(k, 1.0 / k), G_dG)
+    pts = sk.SkinnedPoints(np.asarray(template.vertices)[lid], np.asarray(template.weights)[lid])
+    return skinned_points_energy(x, template.joints, pts, landmarks, np.full(k, 1.0 / k), G_dG)
 
 
 def E_nn(x: np.ndarray, template, vertex_ids: np.ndarray, targets: np.ndarray, G_dG=None) -> tuple[float, np.ndarray]:
@@ -68,8 +68,8 @@ def E_nn(x: np.ndarray, template, vertex_ids: np.ndarray, targets: np.ndarray, G
     """
     ids = np.asarray(vertex_ids)
     k = max(len(ids), 1)
-    return skinned_points_energy(x, template.joints, np.asarray(template.vertices)[ids],
-                                 np.asarray(template.weights)[ids], targets, np.full(len(ids), 1.0 / k), G_dG)
+    pts = sk.SkinnedPoints(np.asarray(template.vertices)[ids], np.asarray(template.weights)[ids])
+    return skinned_points_energy(x, template.joints, pts, targets, np.full(len(ids), 1.0 / k), G_dG)
 
 
 def deformed_points(X: np.ndarray, vh: np.ndarray, ids: np.ndarray, bary: np.ndarray | None = None) -> np.ndarray:

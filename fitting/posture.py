@@ -35,7 +35,7 @@ from data_schema.skeleton import BONE_JOINTS, BONE_PARENTS, JOINT_INDEX as J, N_
 
 from . import skeleton as sk
 from ._nlopt import minimize
-from .energies import normal_gate
+from .energies import normal_gate, skinned_points_energy
 
 log = logging.getLogger(__name__)
 
@@ -135,13 +135,23 @@ def _as_landmarks(landmarks) -> np.ndarray:
     return lm
 
 
+#: Signs of ``(w, x, y, z)^2`` in ``|q|^2 R_zz(q)``.
+_RZZ_SIGNS = np.array([1.0, -1.0, -1.0, 1.0])
+
+
 def _head_cos(x: np.ndarray) -> tuple[float, np.ndarray]:
-    """cos of the angle between the head's front and its parent's (chest) front, with gradient."""
+    """cos of the angle between the head's front and its parent's (chest) front, with gradient.
+
+    The front is +z, so the cosine is ``R_zz = (w^2 - x^2 - y^2 + z^2) / |q|^2`` of the head's
+    quaternion; written out because the solvers call it at every evaluation.
+    """
     sl = sk.quat_slice(_HEAD_BONE)
-    R, dR = sk.quat_to_matrix_grad(x[sl])
+    q = x[sl]
+    n2 = float(q @ q)
+    c = float(_RZZ_SIGNS @ (q * q)) / n2
     g = np.zeros(sk.N_PARAMS)
-    g[sl] = dR[:, 2, 2]
-    return float(R[2, 2]), g
+    g[sl] = 2.0 * q * (_RZZ_SIGNS - c) / n2
+    return c, g
 
 
 def head_angle(params: np.ndarray) -> float:
@@ -235,13 +245,13 @@ class _PostureProblem:
         return self.reg * (float(d @ d) + n0 * n0), g
 
     def energy(self, x, terms):
-        """``terms``: list of (vertices (k,3), weights (k,17), targets (k,3), weight per point (k,))."""
-        G, dG = sk.forward_kinematics(x, self.JT, jacobian=True)
+        """``terms``: list of (points :class:`~fitting.skeleton.SkinnedPoints`, targets (k, 3), weight per point (k,))."""
+        G_dG = sk.forward_kinematics(x, self.JT, jacobian=True)
         e, g = self.regularizer(x)
-        for v, w, target, c in terms:
-            r = sk.skin(v, w, G) - target
-            e += _E_SCALE * float(np.sum(c * np.einsum("ij,ij->i", r, r)))
-            g = g + _E_SCALE * sk.skin_energy_gradient(v, w, dG, r * c[:, None])
+        for points, target, c in terms:
+            et, gt = skinned_points_energy(x, self.JT, points, target, c, G_dG)
+            e += _E_SCALE * et
+            g = g + _E_SCALE * gt
         return e, g
 
 
@@ -312,7 +322,7 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = PostureLimits
     lo, hi, cons = solver_limits(limits)
     lo[sk.SCALE_INDEX], hi[sk.SCALE_INDEX] = scale_bounds(template, limits)
 
-    lm_term = (TV[lid], TW[lid], lm, np.full(N_LANDMARKS, 1.0 / N_LANDMARKS))
+    lm_term = (sk.SkinnedPoints(TV[lid], TW[lid]), lm, np.full(N_LANDMARKS, 1.0 / N_LANDMARKS))
 
     def solve(fun, x0, maxeval):
         sol = minimize(fun, x0, lower=lo, upper=hi, inequalities=cons, algorithm=algorithm,
@@ -358,14 +368,14 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = PostureLimits
             log.warning("posture: only %d template points pass the normal gate; stopping E_nn", keep.sum())
             break
         k = sub[keep]
-        terms = [(TV[k], TW[k], sv[nn[keep]], np.full(len(k), 1.0 / len(k)))]
+        terms = [(sk.SkinnedPoints(TV[k], TW[k]), sv[nn[keep]], np.full(len(k), 1.0 / len(k)))]
         if nn_landmark_weight > 0:
-            terms.append((lm_term[0], lm_term[1], lm_term[2], lm_term[3] * nn_landmark_weight))
+            terms.append((lm_term[0], lm_term[1], lm_term[2] * nn_landmark_weight))
         sol = solve(lambda xx: prob.energy(xx, terms), x, nn_maxeval)
         x = sol.x
         nevals["nearest"] += sol.nevals
         status["nearest"] = sol.status
-        r = sk.skin(terms[0][0], terms[0][1], sk.forward_kinematics(x, prob.JT)) - terms[0][2]
+        r = terms[0][0].points(sk.forward_kinematics(x, prob.JT)) - terms[0][1]
         e = float(np.mean(np.einsum("ij,ij->i", r, r)))
         energies["nearest"].append(e)
         if prev is not None and abs(prev - e) <= 5e-3 * prev:
@@ -394,7 +404,7 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = PostureLimits
 
 def _E_lnd(prob, x, lm_term):
     G = sk.forward_kinematics(x, prob.JT)
-    r = sk.skin(lm_term[0], lm_term[1], G) - lm_term[2]
+    r = lm_term[0].points(G) - lm_term[1]
     return float(np.mean(np.einsum("ij,ij->i", r, r)))
 
 

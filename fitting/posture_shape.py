@@ -109,11 +109,10 @@ class ShapedSkeleton:
         v, w = V[ids], self.weights[ids]
         A = np.einsum("nb,bij->nij", w, G)
         p = np.einsum("nij,nj->ni", A[:, :, :3], v) + A[:, :, 3]
-        D = np.einsum("nij,knj->nik", A[:, :, :3], self.U[:, ids])
-        vh = np.concatenate([v, np.ones((len(v), 1))], axis=1)
-        for ci in range(self.k):
-            dG = sk.forward_kinematics(x, J + self.UJ[ci]) - G
-            D[:, :, ci] += np.einsum("nb,bij,nj->ni", w, dG, vh)
+        D = np.matmul(A[:, :, :3], self.U[:, ids].transpose(1, 2, 0))     # the rest vertices move
+        points = sk.SkinnedPoints(v, w)
+        for ci in range(self.k):                                          # the joints move
+            D[:, :, ci] += points.points(sk.forward_kinematics(x, J + self.UJ[ci]) - G)
         return p, D
 
     def posed(self, z):
@@ -199,10 +198,10 @@ def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | No
                             np.full(int(keep_b.sum()), _E_SCALE * cover_weight / max(int(keep_b.sum()), 1)),
                             np.full(len(lid), _E_SCALE * landmark_weight / len(lid))])
         # the skeleton, shape fixed
-        vv, ww = V[ids], model.weights[ids]
+        pts = sk.SkinnedPoints(V[ids], model.weights[ids])
 
         def fun(xx):
-            e, g = skinned_points_energy(xx, J, vv, ww, tgt, c)
+            e, g = skinned_points_energy(xx, J, pts, tgt, c)
             er, gr = regularizer_(xx)
             return e + er, g + gr
         h, _ = model.rest_height(beta)

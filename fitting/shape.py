@@ -81,39 +81,93 @@ def _laplacian(n: int, edges: np.ndarray) -> sp.csr_matrix:
 
 
 def _factorize(K: sp.spmatrix):
-    try:  # CHOLMOD when available (K is symmetric positive definite)
-        from sksparse.cholmod import cholesky  # type: ignore
+    """SuperLU factorisation of the symmetric positive definite ``K``; ``.solve`` takes all
+    right-hand sides at once.
 
-        return cholesky(K.tocsc())
-    except ImportError:
-        import scipy.sparse.linalg as spla
+    Symmetric mode (a minimum-degree ordering of ``K + K^T`` applied to rows and columns alike, no
+    pivoting, which a positive definite matrix does not need) keeps 2.5x less fill than SuperLU's
+    default column ordering on the dense stage's systems: 0.4 s instead of 1.1 s per factorisation
+    and a third less per solve on a 13k-vertex template.
+    """
+    import scipy.sparse.linalg as spla
 
-        return spla.factorized(K.tocsc())
+    return spla.splu(K.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                     options={"SymmetricMode": True})
+
+
+def preconditioned_cg(K: sp.spmatrix, B: np.ndarray, X0: np.ndarray, precondition, rtol: float,
+                      max_iterations: int) -> tuple[np.ndarray, int, bool]:
+    """Conjugate gradients on ``K X = B`` for all columns of ``B`` at once.
+
+    Written here because scipy's ``cg`` takes one right-hand side per call, so each of its steps
+    would cost three separate preconditioner solves; here each step is one sparse product and one
+    call of ``precondition`` with every column (the columns are independent problems; each has its
+    own step sizes). Stops when every column's residual is at most ``rtol`` times its ``|b|``.
+
+    Returns ``(X, iterations, converged)``.
+    """
+    X = np.array(X0, float)
+    R = B - K @ X
+    target = rtol * np.linalg.norm(B, axis=0)
+    Z = precondition(R)
+    P = Z.copy()
+    rz = np.einsum("ij,ij->j", R, Z)
+    for it in range(max_iterations):
+        if np.all(np.linalg.norm(R, axis=0) <= target):
+            return X, it, True
+        KP = K @ P
+        pkp = np.einsum("ij,ij->j", P, KP)
+        a = np.divide(rz, pkp, out=np.zeros_like(rz), where=pkp > 0)
+        X += a * P
+        R -= a * KP
+        Z = precondition(R)
+        rz_new = np.einsum("ij,ij->j", R, Z)
+        P = Z + np.divide(rz_new, rz, out=np.zeros_like(rz), where=rz > 0) * P
+        rz = rz_new
+    return X, max_iterations, bool(np.all(np.linalg.norm(R, axis=0) <= target))
+
+
+def _block_pattern(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns (k * 16,) of the 4x4 blocks ``(a_k, b_k)`` of a (4n, 4n) matrix, row-major per block."""
+    base = np.arange(4)
+    rows = (4 * a[:, None, None] + base[None, :, None]).repeat(4, 2).ravel()
+    cols = (4 * b[:, None, None] + base[None, None, :]).repeat(4, 1).ravel()
+    return rows, cols
+
+
+def smoothness_matrix(edges_lap: sp.spmatrix) -> sp.csr_matrix:
+    """The (4n, 4n) matrix of :func:`~fitting.energies.E_smooth`: ``Laplacian (x) I_4``."""
+    return sp.kron(edges_lap, sp.identity(4), format="csr")
+
+
+def consistency_matrix(vh: np.ndarray, edges: np.ndarray, edge_weights: np.ndarray | None = None) -> sp.csr_matrix:
+    """The (4n, 4n) matrix of :func:`~fitting.energies.E_consistency` (shared by the 3 coordinates).
+
+    For both directions ``(i, j)`` of every edge it adds ``+-w_e v~_j v~_j^T`` to the blocks
+    ``(i, i), (j, j)`` and ``(i, j), (j, i)`` (``edge_weights`` ``w_e``, default 1).
+    """
+    n = len(vh)
+    i = np.concatenate([edges[:, 0], edges[:, 1]])
+    j = np.concatenate([edges[:, 1], edges[:, 0]])
+    w = np.ones(len(edges)) if edge_weights is None else np.asarray(edge_weights, float)
+    w = np.concatenate([w, w])
+    blk = (w[:, None, None] * np.einsum("ej,ek->ejk", vh[j], vh[j])).ravel()
+    rows, cols, vals = [], [], []
+    for a, b, sign in ((i, i, 1.0), (j, j, 1.0), (i, j, -1.0), (j, i, -1.0)):
+        r, c = _block_pattern(a, b)
+        rows.append(r)
+        cols.append(c)
+        vals.append(sign * blk)
+    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(4 * n, 4 * n))
 
 
 def regularizer_matrix(vh: np.ndarray, edges_lap: sp.spmatrix, beta: float, edges: np.ndarray | None = None,
                        kappa: float = 0.0, edge_weights: np.ndarray | None = None) -> sp.csr_matrix:
-    """The (4n, 4n) matrix of ``beta * E_smooth + kappa * E_consistency`` (shared by the 3 coordinates).
-
-    E_smooth is ``beta * (Laplacian (x) I_4)``; E_consistency adds, for both directions ``(i, j)`` of
-    every edge, ``+-kappa w_e v~_j v~_j^T`` to the blocks ``(i, i), (j, j)`` and ``(i, j), (j, i)``
-    (``edge_weights`` ``w_e``, default 1).
-    """
-    n = len(vh)
-    R = beta * sp.kron(edges_lap, sp.identity(4), format="csr")
+    """The (4n, 4n) matrix of ``beta * E_smooth + kappa * E_consistency`` (:func:`smoothness_matrix`,
+    :func:`consistency_matrix`)."""
+    R = beta * smoothness_matrix(edges_lap)
     if kappa > 0 and edges is not None:
-        base = np.arange(4)
-        i = np.concatenate([edges[:, 0], edges[:, 1]])
-        j = np.concatenate([edges[:, 1], edges[:, 0]])
-        w = np.full(len(edges), float(kappa)) if edge_weights is None else kappa * np.asarray(edge_weights, float)
-        w = np.concatenate([w, w])
-        blk = (w[:, None, None] * np.einsum("ej,ek->ejk", vh[j], vh[j])).ravel()
-        rows, cols, vals = [], [], []
-        for a, b, sign in ((i, i, 1.0), (j, j, 1.0), (i, j, -1.0), (j, i, -1.0)):
-            rows.append((4 * a[:, None, None] + base[None, :, None]).repeat(4, 2).ravel())
-            cols.append((4 * b[:, None, None] + base[None, None, :]).repeat(4, 1).ravel())
-            vals.append(sign * blk)
-        R = R + sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(4 * n, 4 * n))
+        R = R + kappa * consistency_matrix(vh, edges, edge_weights)
     return R.tocsr()
 
 
@@ -135,29 +189,14 @@ class ReusedFactorSolver:
         self.iterations = 0
 
     def solve(self, K: sp.spmatrix, B: np.ndarray, X0: np.ndarray | None = None) -> np.ndarray:
-        import scipy.sparse.linalg as spla
-
         if self.factor is not None and X0 is not None:
-            out = np.empty_like(B)
-            M = spla.LinearOperator(K.shape, matvec=self.factor, dtype=float)
-            ok = True
-            for r in range(B.shape[1]):
-                count = [0]
-
-                def tick(_x, count=count):
-                    count[0] += 1
-                x, info = spla.cg(K, B[:, r], x0=X0[:, r], rtol=self.rtol, maxiter=self.max_iterations, M=M,
-                                  callback=tick)
-                self.iterations += count[0]
-                if info != 0:
-                    ok = False
-                    break
-                out[:, r] = x
+            X, its, ok = preconditioned_cg(K, B, X0, self.factor.solve, self.rtol, self.max_iterations)
+            self.iterations += its
             if ok:
-                return out
+                return X
         self.factor = _factorize(K)
         self.factorizations += 1
-        return np.column_stack([self.factor(B[:, r]) for r in range(B.shape[1])])
+        return self.factor.solve(np.asarray(B, float))
 
 
 class ShapeSystem:
@@ -178,7 +217,6 @@ class ShapeSystem:
         rows, cols, vals = [], [], []
         rhs = np.zeros((n, 4, 3))
         const = 0.0
-        base = np.arange(4)
         for idx, bary, w, t in terms:
             idx = np.asarray(idx, np.int64)
             if idx.ndim == 1:
@@ -190,8 +228,9 @@ class ShapeSystem:
                 np.add.at(rhs, idx[:, a], np.einsum("i,ij,ik->ijk", wa, vh[idx[:, a]], t))
                 for b in range(c):
                     blk = np.einsum("i,ij,ik->ijk", wa * bary[:, b], vh[idx[:, a]], vh[idx[:, b]])
-                    rows.append((4 * idx[:, a, None, None] + base[None, :, None]).repeat(4, 2).ravel())
-                    cols.append((4 * idx[:, b, None, None] + base[None, None, :]).repeat(4, 1).ravel())
+                    r, cl = _block_pattern(idx[:, a], idx[:, b])
+                    rows.append(r)
+                    cols.append(cl)
                     vals.append(blk.ravel())
             const += float(np.sum(w * np.einsum("ij,ij->i", t, t)))
         B = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
@@ -207,8 +246,7 @@ class ShapeSystem:
         return float(np.sum(X * KX) - 2 * np.sum(self.b * X) + self.const)
 
     def solve(self) -> np.ndarray:
-        solve = _factorize(self.K)
-        return np.column_stack([solve(self.b[:, r]) for r in range(3)])
+        return _factorize(self.K).solve(self.b)
 
     def solve_lbfgs(self, X0: np.ndarray, maxeval: int, ftol_rel: float) -> tuple[np.ndarray, str]:
         def fun(x):
@@ -358,6 +396,8 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
         # the same relative mismatch costs the same on a 1-mm triangle (face, fingers) as on a 2-cm one
         length = np.linalg.norm(pv[edges[:, 0]] - pv[edges[:, 1]], axis=1)
         edge_w = np.clip((np.median(length) / np.maximum(length, 1e-9)) ** 2, *EDGE_WEIGHT_RANGE)
+    smooth = smoothness_matrix(lap)
+    consistency = kappa * consistency_matrix(vh, edges, edge_w) if kappa > 0 else sp.csr_matrix(smooth.shape)
     lm_idx = lm_t = None
     if landmarks is not None and landmark_ids is not None and gamma > 0:
         lm_idx = np.asarray(landmark_ids, np.int64)
@@ -379,8 +419,8 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
                               cos_gate, w_area)
         if lm_idx is not None:
             terms.append((lm_idx, None, np.full(len(lm_idx), gamma), lm_t))
-        if reg_beta != beta:
-            reg, reg_beta = regularizer_matrix(vh, lap, beta, edges, kappa, edge_w), beta
+        if reg_beta != beta:  # the parts are built once; beta only rescales the smoothness
+            reg, reg_beta = beta * smooth + consistency, beta
         system = ShapeSystem(vh, lap, beta, terms, regularizer=reg)
         t0 = time.perf_counter()
         if method == "direct":

@@ -47,6 +47,22 @@ def quat_slice(bone: int) -> slice:
 QUAT_INDEX = np.array([np.arange(N_PARAMS)[quat_slice(b)] for b in range(N_BONES)])
 
 
+def _chain_params() -> tuple[np.ndarray, ...]:
+    """Per bone, the parameter indices its global transform depends on: scale, translation and the
+    quaternions of the bone and its ancestors (the rest of the Jacobian is zero)."""
+    out = []
+    for b in range(N_BONES):
+        rows, a = [SCALE_INDEX, *range(TRANSLATION_SLICE.start, TRANSLATION_SLICE.stop)], b
+        while a >= 0:
+            rows.extend(QUAT_INDEX[a])
+            a = BONE_PARENTS[a]
+        out.append(np.array(sorted(rows)))
+    return tuple(out)
+
+
+_CHAIN_PARAMS = _chain_params()
+
+
 def identity_params() -> np.ndarray:
     """The parameters of the rest pose (identity quaternions, scale 1, no translation)."""
     x = np.zeros(N_PARAMS)
@@ -65,31 +81,49 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     return quat_to_matrix_grad(q)[0]
 
 
+def _rotation_form() -> np.ndarray:
+    """The symmetric tensor ``F (4, 4, 3, 3)`` with ``sum_kl q_k q_l F[k, l] = |q|^2 R(q)``.
+
+    Each entry of the (unnormalised) rotation matrix of ``q = (w, x, y, z)`` is a quadratic form in
+    ``q``; holding the forms as one tensor turns the matrices and their derivatives for all bones into
+    two small matrix products.
+    """
+    F = np.zeros((4, 4, 3, 3))
+    w, x, y, z = range(4)
+    diagonal = {0: ((w, 1), (x, 1), (y, -1), (z, -1)), 1: ((w, 1), (x, -1), (y, 1), (z, -1)),
+                2: ((w, 1), (x, -1), (y, -1), (z, 1))}
+    for i, terms in diagonal.items():
+        for k, sign in terms:
+            F[k, k, i, i] = sign
+    # off-diagonal entries: 2 (a b +- c d)
+    off = {(0, 1): ((x, y, 1), (w, z, -1)), (0, 2): ((x, z, 1), (w, y, 1)),
+           (1, 0): ((x, y, 1), (w, z, 1)), (1, 2): ((y, z, 1), (w, x, -1)),
+           (2, 0): ((x, z, 1), (w, y, -1)), (2, 1): ((y, z, 1), (w, x, 1))}
+    for (i, j), terms in off.items():
+        for a, b, sign in terms:
+            F[a, b, i, j] = F[b, a, i, j] = sign
+    return F
+
+
+#: ``dU/dq (4, 36)``: the derivative of ``|q|^2 R(q)`` is ``2 F q``, linear in ``q``.
+_DU = (2.0 * _rotation_form()).reshape(4, 4 * 9)
+
+
 def quat_to_matrix_grad(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rotation matrices of ``q / |q|`` and their derivatives w.r.t. the raw ``q``.
 
     Returns ``R (..., 3, 3)`` and ``dR (..., 4, 3, 3)`` with ``dR[..., k] = dR / dq_k``.
-    Uses ``R = U(q) / |q|^2`` with ``U`` the homogeneous quadratic form of the rotation matrix.
+    Uses ``R = U(q) / |q|^2`` with ``U`` the homogeneous quadratic form of the rotation matrix
+    (:func:`_rotation_form`), so ``dU/dq_k`` is linear in ``q`` and ``U = q . dU / 2``.
     """
     q = np.asarray(q, dtype=float)
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    n2 = w * w + x * x + y * y + z * z
+    n2 = np.einsum("...k,...k->...", q, q)
     if np.any(n2 <= 1e-300):
         raise ValueError("zero quaternion")
-    U = np.stack([
-        np.stack([w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z], -1),
-    ], -2)
-    dU = 2 * np.stack([
-        np.stack([np.stack([w, -z, y], -1), np.stack([z, w, -x], -1), np.stack([-y, x, w], -1)], -2),
-        np.stack([np.stack([x, y, z], -1), np.stack([y, -x, -w], -1), np.stack([z, w, -x], -1)], -2),
-        np.stack([np.stack([-y, x, w], -1), np.stack([x, y, z], -1), np.stack([-w, z, -y], -1)], -2),
-        np.stack([np.stack([-z, -w, x], -1), np.stack([w, -z, y], -1), np.stack([x, y, z], -1)], -2),
-    ], -3)
-    n2e = n2[..., None, None]
-    R = U / n2e
-    dR = (dU - 2 * q[..., :, None, None] * R[..., None, :, :]) / n2e[..., None, :, :]
+    dU = (q @ _DU).reshape(q.shape[:-1] + (4, 3, 3))
+    U = 0.5 * np.einsum("...k,...kij->...ij", q, dU)
+    R = U / n2[..., None, None]
+    dR = (dU - 2 * q[..., :, None, None] * R[..., None, :, :]) / n2[..., None, None, None]
     return R, dR
 
 
@@ -183,9 +217,9 @@ def forward_kinematics(params: np.ndarray, joints: np.ndarray, jacobian: bool = 
         dG[TRANSLATION_SLICE.start + k, 0, k, 3] = 1.0
     for b in range(1, N_BONES):
         p = BONE_PARENTS[b]
-        dG[:, b] = dG[:, p] @ L[b]                          # parent's parameters, carried down
-        for k in range(4):
-            dG[QUAT_INDEX[b, k], b] += G[p] @ dL_own[b, k]  # the bone's own quaternion
+        rows = _CHAIN_PARAMS[p]                            # only the parent chain's parameters move G_p
+        dG[rows, b] = dG[rows, p] @ L[b]                   # carried down
+        dG[QUAT_INDEX[b], b] += G[p] @ dL_own[b]           # the bone's own quaternion
     return G[:, :3, :], dG[:, :, :3, :]
 
 
@@ -220,6 +254,43 @@ def skin_energy_gradient(vertices: np.ndarray, weights: np.ndarray, dG: np.ndarr
     return 2.0 * np.einsum("kbij,bij->k", dG, M, optimize=True)
 
 
+class SkinnedPoints:
+    """Fixed rest points and skinning weights, prepared once for many skinnings.
+
+    The solvers skin the same points (a subsample of the template, its landmarks) hundreds of times
+    with changing bone transforms. Skinning is linear in the transforms:
+    ``v'_i = sum_(b,j) W_ib [v_i; 1]_j G_b[:, j]``, so the products ``W_ib [v_i; 1]_j`` are kept as a
+    sparse ``(n, 17 * 4)`` matrix (at most a few bones weigh on each point) and each skinning, and each
+    energy gradient, is one sparse product (about a tenth of the dense einsum's time).
+
+    Parameters
+    ----------
+    vertices : (n, 3) rest positions.
+    weights : (n, 17) skinning weights.
+    """
+
+    def __init__(self, vertices: np.ndarray, weights: np.ndarray):
+        from scipy.sparse import csr_matrix
+
+        v = np.asarray(vertices, dtype=float)
+        w = np.asarray(weights, dtype=float)
+        vh = np.concatenate([v, np.ones((len(v), 1))], axis=1)
+        self.basis_ = csr_matrix((w[:, :, None] * vh[:, None, :]).reshape(len(v), N_BONES * 4))
+        self.basis_t_ = self.basis_.T.tocsr()
+
+    def __len__(self) -> int:
+        return self.basis_.shape[0]
+
+    def points(self, G: np.ndarray) -> np.ndarray:
+        """Skinned points (n, 3) for global transforms G (17, 3, 4); equals :func:`skin`."""
+        return self.basis_ @ np.asarray(G).transpose(0, 2, 1).reshape(N_BONES * 4, 3)
+
+    def energy_gradient(self, dG: np.ndarray, residuals: np.ndarray) -> np.ndarray:
+        """Gradient (72,) of ``sum_i |r_i|^2`` for residuals (n, 3); equals :func:`skin_energy_gradient`."""
+        M = (self.basis_t_ @ np.asarray(residuals, float)).reshape(N_BONES, 4, 3).transpose(0, 2, 1)
+        return 2.0 * np.asarray(dG).reshape(len(dG), -1) @ M.ravel()
+
+
 def posed_joints(params: np.ndarray, joints: np.ndarray, G: np.ndarray | None = None) -> np.ndarray:
     """(18, 3) joint positions after the deformation (each joint moves with the bone it heads,
     or, for end joints, with the bone it ends)."""
@@ -251,6 +322,6 @@ def global_rotations(params: np.ndarray) -> np.ndarray:
 __all__ = [
     "N_PARAMS", "SCALE_INDEX", "TRANSLATION_SLICE", "QUAT_INDEX", "quat_slice", "identity_params",
     "quaternions", "quat_to_matrix", "quat_to_matrix_grad", "matrix_to_quat", "rotation_between",
-    "forward_kinematics", "skin", "skin_jacobian", "skin_energy_gradient", "posed_joints",
+    "forward_kinematics", "skin", "skin_jacobian", "skin_energy_gradient", "SkinnedPoints", "posed_joints",
     "global_rotations", "JOINT_PARENTS",
 ]

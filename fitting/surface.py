@@ -43,14 +43,18 @@ def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
 
 
-def incident_faces(n_vertices: int, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """CSR-style table of the faces around each vertex: ``(indptr (n+1,), face ids)``."""
+def incident_faces(n_vertices: int, faces: np.ndarray) -> np.ndarray:
+    """The faces around each vertex as a padded table (n, max valence); ``-1`` pads."""
     f = np.asarray(faces, np.int64)
-    rows = f.ravel()
-    cols = np.repeat(np.arange(len(f)), 3)
-    m = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_vertices, len(f)))
-    m.sum_duplicates()
-    return m.indptr.astype(np.int64), m.indices.astype(np.int64)
+    vertex = f.ravel()
+    face = np.repeat(np.arange(len(f)), 3)
+    order = np.argsort(vertex, kind="stable")
+    vertex, face = vertex[order], face[order]
+    counts = np.bincount(vertex, minlength=n_vertices)
+    table = np.full((n_vertices, max(int(counts.max(initial=0)), 1)), -1, np.int64)
+    starts = np.cumsum(counts) - counts
+    table[vertex, np.arange(len(vertex)) - starts[vertex]] = face
+    return table
 
 
 class SurfaceQuery:
@@ -74,36 +78,45 @@ class SurfaceQuery:
         self.vertex_normals = np.asarray(vertex_normals, float)
         self.k = int(min(max(1, k), len(self.vertices)))
         self.tree = cKDTree(self.vertices)
-        self._indptr, self._faces_of = incident_faces(len(self.vertices), self.faces)
+        self._faces_of = incident_faces(len(self.vertices), self.faces)
+        # bounding spheres of the faces (centroid, farthest corner): a cheap lower bound of the
+        # distance to a face, which rules out most candidates before the exact test
+        tri = self.vertices[self.faces]
+        self._centers = tri.mean(axis=1)
+        self._radii = np.sqrt(np.max(np.einsum("fcd,fcd->fc", tri - self._centers[:, None], tri - self._centers[:, None]),
+                                     axis=1))
 
     def closest(self, points: np.ndarray) -> SurfaceHits:
         """The closest surface point of each query point (k, 3)."""
         import trimesh
 
         p = np.asarray(points, float)
-        _, near = self.tree.query(p, k=self.k)
-        near = near.reshape(len(p), self.k)
-        counts = self._indptr[near + 1] - self._indptr[near]          # (q, k) faces per vertex
-        total = counts.sum(axis=1)
-        query = np.repeat(np.arange(len(p)), total)
-        starts = np.repeat(self._indptr[near].ravel(), counts.ravel())
-        # position of each candidate inside its vertex's run of incident faces
-        run_start = np.repeat(np.cumsum(counts.ravel()) - counts.ravel(), counts.ravel())
-        offset = np.arange(len(starts)) - run_start
-        cand = self._faces_of[starts + offset]
-        # the nearest vertices share most of their faces: test each (query, face) pair once
-        pair = np.unique(query * len(self.faces) + cand)
-        query, cand = pair // len(self.faces), pair % len(self.faces)
-        tri = self.vertices[self.faces[cand]]
-        cp = trimesh.triangles.closest_point(tri, p[query])
-        d2 = np.einsum("ij,ij->i", cp - p[query], cp - p[query])
-        # the best candidate per query: sort by (query, distance) and keep the first of each query
-        order = np.lexsort((d2, query))
-        first = order[np.r_[True, query[order][1:] != query[order][:-1]]]
-        if len(first) != len(p):
+        dist, near = self.tree.query(p, k=self.k)
+        dist, near = dist.reshape(len(p), self.k), near.reshape(len(p), self.k)
+        cand = self._faces_of[near].reshape(len(p), -1)               # (q, k * valence), -1 padded
+        cand.sort(axis=1)
+        # the nearest vertices share most of their faces: test each (query, face) pair once, and only
+        # faces whose bounding sphere comes nearer than the nearest vertex (an upper bound)
+        unique = cand >= 0
+        unique[:, 1:] &= cand[:, 1:] != cand[:, :-1]
+        safe = np.where(unique, cand, 0)
+        gap = np.linalg.norm(p[:, None, :] - self._centers[safe], axis=2) - self._radii[safe]
+        valid = unique & (gap <= dist[:, :1] * (1 + 1e-9) + 1e-12)
+        empty = ~valid.any(axis=1)      # the nearest vertex has no face: no bound, test them all
+        valid[empty] = unique[empty]
+        if not valid.any(axis=1).all():
             raise ValueError("some query points have no candidate face (vertices without faces?)")
-        face = cand[first]
-        pts = cp[first]
+        query, slot = np.nonzero(valid)
+        faces_tested = cand[query, slot]
+        cp = trimesh.triangles.closest_point(self.vertices[self.faces[faces_tested]], p[query])
+        d2 = np.full(cand.shape, np.inf)
+        d2[query, slot] = np.einsum("ij,ij->i", cp - p[query], cp - p[query])
+        pair = np.full(cand.shape, -1, np.int64)
+        pair[query, slot] = np.arange(len(query))
+        best = pair[np.arange(len(p)), np.argmin(d2, axis=1)]
+        d2 = d2.min(axis=1)
+        face = faces_tested[best]
+        pts = cp[best]
         corners = self.vertices[self.faces[face]]
         with np.errstate(invalid="ignore", divide="ignore"):
             bary = trimesh.triangles.points_to_barycentric(corners, pts)
@@ -115,7 +128,7 @@ class SurfaceQuery:
         nrm = np.einsum("kj,kjd->kd", bary, self.vertex_normals[self.faces[face]])
         length = np.linalg.norm(nrm, axis=1, keepdims=True)
         nrm = np.divide(nrm, length, out=np.zeros_like(nrm), where=length > 0)
-        return SurfaceHits(points=pts, faces=face, bary=bary, normals=nrm, distances=np.sqrt(d2[first]))
+        return SurfaceHits(points=pts, faces=face, bary=bary, normals=nrm, distances=np.sqrt(d2))
 
 
 __all__ = ["SurfaceQuery", "SurfaceHits", "face_normals", "incident_faces", "CANDIDATE_VERTICES"]
