@@ -127,48 +127,80 @@ def preconditioned_cg(K: sp.spmatrix, B: np.ndarray, X0: np.ndarray, preconditio
     return X, max_iterations, bool(np.all(np.linalg.norm(R, axis=0) <= target))
 
 
-def _block_pattern(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rows and columns (k * 16,) of the 4x4 blocks ``(a_k, b_k)`` of a (4n, 4n) matrix, row-major per block."""
-    base = np.arange(4)
-    rows = (4 * a[:, None, None] + base[None, :, None]).repeat(4, 2).ravel()
-    cols = (4 * b[:, None, None] + base[None, None, :]).repeat(4, 1).ravel()
-    return rows, cols
+class BlockPattern:
+    """The (4n, 4n) matrices of the dense stage, as 4x4 blocks on the template's mesh graph.
 
+    Every term couples a vertex with itself or with a neighbour (the corners of one face, an edge),
+    so all the round's matrices share one pattern: the diagonal blocks and one block per direction
+    of every edge. Blocks are summed into that fixed pattern (``numpy.bincount``) and the result is a
+    block-sparse (BSR) matrix; the per-round COO -> CSR conversion of ~2M duplicate entries that
+    scipy would otherwise do costs more than the round's solve.
 
-def smoothness_matrix(edges_lap: sp.spmatrix) -> sp.csr_matrix:
-    """The (4n, 4n) matrix of :func:`~fitting.energies.E_smooth`: ``Laplacian (x) I_4``."""
-    return sp.kron(edges_lap, sp.identity(4), format="csr")
-
-
-def consistency_matrix(vh: np.ndarray, edges: np.ndarray, edge_weights: np.ndarray | None = None) -> sp.csr_matrix:
-    """The (4n, 4n) matrix of :func:`~fitting.energies.E_consistency` (shared by the 3 coordinates).
-
-    For both directions ``(i, j)`` of every edge it adds ``+-w_e v~_j v~_j^T`` to the blocks
-    ``(i, i), (j, j)`` and ``(i, j), (j, i)`` (``edge_weights`` ``w_e``, default 1).
+    Parameters
+    ----------
+    n : vertices.
+    edges : (e, 2) unique undirected edges (:func:`mesh_edges`).
     """
-    n = len(vh)
-    i = np.concatenate([edges[:, 0], edges[:, 1]])
-    j = np.concatenate([edges[:, 1], edges[:, 0]])
-    w = np.ones(len(edges)) if edge_weights is None else np.asarray(edge_weights, float)
-    w = np.concatenate([w, w])
-    blk = (w[:, None, None] * np.einsum("ej,ek->ejk", vh[j], vh[j])).ravel()
-    rows, cols, vals = [], [], []
-    for a, b, sign in ((i, i, 1.0), (j, j, 1.0), (i, j, -1.0), (j, i, -1.0)):
-        r, c = _block_pattern(a, b)
-        rows.append(r)
-        cols.append(c)
-        vals.append(sign * blk)
-    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(4 * n, 4 * n))
 
+    def __init__(self, n: int, edges: np.ndarray):
+        e = np.asarray(edges, np.int64).reshape(-1, 2)
+        rows = np.concatenate([np.arange(n), e[:, 0], e[:, 1]])
+        cols = np.concatenate([np.arange(n), e[:, 1], e[:, 0]])
+        order = np.lexsort((cols, rows))
+        self.n = n
+        self.edges = e
+        self.rows, self.cols = rows[order], cols[order]
+        self.keys = self.rows * n + self.cols
+        self.indptr = np.searchsorted(self.rows, np.arange(n + 1))
+        self.diagonal = self.locate(np.arange(n), np.arange(n))
 
-def regularizer_matrix(vh: np.ndarray, edges_lap: sp.spmatrix, beta: float, edges: np.ndarray | None = None,
-                       kappa: float = 0.0, edge_weights: np.ndarray | None = None) -> sp.csr_matrix:
-    """The (4n, 4n) matrix of ``beta * E_smooth + kappa * E_consistency`` (:func:`smoothness_matrix`,
-    :func:`consistency_matrix`)."""
-    R = beta * smoothness_matrix(edges_lap)
-    if kappa > 0 and edges is not None:
-        R = R + kappa * consistency_matrix(vh, edges, edge_weights)
-    return R.tocsr()
+    @classmethod
+    def from_laplacian(cls, laplacian: sp.spmatrix) -> "BlockPattern":
+        """The pattern of a graph Laplacian's nonzeros (its edges)."""
+        c = sp.triu(laplacian, k=1).tocoo()
+        return cls(laplacian.shape[0], np.column_stack([c.row, c.col]))
+
+    def __len__(self) -> int:
+        return len(self.keys)
+
+    def locate(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Positions (k,) of the blocks ``(a_k, b_k)``; raises ValueError for a block off the mesh graph."""
+        key = np.asarray(a, np.int64) * self.n + np.asarray(b, np.int64)
+        at = np.minimum(np.searchsorted(self.keys, key), len(self.keys) - 1)
+        if not np.array_equal(self.keys[at], key):
+            raise ValueError("a term couples vertices that share no edge")
+        return at
+
+    def sum_blocks(self, at: np.ndarray, blocks: np.ndarray) -> np.ndarray:
+        """The blocks (k, 4, 4) summed into the pattern: (len(self), 4, 4)."""
+        flat = (np.asarray(at, np.int64)[:, None] * 16 + np.arange(16)).ravel()
+        return np.bincount(flat, weights=np.asarray(blocks, float).ravel(), minlength=16 * len(self)).reshape(-1, 4, 4)
+
+    def smoothness(self) -> np.ndarray:
+        """The blocks of :func:`~fitting.energies.E_smooth`: ``Laplacian (x) I_4``."""
+        i, j = self.edges[:, 0], self.edges[:, 1]
+        deg = np.bincount(np.concatenate([i, j]), minlength=self.n).astype(float)
+        at = np.concatenate([self.diagonal, self.locate(i, j), self.locate(j, i)])
+        w = np.concatenate([deg, -np.ones(2 * len(i))])
+        return self.sum_blocks(at, w[:, None, None] * np.eye(4))
+
+    def consistency(self, vh: np.ndarray, edge_weights: np.ndarray | None = None) -> np.ndarray:
+        """The blocks of :func:`~fitting.energies.E_consistency`.
+
+        For both directions ``(i, j)`` of every edge: ``+-w_e v~_j v~_j^T`` on the blocks
+        ``(i, i), (j, j)`` and ``(i, j), (j, i)`` (``edge_weights`` ``w_e``, default 1).
+        """
+        e = self.edges
+        i = np.concatenate([e[:, 0], e[:, 1]])
+        j = np.concatenate([e[:, 1], e[:, 0]])
+        w = np.ones(len(e)) if edge_weights is None else np.asarray(edge_weights, float)
+        blk = np.concatenate([w, w])[:, None, None] * np.einsum("ej,ek->ejk", vh[j], vh[j])
+        at = np.concatenate([self.locate(i, i), self.locate(j, j), self.locate(i, j), self.locate(j, i)])
+        return self.sum_blocks(at, np.concatenate([blk, blk, -blk, -blk]))
+
+    def matrix(self, blocks: np.ndarray) -> sp.bsr_matrix:
+        """The (4n, 4n) block-sparse matrix of pattern-shaped blocks (len(self), 4, 4)."""
+        return sp.bsr_matrix((blocks, self.cols, self.indptr), shape=(4 * self.n, 4 * self.n))
 
 
 class ReusedFactorSolver:
@@ -207,14 +239,22 @@ class ShapeSystem:
     round. The 3 output coordinates share ``K``, so one factorisation solves all of them.
     """
 
-    def __init__(self, vh, edges_lap, beta, terms, edges=None, kappa: float = 0.0, regularizer=None):
+    def __init__(self, vh, edges_lap, beta, terms, edges=None, kappa: float = 0.0, regularizer=None,
+                 pattern: BlockPattern | None = None):
         """``terms``: list of ``(ids (k,) or (k, c), bary None or (k, c), weights (k,), targets (k, 3))``
-        data terms ``w |sum_a b_a A_(i_a) v~_(i_a) - target|^2`` (ids may repeat). ``regularizer``:
-        the matrix of ``beta * E_smooth + kappa * E_consistency`` if already built
-        (:func:`regularizer_matrix`)."""
+        data terms ``w |sum_a b_a A_(i_a) v~_(i_a) - target|^2`` (ids may repeat; the ids of one
+        point must be one vertex or the corners of one face). ``edges``, ``kappa``: add ``kappa *
+        E_consistency`` over these edges. ``regularizer``: the blocks of ``beta * E_smooth + kappa *
+        E_consistency`` if already summed (:class:`BlockPattern`); ``pattern``: the template's
+        :class:`BlockPattern` (default: from the Laplacian)."""
         n = len(vh)
         self.n = n
-        rows, cols, vals = [], [], []
+        pattern = pattern if pattern is not None else BlockPattern.from_laplacian(edges_lap)
+        if regularizer is None:
+            regularizer = beta * pattern.smoothness()
+            if kappa > 0 and edges is not None:
+                regularizer = regularizer + kappa * pattern.consistency(vh)
+        at, blocks = [], []
         rhs = np.zeros((n, 4, 3))
         const = 0.0
         for idx, bary, w, t in terms:
@@ -227,17 +267,11 @@ class ShapeSystem:
                 wa = w * bary[:, a]
                 np.add.at(rhs, idx[:, a], np.einsum("i,ij,ik->ijk", wa, vh[idx[:, a]], t))
                 for b in range(c):
-                    blk = np.einsum("i,ij,ik->ijk", wa * bary[:, b], vh[idx[:, a]], vh[idx[:, b]])
-                    r, cl = _block_pattern(idx[:, a], idx[:, b])
-                    rows.append(r)
-                    cols.append(cl)
-                    vals.append(blk.ravel())
+                    blocks.append(np.einsum("i,ij,ik->ijk", wa * bary[:, b], vh[idx[:, a]], vh[idx[:, b]]))
+                    at.append(pattern.locate(idx[:, a], idx[:, b]))
             const += float(np.sum(w * np.einsum("ij,ij->i", t, t)))
-        B = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                          shape=(4 * n, 4 * n))
-        if regularizer is None:
-            regularizer = regularizer_matrix(vh, edges_lap, beta, edges, kappa)
-        self.K = (B + regularizer).tocsr()
+        data = regularizer + pattern.sum_blocks(np.concatenate(at), np.concatenate(blocks))
+        self.K = pattern.matrix(data)
         self.b = rhs.reshape(4 * n, 3)
         self.const = const
 
@@ -396,8 +430,9 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
         # the same relative mismatch costs the same on a 1-mm triangle (face, fingers) as on a 2-cm one
         length = np.linalg.norm(pv[edges[:, 0]] - pv[edges[:, 1]], axis=1)
         edge_w = np.clip((np.median(length) / np.maximum(length, 1e-9)) ** 2, *EDGE_WEIGHT_RANGE)
-    smooth = smoothness_matrix(lap)
-    consistency = kappa * consistency_matrix(vh, edges, edge_w) if kappa > 0 else sp.csr_matrix(smooth.shape)
+    pattern = BlockPattern(n, edges)
+    smooth = pattern.smoothness()
+    consistency = kappa * pattern.consistency(vh, edge_w) if kappa > 0 else np.zeros_like(smooth)
     lm_idx = lm_t = None
     if landmarks is not None and landmark_ids is not None and gamma > 0:
         lm_idx = np.asarray(landmark_ids, np.int64)
@@ -421,7 +456,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
             terms.append((lm_idx, None, np.full(len(lm_idx), gamma), lm_t))
         if reg_beta != beta:  # the parts are built once; beta only rescales the smoothness
             reg, reg_beta = beta * smooth + consistency, beta
-        system = ShapeSystem(vh, lap, beta, terms, regularizer=reg)
+        system = ShapeSystem(vh, lap, beta, terms, regularizer=reg, pattern=pattern)
         t0 = time.perf_counter()
         if method == "direct":
             X = solver.solve(system.K, system.b, X)
