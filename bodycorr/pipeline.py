@@ -223,7 +223,8 @@ def correspond(scan: Scan, template: Template | None = None, model=None,
 
     The stages, each one function: :func:`predict_options` (the landmark model's 8 options),
     :func:`screen_postures` (a coarse posture fit of every option, crossed limbs repaired),
-    :func:`prune` (keep the options that can win), :func:`fit_posture_shape_stage` (skeleton and
+    :func:`prune` (keep the options that can win), :func:`refine_posture` (the full posture fit of
+    the survivors), :func:`fit_posture_shape_stage` (skeleton and
     shape space of each survivor), :func:`fit_dense_stage` (the closest survivor's detailed shape),
     then the fit closest to the scan is chosen and :func:`assess` flags likely failures.
 
@@ -257,6 +258,9 @@ def correspond(scan: Scan, template: Template | None = None, model=None,
             outcomes = screen_postures(predicted, template, scan, opts, progress)
         outcomes = prune(outcomes, opts)
         survivors = [o.index for o in outcomes if not o.pruned]
+        with _stage(timings, "posture"):
+            for i in survivors:
+                outcomes[i] = refine_posture(outcomes[i], template, scan, opts)
         with _stage(timings, "posture_shape"):
             for i in _progress(survivors, progress, desc="posture+shape", unit="option", leave=False):
                 outcomes[i] = fit_posture_shape_stage(outcomes[i], template, space, scan, opts)
@@ -301,6 +305,17 @@ def screen_postures(predicted: list, template: Template, scan: Scan, opts: Pipel
             o = repair_crossed_limbs(o, template, scan, opts, settings)
         outcomes.append(o)
     return outcomes
+
+
+def refine_posture(o: OptionOutcome, template: Template, scan: Scan, opts: PipelineOptions) -> OptionOutcome:
+    """The full posture fit (``opts.posture`` over the defaults of ``fitting.fit_posture``) of a surviving
+    option, from its (possibly repaired) landmarks: the posture-and-shape stage started from the
+    screening fit instead ends 0.1 cm worse in correspondence (benchmarks/RESULTS.md)."""
+    ts = time.perf_counter()
+    posture = fitting.fit_posture(template, scan, o.predicted, **opts.posture)
+    return replace(o, posture=posture, landmarks=np.asarray(posture.vertices)[template.landmark_ids],
+                   posture_distance=float(fitting.shape_distance(posture.vertices, scan.vertices)),
+                   seconds=o.seconds + time.perf_counter() - ts)
 
 
 def prune(outcomes: list[OptionOutcome], opts: PipelineOptions) -> list[OptionOutcome]:

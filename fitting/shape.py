@@ -203,6 +203,13 @@ class BlockPattern:
         return sp.bsr_matrix((blocks, self.cols, self.indptr), shape=(4 * self.n, 4 * self.n))
 
 
+#: Relative residual at which a round's conjugate gradients stop, and their most iterations before the
+#: system is factored anew. The rounds re-solve with new targets anyway: 1e-3 instead of 1e-4 took a
+#: third of the iterations at the same correspondence (+0.003 cm on 5 FAUST scans; RESULTS.md).
+CG_RTOL = 1e-3
+CG_MAX_ITERATIONS = 8
+
+
 class ReusedFactorSolver:
     """Solves one round's ``K X = B`` after another, factoring ``K`` only when it has changed too much.
 
@@ -213,7 +220,7 @@ class ReusedFactorSolver:
     ``max_iterations`` the system is factored anew and solved directly.
     """
 
-    def __init__(self, rtol: float = 1e-4, max_iterations: int = 8):
+    def __init__(self, rtol: float = CG_RTOL, max_iterations: int = CG_MAX_ITERATIONS):
         self.rtol = rtol
         self.max_iterations = max_iterations
         self.factor = None
@@ -369,7 +376,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
               landmarks: np.ndarray | None = None, gamma: float = 1.0, length_unit: float = 0.01,
               alpha_scan: float = 1.0, method: str = "direct", lbfgs_maxeval: int = 200,
               target: str = "surface", area_weighted: bool = False,
-              kappa: float = KAPPA, scale_invariant: bool = True,
+              kappa: float = KAPPA, scale_invariant: bool = True, cg_rtol: float = CG_RTOL,
               progress: bool = False) -> ShapeFit:
     """Fit the posed template's detailed shape to a scan.
 
@@ -402,6 +409,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
     scale_invariant : weight each edge's consistency by ``(median edge length / its length)^2``, so
         short edges (the face's, the fingers') resist the same relative distortion as long ones.
     lbfgs_maxeval : evaluations per round for ``"lbfgs"``.
+    cg_rtol : relative residual at which a round's conjugate gradients stop (``"direct"``).
     """
     if method not in ("direct", "lbfgs"):
         raise ValueError(f"method must be 'direct' or 'lbfgs', got {method!r}")
@@ -423,7 +431,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
     query = SurfaceQuery(svu, sf, sn)
     edges = mesh_edges(f)
     lap = _laplacian(n, edges)
-    solver = ReusedFactorSolver()
+    solver = ReusedFactorSolver(rtol=cg_rtol)
     reg, reg_beta = None, None
     edge_w = None
     if scale_invariant:

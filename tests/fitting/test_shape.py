@@ -38,7 +38,7 @@ def test_surface_targets_do_not_snap_or_collapse(faust_posture, faust_template, 
     lm = faust_scan.vertices[faust_ids]
     kw = dict(landmark_ids=faust_ids, landmarks=lm)
     paper = fit_shape(P.vertices, faust_template.faces, faust_scan, target="point", kappa=0.0, beta=10.0,
-                      beta_min=0.05, stall=0.02, max_rounds=20, **kw)
+                      beta_min=0.05, stall=0.02, max_rounds=20, cg_rtol=1e-4, **kw)
     ours = fit_shape(P.vertices, faust_template.faces, faust_scan, **kw)
     qp = fit_quality(paper.vertices, faust_template.faces, faust_scan.vertices, faust_scan.faces, P.vertices)
     qo = fit_quality(ours.vertices, faust_template.faces, faust_scan.vertices, faust_scan.faces, P.vertices)
