@@ -313,6 +313,10 @@ def _scan_arrays(scan):
 
 #: The targets of the dense stage.
 TARGETS = ("surface", "point", "plane")
+#: Nearest vertices whose faces are searched for a data term's closest point: 2 instead of the exact
+#: measures' 3 (:data:`fitting.surface.CANDIDATE_VERTICES`) misses the closest face for 0.3-0.6% of the
+#: queries by micrometres on average, and fitted 5 FAUST scans as well (1.701 vs 1.702 cm) in 11% less time.
+DATA_CANDIDATE_VERTICES = 2
 
 
 def data_terms(cur: np.ndarray, cur_normals: np.ndarray, faces: np.ndarray, scan_query: SurfaceQuery,
@@ -343,7 +347,7 @@ def data_terms(cur: np.ndarray, cur_normals: np.ndarray, faces: np.ndarray, scan
     if alpha_scan > 0:  # scan -> template: every scan vertex pulls the template towards it
         w_back = alpha * alpha_scan * (n / len(scan_vertices))
         if target == "surface":
-            back = SurfaceQuery(cur, faces, cur_normals).closest(scan_vertices)
+            back = SurfaceQuery(cur, faces, cur_normals, k=DATA_CANDIDATE_VERTICES).closest(scan_vertices)
             gb = (np.einsum("ij,ij->i", back.normals, scan_normals) >= cos_gate).astype(float)
             terms.append((faces[back.faces], back.bary, w_back * gb, scan_vertices))
         else:
@@ -428,7 +432,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
     u = float(length_unit)
     vh = np.concatenate([(pv - center) / u, np.ones((n, 1))], axis=1)
     svu = (sv - center) / u
-    query = SurfaceQuery(svu, sf, sn)
+    query = SurfaceQuery(svu, sf, sn, k=DATA_CANDIDATE_VERTICES)
     edges = mesh_edges(f)
     lap = _laplacian(n, edges)
     solver = ReusedFactorSolver(rtol=cg_rtol)
