@@ -148,7 +148,8 @@ def part_memory(work: Path, extra: list[str]) -> list[str]:
     return [f"- peak memory per worker, one {len(v)}-vertex body (FAUST tr_reg_020 subdivided twice), `--workers 1`: "
             f"{e.get('worker_peak_rss_mb')} MB (worker's ru_maxrss; largest finished descendant "
             f"{max(after, before) / 1024:.0f} MB); status {e['status']}"
-            + (f" ({e.get('reason')})" if e["status"] != "done" else "") + f", {e['timings']['total_s']:.0f} s in the worker."]
+            + (f" ({e.get('reason')})" if e["status"] != "done" else "")
+            + f", {e['timings']['total_s']:.0f} s in the worker."]
 
 
 def main() -> int:
@@ -164,14 +165,16 @@ def main() -> int:
     try:
         for part in args.parts.split(","):
             t0 = time.perf_counter()
-            lines += {"done": part_done, "throughput": part_throughput, "memory": part_memory}[part](work / part, args.extra)
+            run_part = {"done": part_done, "throughput": part_throughput, "memory": part_memory}[part]
+            lines += run_part(work / part, args.extra)
             print(f"[{part}: {time.perf_counter() - t0:.0f} s]")
     finally:
         if not args.out:
             shutil.rmtree(work, ignore_errors=True)
     head = (f"Machine: {platform.node()} ({os.cpu_count()} cores, shared), Python {platform.python_version()}, "
             f"OMP_NUM_THREADS=1; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; command: "
-            f"`python benchmarks/bench_batch.py --parts {args.parts}" + (" -- " + " ".join(args.extra) if args.extra else "") + "`")
+            f"`python benchmarks/bench_batch.py --parts {args.parts}"
+            + (" -- " + " ".join(args.extra) if args.extra else "") + "`")
     text = "\n".join([head, *[l for l in lines if l]])
     print(text)
     if args.results:

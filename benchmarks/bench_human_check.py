@@ -77,7 +77,8 @@ def main() -> None:
         m = human_measures(scan)
         group = p.parent.name if p.parent.name != "meshes" else "synth"
         rows.append((group, p.name, ok, dt, m, scan.n_vertices))
-    print("| set | bodies | accepted | thickness min | edge ratio max | solidity max | extremities min-max | check s (mean / max) |")
+    print("| set | bodies | accepted | thickness min | edge ratio max | solidity max | extremities min-max "
+          "| check s (mean / max) |")
     print("|---|---|---|---|---|---|---|---|")
     for g in dict.fromkeys(r[0] for r in rows):
         rs = [r for r in rows if r[0] == g]

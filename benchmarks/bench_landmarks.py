@@ -37,7 +37,8 @@ def main() -> None:
     elif default_model_path().is_file():
         model, origin = LandmarkModel.load(default_model_path()), "default (shipped)"
     else:
-        train = shared_database("faust_dev/registrations").subset(lambda it: it.meta["subject"] in {"faust0", "faust1", "faust2"})
+        train = shared_database("faust_dev/registrations").subset(
+            lambda it: it.meta["subject"] in {"faust0", "faust1", "faust2"})
         model, origin = LandmarkModel().fit(train), "trained on FAUST subjects 0-2 (in memory)"
     db = shared_database("faust_dev/remeshed_10k")
     items = [db[k] for k in range(0, len(db), max(1, len(db) // args.n))][: args.n]

@@ -47,16 +47,19 @@ def main() -> None:
         n_refined = sum(1 for o in r.options if o.refined)
         rows.append((sid, scan.n_vertices, t_load, t["landmarks"], t["posture"], t["shape"], t["total"],
                      len(r.options), n_shape, n_refined, 1000 * r.shape_distance, cpu))
-        print(f"{sid}: {scan.n_vertices} vertices, total {t['total']:.1f} s wall, {cpu:.1f} s CPU (landmarks {t['landmarks']:.1f}, "
+        print(f"{sid}: {scan.n_vertices} vertices, total {t['total']:.1f} s wall, {cpu:.1f} s CPU "
+              f"(landmarks {t['landmarks']:.1f}, "
               f"posture {t['posture']:.1f} for {len(r.options)} options, shape {t['shape']:.1f} for {n_shape} "
               f"screened + {n_refined} refined), shape distance {1000 * r.shape_distance:.2f} mm", flush=True)
     print()
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"load average {os.getloadavg()[0]:.1f}, OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}")
-    print("| scan | vertices | load s | landmarks s | posture s (options) | shape s (screened/refined) | total s | CPU s | shape distance mm |")
+    print("| scan | vertices | load s | landmarks s | posture s (options) | shape s (screened/refined) | total s "
+          "| CPU s | shape distance mm |")
     print("|---|---|---|---|---|---|---|---|---|")
     for sid, n, tl, a, b, c, tot, k, ns, nr, d, cpu in rows:
-        print(f"| {sid} | {n} | {tl:.1f} | {a:.1f} | {b:.1f} ({k}) | {c:.1f} ({ns}/{nr}) | {tot:.1f} | {cpu:.1f} | {d:.2f} |")
+        print(f"| {sid} | {n} | {tl:.1f} | {a:.1f} | {b:.1f} ({k}) | {c:.1f} ({ns}/{nr}) | {tot:.1f} | {cpu:.1f} "
+              f"| {d:.2f} |")
 
 
 if __name__ == "__main__":

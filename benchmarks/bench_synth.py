@@ -102,7 +102,8 @@ def main(argv=None) -> int:
     holes = np.mean([len(it.meta["degradations"]["holes"]) for it in db])
     debris = np.mean([len(it.meta["degradations"]["debris"]) for it in db])
     size = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
-    print(f"n={args.n} workers={args.workers}: {wall:.0f} s wall ({wall / 60:.1f} min, {60 * args.n / wall:.1f} scans/min)")
+    print(f"n={args.n} workers={args.workers}: {wall:.0f} s wall ({wall / 60:.1f} min, "
+          f"{60 * args.n / wall:.1f} scans/min)")
     print(f"CPU time of the command and its workers: {cpu:.0f} s ({cpu / args.n:.2f} s per scan); "
           f"on {args.workers} otherwise idle cores that is about {cpu / args.workers / 60:.1f} min wall")
     print(f"load average before {load0[0]:.1f}, after {load1[0]:.1f} (1 min); {load1[1]:.1f} (5 min)")

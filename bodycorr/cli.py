@@ -27,7 +27,8 @@ bodycorr finds dense point-to-point correspondences between a rigged human templ
 landmarks, fits the template's skeleton posture, then its shape, and keeps the best of 8
 symmetric options.
 """
-EPILOG = "Run 'bodycorr COMMAND --help' for the options of one command. Exit codes: 0 ok, 1 some results failed, 2 bad input."
+EPILOG = ("Run 'bodycorr COMMAND --help' for the options of one command. "
+          "Exit codes: 0 ok, 1 some results failed, 2 bad input.")
 
 
 def _command_modules():
@@ -48,39 +49,34 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
+def _add_verbosity(parser, default_quiet, default_verbose) -> None:
+    parser.add_argument("-q", "--quiet", action="store_true", default=default_quiet,
+                        help="no progress bars and no summary; only warnings and errors")
+    parser.add_argument("-v", "--verbose", action="count", default=default_verbose,
+                        help="log the steps (INFO); -vv: every detail (DEBUG)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="bodycorr", description=DESCRIPTION, epilog=EPILOG,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
     from . import __version__
     parser.add_argument("--version", action="version", version=f"bodycorr {__version__}")
+    _add_verbosity(parser, False, 0)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", title="commands")
     for mod in _command_modules():
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP),
                            formatter_class=argparse.RawDescriptionHelpFormatter)
-        p.add_argument("-q", "--quiet", action="store_true", help="no progress bars or log messages")
-        p.add_argument("-v", "--verbose", action="store_true", help="log every step")
+        # -q / -v after the command too; SUPPRESS keeps a -q / -v given before the command.
+        _add_verbosity(p, argparse.SUPPRESS, argparse.SUPPRESS)
         mod.add_arguments(p)
-        p.set_defaults(_run=mod.run)
+        p.set_defaults(_run=mod.run, progress=False)
     return parser
 
 
-class _HeldBack(logging.Handler):
-    """Holds the INFO/DEBUG lines of a command back until it has not failed on bad input: a
-    command that exits 2 prints its one error line, not the loader's notes before it."""
-
-    def __init__(self, target: logging.Handler):
-        super().__init__(logging.DEBUG)
-        self.target = target
-        self.records: list[logging.LogRecord] = []
-        self.addFilter(lambda r: r.levelno < logging.WARNING)
-
-    def emit(self, record: logging.LogRecord) -> None:
-        self.records.append(record)
-
-    def replay(self) -> None:
-        for r in self.records:
-            self.target.handle(r)
-        self.records.clear()
+def log_level(verbose: int) -> int:
+    """WARNING by default (a plain command prints nothing on stderr unless something is wrong),
+    INFO with -v, DEBUG with -vv."""
+    return logging.DEBUG if verbose >= 2 else logging.INFO if verbose == 1 else logging.WARNING
 
 
 def _tolerant_streams() -> None:
@@ -106,31 +102,22 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "_run", None):
         parser.print_help()
         return 0
-    level = logging.WARNING if args.quiet else logging.DEBUG if args.verbose else logging.INFO
+    # Progress bars only for a person watching (a terminal), never in logs or pipes.
+    args.progress = not args.quiet and sys.stderr.isatty()
     root = logging.getLogger()
     console = logging.StreamHandler(sys.stderr)
     console.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
-    held = None
-    if args.verbose or args.quiet:
-        handlers = [console]
-    else:
-        console.setLevel(logging.WARNING)
-        held = _HeldBack(console)
-        handlers = [console, held]
     saved_level = root.level
-    for h in handlers:
-        root.addHandler(h)
-    root.setLevel(level)
+    root.addHandler(console)
+    root.setLevel(log_level(args.verbose))
     for noisy in ("pgmpy", "matplotlib", "PIL", "trimesh", "distributed", "numba"):
         logging.getLogger(noisy).setLevel(logging.WARNING)
-    code = 2
     try:
         with warnings.catch_warnings():
             # numpy's floating-point RuntimeWarnings raised inside trimesh on odd meshes are not the
             # user's business (the loader reports what it repaired); other warnings still show.
             warnings.filterwarnings("ignore", category=RuntimeWarning, module=r"trimesh(\..*)?$")
-            code = int(args._run(args) or 0)
-        return code
+            return int(args._run(args) or 0)
     except InputError as e:
         print(f"bodycorr {args.command}: error: {e}", file=sys.stderr)
         return 2
@@ -143,12 +130,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"bodycorr {args.command}: interrupted", file=sys.stderr)
         return 130
     finally:
-        if held is not None:
-            if code != 2:
-                held.replay()
-            held.records.clear()
-        for h in handlers:
-            root.removeHandler(h)
+        root.removeHandler(console)
         root.setLevel(saved_level)
 
 

@@ -58,7 +58,7 @@ class ErrorSummary:
     n: int
 
     @classmethod
-    def of(cls, errors_m: np.ndarray) -> "ErrorSummary":
+    def of(cls, errors_m: np.ndarray) -> ErrorSummary:
         e = np.asarray(errors_m, float).ravel()
         if e.size == 0:
             return cls(float("nan"), float("nan"), float("nan"), 0)
@@ -274,7 +274,8 @@ def evaluate_results(db, results: dict, faces: np.ndarray, gt_stride: int = 1, p
         "mirrored_rate": float(np.mean([r["mirrored"] for r in done])) if done else float("nan"),
         "flagged_rate": float(np.mean([r["flagged"] for r in done])) if done else float("nan"),
         "flag_precision": _flag_quality(done),
-        "shape_distance_mm": {"mean": float(sd.mean()) if sd.size else None, "std": float(sd.std()) if sd.size else None,
+        "shape_distance_mm": {"mean": float(sd.mean()) if sd.size else None,
+                              "std": float(sd.std()) if sd.size else None,
                               "median": float(np.median(sd)) if sd.size else None},
         "shape_distance_mm_successes": {"mean": float(sd_succ.mean()) if sd_succ.size else None,
                                         "std": float(sd_succ.std()) if sd_succ.size else None},
@@ -329,7 +330,8 @@ def markdown_report(metrics: dict, title: str = "bodycorr evaluation") -> str:
              ]
     sd = s["shape_distance_mm"]
     if sd["mean"] is not None:
-        lines.append(f"- shape distance: mean {sd['mean']:.2f} mm, std {sd['std']:.2f} mm, median {sd['median']:.2f} mm")
+        lines.append(f"- shape distance: mean {sd['mean']:.2f} mm, std {sd['std']:.2f} mm, "
+                     f"median {sd['median']:.2f} mm")
         ss = s["shape_distance_mm_successes"]
         if ss["mean"] is not None:
             lines.append(f"- shape distance over successes: mean {ss['mean']:.2f} mm, std {ss['std']:.2f} mm")
@@ -373,10 +375,12 @@ def markdown_report(metrics: dict, title: str = "bodycorr evaluation") -> str:
     lines += ["", "## Success", "", s["success_definition"], ""]
     worst = sorted([r for r in metrics["items"] if "shape_distance_mm" in r], key=lambda r: -r["shape_distance_mm"])[:5]
     if worst:
-        lines += ["## Worst scans by shape distance", "", "| scan | shape distance (mm) | landmark error (mm) | mirrored | flagged | success |",
+        lines += ["## Worst scans by shape distance", "",
+                  "| scan | shape distance (mm) | landmark error (mm) | mirrored | flagged | success |",
                   "|---|---|---|---|---|---|"]
         for r in worst:
-            lines.append(f"| {r['id']} | {r['shape_distance_mm']:.2f} | {r['landmark_error_mm']:.1f} | {r['mirrored']} | "
+            lines.append(f"| {r['id']} | {r['shape_distance_mm']:.2f} | {r['landmark_error_mm']:.1f} "
+                         f"| {r['mirrored']} | "
                          f"{r['flagged']} | {r['success']} |")
     return "\n".join(lines) + "\n"
 
@@ -454,8 +458,8 @@ def write_plots(metrics: dict, out_root: Path, results_dir: Path) -> list[Path]:
         fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
         axes[0].hist([r["shape_distance_mm"] for r in rows], bins=20)
         axes[0].set_xlabel("shape distance (mm)")
-        corr = [r.get("inter_pair_error_cm", r.get("intra_pair_error_cm", (r.get("correspondence") or {}).get("mean_cm")))
-                for r in rows]
+        corr = [r.get("inter_pair_error_cm",
+                      r.get("intra_pair_error_cm", (r.get("correspondence") or {}).get("mean_cm"))) for r in rows]
         corr = [c for c in corr if c is not None]
         if corr:
             axes[1].hist(corr, bins=20)

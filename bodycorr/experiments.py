@@ -76,8 +76,8 @@ def training_sets(test_db, out: str | Path, *, n: int = 100, seed: int = 1, vari
             model.save(model_path)
         t2 = time.perf_counter()
         log.info("%s: evaluating on %d scans", v, len(test_db))
-        metrics = evaluate_database(test_db, eval_dir, model=model_path, options=options, workers=workers, picture=picture,
-                                    progress=progress)
+        metrics = evaluate_database(test_db, eval_dir, model=model_path, options=options, workers=workers,
+                                    picture=picture, progress=progress)
         results[v] = {"summary": metrics["summary"], "n": n, "seed": seed,
                       "synth_seconds": round(t1 - t0, 1), "train_seconds": round(t2 - t1, 1)}
     out.mkdir(parents=True, exist_ok=True)
@@ -105,7 +105,8 @@ def training_sets_markdown(results: dict, *, test: str, n: int, seed: int) -> st
         lines.append(f"| {label} | " + " | ".join(fn(s[k]) for k in names) + " |")
 
     row("success rate", lambda d: _f(d.get("success_rate"), "{:.0%}"))
-    row("shape distance mm (mean / std)", lambda d: f"{d['shape_distance_mm']['mean']:.2f} / {d['shape_distance_mm']['std']:.2f}")
+    row("shape distance mm (mean / std)",
+        lambda d: f"{d['shape_distance_mm']['mean']:.2f} / {d['shape_distance_mm']['std']:.2f}")
     row("inter-subject error cm (<5 cm)", lambda d: "-" if not d.get("inter_subject") else
         f"{d['inter_subject']['mean_cm']:.2f} ({d['inter_subject']['under_5cm']:.0%})")
     row("intra-subject error cm (<5 cm)", lambda d: "-" if not d.get("intra_subject") else
@@ -117,10 +118,10 @@ def training_sets_markdown(results: dict, *, test: str, n: int, seed: int) -> st
     lines += ["", "Per landmark, automatic choice (mean mm):", "",
               "| landmark | " + " | ".join(names) + " |", "|---|" + "---:|" * len(names)]
     for lm in LANDMARK_NAMES:
-        lines.append(f"| {lm} | " + " | ".join(_f((s[k].get("landmarks_auto") or {}).get(lm, {}).get("mean_mm"), "{:.1f}")
-                                            for k in names) + " |")
-    lines += ["", " | ".join(f"{k}: synth {results[k]['synth_seconds']:.0f} s, training {results[k]['train_seconds']:.0f} s"
-                             for k in names)]
+        lines.append(f"| {lm} | " + " | ".join(
+            _f((s[k].get("landmarks_auto") or {}).get(lm, {}).get("mean_mm"), "{:.1f}") for k in names) + " |")
+    lines += ["", " | ".join(
+        f"{k}: synth {results[k]['synth_seconds']:.0f} s, training {results[k]['train_seconds']:.0f} s" for k in names)]
     return "\n".join(lines) + "\n"
 
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from data_schema.errors import NotHumanError
+from data_schema.mesh import signed_volume, triangle_areas
 from data_schema.scan import Scan
 
 #: Fewer vertices than this cannot describe a body (the coarsest scans have thousands).
@@ -63,8 +64,7 @@ class HumanMeasures:
 
 
 def _solidity(v: np.ndarray, f: np.ndarray) -> float:
-    tri = v[f]
-    volume = abs(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0)
+    volume = abs(signed_volume(v, f))
     from scipy.spatial import ConvexHull
     try:
         hull = ConvexHull(v).volume
@@ -88,7 +88,7 @@ def peak_prominences(v: np.ndarray, f: np.ndarray) -> np.ndarray:
     ``peak - level``.
     """
     a = v[f]
-    area = 0.5 * np.linalg.norm(np.cross(a[:, 1] - a[:, 0], a[:, 2] - a[:, 0]), axis=1)
+    area = triangle_areas(v, f)
     centre = (a.mean(axis=1) * area[:, None]).sum(0) / max(area.sum(), 1e-300)
     h = np.linalg.norm(v - centre, axis=1)
     top = float(h.max())

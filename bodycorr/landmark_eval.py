@@ -36,7 +36,7 @@ def open_database_spec(spec: str):
             if not eq:
                 raise InputError(f"bad filter {filt!r} in {spec!r}", hint="write @key=value1,value2")
             wanted = set(values.split(","))
-            d = d.subset(lambda it: str(it.meta.get(key)) in wanted, name=f"{d.name}@{filt}")
+            d = d.subset(lambda it, key=key, wanted=wanted: str(it.meta.get(key)) in wanted, name=f"{d.name}@{filt}")
             if not len(d):
                 raise InputError(f"filter {filt!r} keeps no mesh of {path}")
         db = d if db is None else db + d
@@ -131,7 +131,8 @@ def markdown(result: dict, title: str | None = None) -> str:
     return "\n".join(lines)
 
 
-def write_results(result: dict, out_dir: str | Path, stem: str = "landmark_eval", title: str | None = None) -> list[Path]:
+def write_results(result: dict, out_dir: str | Path, stem: str = "landmark_eval",
+                  title: str | None = None) -> list[Path]:
     """Write ``stem.json`` and ``stem.md`` into ``out_dir`` (atomically); returns the paths."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -29,7 +29,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -260,7 +260,9 @@ def _draw_panel(ax, panel: Panel, box_aspect: float = 1.5, cache: dict | None = 
         if isinstance(layer, MeshLayer):
             r = _mesh_polygons(layer, basis, panel.max_faces, {} if cache is None else cache)
             if r is not None:
-                polys.append(r[0]); depths.append(r[1]); colors.append(r[2])
+                polys.append(r[0])
+                depths.append(r[1])
+                colors.append(r[2])
                 extents.append(r[0].reshape(-1, 2))
         elif isinstance(layer, LineLayer):
             seg = np.asarray(layer.segments, dtype=float).reshape(-1, 2, 3)

@@ -28,10 +28,10 @@ from __future__ import annotations
 import json
 import os
 import re
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
@@ -102,7 +102,7 @@ class LandmarkDatabase:
     def ids(self) -> list[str]:
         return [it.id for it in self.items]
 
-    def subset(self, keep: Callable[[DatabaseItem], bool] | Iterable[str], name: str | None = None) -> "LandmarkDatabase":
+    def subset(self, keep: Callable[[DatabaseItem], bool] | Iterable[str], name: str | None = None) -> LandmarkDatabase:
         """The items for which ``keep(item)`` is true, or whose id is in ``keep``."""
         if callable(keep):
             items = [it for it in self.items if keep(it)]
@@ -111,7 +111,7 @@ class LandmarkDatabase:
             items = [it for it in self.items if it.id in wanted]
         return LandmarkDatabase(items, self.units, self.root, name or self.name)
 
-    def spread(self, limit: int | None) -> "LandmarkDatabase":
+    def spread(self, limit: int | None) -> LandmarkDatabase:
         """``limit`` items taken evenly over the database (every k-th, so subjects and poses stay
         mixed), or the whole database when ``limit`` is None or not smaller than it."""
         if not limit or limit >= len(self):
@@ -119,7 +119,7 @@ class LandmarkDatabase:
         step = len(self) / limit
         return self.subset([self.items[int(k * step)].id for k in range(limit)])
 
-    def __add__(self, other: "LandmarkDatabase") -> "LandmarkDatabase":
+    def __add__(self, other: LandmarkDatabase) -> LandmarkDatabase:
         """Concatenate two databases (landmarks of both are kept in their own units per item)."""
         return LandmarkDatabase(self.items + other.items, self.units, self.root, f"{self.name}+{other.name}")
 
@@ -180,15 +180,22 @@ SHARED_SETS = ("faust_dev/registrations", "faust_dev/remeshed_10k", "scape", "to
                "tosca/victoria")
 
 
+#: The problem named when the shared research data is not on this machine.
+SHARED_DATA_MISSING = "the shared research data was not found"
+
+
 def shared_data_root() -> Path:
-    """``$BODYCORR_SHARED_DATA``, else ``../shared/data`` from the working directory or this checkout."""
+    """``$BODYCORR_SHARED_DATA`` when set (only there), else ``../shared/data`` from the working
+    directory or this checkout."""
     env = os.environ.get("BODYCORR_SHARED_DATA")
-    candidates = [Path(env)] if env else []
-    candidates += [Path.cwd() / ".." / "shared" / "data", Path(__file__).resolve().parents[2] / "shared" / "data"]
+    if env:
+        candidates = [Path(env)]  # an explicit setting is not silently replaced by another folder
+    else:
+        candidates = [Path.cwd() / ".." / "shared" / "data", Path(__file__).resolve().parents[2] / "shared" / "data"]
     for c in candidates:
         if (c / "README.md").is_file():
             return c.resolve()
-    raise MissingFileError("the shared research data was not found", path=candidates[0],
+    raise MissingFileError(SHARED_DATA_MISSING, path=candidates[0],
                            hint="set BODYCORR_SHARED_DATA to the folder holding faust_dev/, scape/ and tosca/")
 
 

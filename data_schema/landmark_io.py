@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -17,7 +18,6 @@ from .errors import CorruptFileError, LandmarkError, MissingFileError
 from .landmarks import LANDMARK_NAMES, N_LANDMARKS, as_array, as_dict
 from .schemas import validate
 from .units import normalize_units
-
 
 #: Landmark files are a few kB; a file far larger is not one (and is not read into memory whole).
 MAX_LANDMARK_FILE_BYTES = 16 * 2**20
@@ -50,8 +50,19 @@ def _read_json(path: Path) -> object:
         raise CorruptFileError(f"not valid JSON ({str(e)[:160]})", path=path) from None
 
 
-def read_landmarks(path: str | Path) -> tuple[np.ndarray, str, dict]:
-    """Read a landmark file. Returns ``(points (14, 3), units, document)`` in the file's units."""
+class LandmarkFile(NamedTuple):
+    """A landmark file as read: still a ``(points, units, document)`` tuple for unpacking."""
+
+    #: (14, 3) float, in the file's units, in :data:`~data_schema.landmarks.LANDMARK_NAMES` order.
+    points: np.ndarray
+    #: the file's units (``m``, ``cm``, ``mm``, ``in``).
+    units: str
+    #: the whole JSON document (``options``, ``meta`` and any other key kept).
+    document: dict
+
+
+def read_landmarks(path: str | Path) -> LandmarkFile:
+    """Read a landmark file: its points (14, 3) in the file's units, the units and the document."""
     path = Path(path)
     doc = _read_json(path)
     validate(doc, "landmarks", path=path)
@@ -63,7 +74,7 @@ def read_landmarks(path: str | Path) -> tuple[np.ndarray, str, dict]:
         raise LandmarkError(f"coordinates are not usable numbers ({str(e)[:120]})", path=path) from None
     if not np.all(np.isfinite(points)):
         raise LandmarkError("coordinates must be finite numbers", path=path)
-    return points, normalize_units(doc["units"]), doc
+    return LandmarkFile(points, normalize_units(doc["units"]), doc)
 
 
 #: A landmark lies on the body's surface; a median distance beyond this (meters) from the scan's
@@ -139,7 +150,8 @@ def read_vertex_id_table(path: str | Path) -> tuple[np.ndarray, str]:
     bad = [n for n in LANDMARK_NAMES if isinstance(table[n], bool) or not isinstance(table[n], int)
            or not 0 <= table[n] < 2**62]
     if bad:
-        raise LandmarkError(f"vertex ids must be non-negative integers ({bad[0]}: {str(table[bad[0]])[:40]})", path=path)
+        raise LandmarkError(f"vertex ids must be non-negative integers ({bad[0]}: {str(table[bad[0]])[:40]})",
+                            path=path)
     ids = np.array([int(table[n]) for n in LANDMARK_NAMES], dtype=np.int64)
     assert ids.shape == (N_LANDMARKS,)
     units = doc.get("units", "m")

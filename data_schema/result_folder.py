@@ -51,7 +51,7 @@ _MAX_MARKER_BYTES = 65536
 
 
 def _now() -> str:
-    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    return datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
 
 
 def write_marker(folder: str | Path, kind: str) -> Path:
@@ -219,7 +219,8 @@ def read_report(folder: str | Path) -> dict:
     """``folder/report.json`` parsed and validated against ``report.schema.json`` (open to extra keys)."""
     path = Path(folder) / REPORT
     if not path.is_file():
-        raise MissingFileError("file not found", path=path, hint="give a folder written by 'bodycorr correspond' or 'fit'")
+        raise MissingFileError("file not found", path=path,
+                               hint="give a folder written by 'bodycorr correspond' or 'fit'")
     try:
         doc = json.loads(path.read_text(encoding="utf-8"), parse_constant=_refuse_constant)
     except OSError as e:
@@ -270,5 +271,6 @@ def inside(folder: str | Path, path: str | Path) -> Path | None:
     return p if p == folder or folder in p.parents else None
 
 
-__all__ = ["MARKER", "TMP_INFIX", "check_output_file", "check_output_folder", "inside", "is_bodycorr_folder", "make_temporary_folder",
-           "marker_kind", "publish", "read_report", "remove_folder", "shape_distance_m", "write_marker", "writing"]
+__all__ = ["MARKER", "TMP_INFIX", "check_output_file", "check_output_folder", "inside", "is_bodycorr_folder",
+           "make_temporary_folder", "marker_kind", "publish", "read_report", "remove_folder", "shape_distance_m",
+           "write_marker", "writing"]

@@ -14,11 +14,14 @@ import numpy as np
 
 from .errors import (CorruptFileError, EmptyMeshError, InputError, MissingFileError, NonFiniteError,
                      PointCloudError, UnitsError, UnsupportedFormatError)
+from .mesh import signed_volume, triangle_areas
 from .units import HUMAN_EXTENT_M, UNIT_SCALE, detect_units, normalize_units
 
 log = logging.getLogger(__name__)
 
 SCAN_SUFFIXES = (".ply", ".obj", ".off", ".stl")
+#: What to do with a point cloud.
+_NEEDS_A_MESH = "bodycorr needs a triangle mesh; reconstruct a surface first (e.g. screened Poisson)"
 
 
 @dataclass(frozen=True, eq=False)
@@ -59,14 +62,9 @@ class Scan:
         """Points in meters expressed in the scan's own units."""
         return np.asarray(points, dtype=float) / self.scale
 
-    def to_trimesh(self):
-        import trimesh
-        return trimesh.Trimesh(self.vertices, self.faces, vertex_normals=self.normals, process=False)
-
     @property
     def area(self) -> float:
-        v, f = self.vertices, self.faces
-        return float(0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1).sum())
+        return float(triangle_areas(self.vertices, self.faces).sum())
 
 
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -114,13 +112,11 @@ def _read_mesh(path: Path):
         meshes = [g for g in geoms if isinstance(g, trimesh.Trimesh)]
         if not meshes:
             if any(isinstance(g, trimesh.PointCloud) for g in geoms):
-                raise PointCloudError("holds a point cloud with no faces", path=path,
-                                      hint="bodycorr needs a triangle mesh; reconstruct a surface first (e.g. screened Poisson)")
+                raise PointCloudError("holds a point cloud with no faces", path=path, hint=_NEEDS_A_MESH)
             raise EmptyMeshError("holds no mesh", path=path)
         loaded = trimesh.util.concatenate(meshes) if len(meshes) > 1 else meshes[0]
     if isinstance(loaded, trimesh.PointCloud):
-        raise PointCloudError("holds a point cloud with no faces", path=path,
-                              hint="bodycorr needs a triangle mesh; reconstruct a surface first (e.g. screened Poisson)")
+        raise PointCloudError("holds a point cloud with no faces", path=path, hint=_NEEDS_A_MESH)
     if not isinstance(loaded, trimesh.Trimesh):
         raise UnsupportedFormatError(f"holds a {type(loaded).__name__}, not a triangle mesh", path=path)
     return loaded
@@ -237,8 +233,7 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
     if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0:
         raise EmptyMeshError("has no vertices", path=name)
     if f.size == 0:
-        raise PointCloudError(f"has {len(v)} points but no faces", path=name,
-                              hint="bodycorr needs a triangle mesh; reconstruct a surface first (e.g. screened Poisson)")
+        raise PointCloudError(f"has {len(v)} points but no faces", path=name, hint=_NEEDS_A_MESH)
     if f.ndim != 2 or f.shape[1] < 3:
         raise CorruptFileError(f"faces have shape {f.shape}, expected (m, 3)", path=name)
     if f.shape[1] > 3:  # fan-triangulate polygons given as arrays
@@ -296,7 +291,7 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
     adj = sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
     ncomp, label = connected_components(adj, directed=False)
     face_label = label[f[:, 0]]
-    area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+    area = triangle_areas(v, f)
     used_labels = np.unique(face_label)
     if len(used_labels) > 1:
         comp_area = np.bincount(face_label, weights=area, minlength=ncomp)
@@ -364,8 +359,7 @@ def _orient_outward(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, str]:
         trimesh.repair.fix_winding(mesh)
         note = "face winding was made consistent"
     # Signed volume (valid for closed meshes, a good indicator for scans with small holes).
-    tri = v[mesh.faces]
-    vol = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0
+    vol = signed_volume(v, mesh.faces)
     faces = np.asarray(mesh.faces, dtype=np.int64)
     if vol < 0:
         faces = faces[:, ::-1].copy()

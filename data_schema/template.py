@@ -158,7 +158,8 @@ def load_template(path: str | Path) -> Template:
         raise SchemaError(f"not a bodycorr template file ({type(e).__name__}: {e})", path=path) from None
     validate(header, "template_header", path=path)
     if header["version"] != TEMPLATE_VERSION:
-        raise SchemaError(f"template version {header['version']} is not supported (expected {TEMPLATE_VERSION})", path=path)
+        raise SchemaError(f"template version {header['version']} is not supported (expected {TEMPLATE_VERSION})",
+                          path=path)
     if tuple(header["joint_names"]) != sk.JOINT_NAMES or tuple(header["bone_names"]) != sk.BONE_NAMES:
         raise SchemaError("template skeleton differs from bodycorr's 17-bone skeleton", path=path)
     meta = dict(header.get("meta", {}))

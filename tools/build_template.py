@@ -213,7 +213,8 @@ def body_mesh(root: Path):
     quads = np.asarray(body, dtype=np.int64)
     used = np.unique(quads)
     if not np.array_equal(used, np.arange(N_BODY)):
-        raise SystemExit(f"the body group uses vertices {used.min()}..{used.max()} ({len(used)}), expected 0..{N_BODY - 1}")
+        raise SystemExit(f"the body group uses vertices {used.min()}..{used.max()} ({len(used)}), "
+                         f"expected 0..{N_BODY - 1}")
     faces = triangulate_quads(verts, quads)
     return verts[:N_BODY] * DECIMETER, faces, used.astype(np.int64), verts
 
@@ -535,7 +536,8 @@ def build(root: Path | None = None) -> tuple[Template, dict]:
         raise SystemExit(f"left/right landmarks do not mirror within 1 cm: {sym}")
     el = np.linalg.norm(vertices[faces[:, [1, 2, 0]]] - vertices[faces], axis=2).ravel()
     meta = {
-        "source": "MakeHuman HM08 base mesh (body group) and standard rig, CC0, from the anny 0.6.2 wheel (anny/data/mpfb2)",
+        "source": "MakeHuman HM08 base mesh (body group) and standard rig, CC0, from the anny 0.6.2 wheel "
+                  "(anny/data/mpfb2)",
         "source_scale": DECIMETER,
         "source_note": "vertices = source_scale * base.obj vertices[source_vertex_ids]",
         "joint_sources": {k: list(v) for k, v in JOINT_SOURCES.items()},

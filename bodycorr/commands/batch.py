@@ -2,12 +2,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 import logging
-import math
 from pathlib import Path
 
 from data_schema.errors import InputError
+
+from ._options import add_option_argument, job_options, parse_options
 
 NAME = "batch"
 HELP = "run correspond on many scans (folders, globs), resumable, in parallel or on a Dask cluster"
@@ -24,7 +24,8 @@ killed run can be continued with --resume, which skips validated results and red
 
 By default the scans run in local worker processes (min(2, cpus), fewer if memory is short, one
 BLAS thread each); --dask-local N starts a Dask LocalCluster, --scheduler tcp://host:8786 uses a
-running Dask cluster (OUT must be on a file system the workers share).
+running Dask cluster (OUT must be on a file system the workers share); both need Dask
+(pip install 'bodycorr[dask]').
 
 Exit code: 0 every scan has a result, 1 some failed, 2 bad arguments.
 
@@ -46,7 +47,8 @@ def add_arguments(parser) -> None:
                             "that only trusted people can reach")
     where.add_argument("--dask-local", type=int, metavar="N", help="start a Dask LocalCluster with N worker processes")
     tls = parser.add_argument_group("Dask TLS (for --scheduler tls://...; Dask's distributed.security.Security)")
-    tls.add_argument("--tls-ca-file", metavar="PEM", help="certificate authority that signed the scheduler's certificate")
+    tls.add_argument("--tls-ca-file", metavar="PEM",
+                     help="certificate authority that signed the scheduler's certificate")
     tls.add_argument("--tls-cert", metavar="PEM", help="this client's certificate")
     tls.add_argument("--tls-key", metavar="PEM", help="this client's private key (if not inside --tls-cert)")
     again = parser.add_mutually_exclusive_group()
@@ -63,10 +65,8 @@ def add_arguments(parser) -> None:
 
     corr = parser.add_argument_group("correspond options (applied to every scan)")
     add_common_arguments(corr)
-    corr.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
-                      help="any other setting: a field of bodycorr.pipeline.PipelineOptions (e.g. "
-                           "prune_ratio=2) or a keyword of correspond_file; VALUE is parsed as JSON if it can "
-                           "be, else taken as a string; repeatable")
+    add_option_argument(corr, "a field of bodycorr.pipeline.PipelineOptions (e.g. prune_ratio=2) or a keyword "
+                              "of correspond_file")
     # --job module:function swaps the per-scan job (to exercise the engine in tests); hidden from --help.
     parser.add_argument("--job", default=None, help=argparse.SUPPRESS)
 
@@ -103,74 +103,9 @@ def dask_security(args):
             raise InputError(f"--{name.replace('tls_client_', 'tls-').replace('_', '-')}: file not found", path=path)
     if not (args.tls_ca_file and args.tls_cert):
         raise InputError("TLS needs both --tls-ca-file and --tls-cert")
-    from distributed.security import Security
+    from bodycorr.batch.dask_backend import require_distributed
 
-    return Security(**{k: v for k, v in files.items() if v}, require_encryption=True)
-
-
-def _not_a_number(name: str):
-    raise ValueError(f"{name} is not a value a setting may take")
-
-
-def parse_options(pairs) -> dict:
-    """``["a=1", "b=x"]`` -> ``{"a": 1, "b": "x"}`` (values parsed as JSON when they can be)."""
-    out = {}
-    for pair in pairs:
-        key, sep, value = str(pair).partition("=")
-        key = key.strip().replace("-", "_")
-        if not sep or not key.isidentifier():
-            raise InputError(f"--option {pair!r} is not KEY=VALUE")
-        try:
-            out[key] = json.loads(value, parse_constant=_not_a_number)
-        except ValueError:  # not JSON (or NaN / Infinity): the text itself
-            out[key] = value
-    return out
-
-
-def job_options(args, extra: dict) -> dict:
-    """Keyword arguments of ``correspond_file`` from the correspond options and ``--option`` pairs."""
-    import dataclasses
-
-    from bodycorr.commands.correspond import pipeline_options
-
-    opts = pipeline_options(args)
-    fields = {f.name for f in dataclasses.fields(opts)}
-    mine = {k: v for k, v in extra.items() if k in fields}
-    rest = {k: v for k, v in extra.items() if k not in fields}
-    defaults = {f.name: getattr(opts, f.name) for f in dataclasses.fields(opts)}
-    for k, v in mine.items():
-        want = defaults[k]
-        ok = (isinstance(v, bool) if isinstance(want, bool) else
-              isinstance(v, (int, float)) and not isinstance(v, bool) if isinstance(want, (int, float)) else
-              isinstance(v, dict) if isinstance(want, dict) else True)
-        if isinstance(v, float) and not math.isfinite(v):  # 1e400 parses as infinity
-            ok = False
-        elif isinstance(want, int) and not isinstance(want, bool) and isinstance(v, float) and not v.is_integer():
-            ok = False
-        if not ok:
-            raise InputError(f"--option {k}={json.dumps(v) if not isinstance(v, str) else v}: expected "
-                             f"{type(want).__name__} (like the default {json.dumps(want)})")
-    try:
-        opts = dataclasses.replace(opts, **mine)
-    except TypeError as e:
-        raise InputError(f"--option: {e}") from None
-    if not 1 <= int(opts.max_options) <= 8:
-        raise InputError(f"max_options must be 1-8, got {opts.max_options}")
-    for k in ("template", "model", "scan_path", "out_dir", "progress"):
-        if k in rest:
-            raise InputError(f"--option {k}=... is not allowed here" + (f" (use --{k})" if k in ("template", "model") else ""))
-    import inspect
-
-    from bodycorr.pipeline import correspond_file
-
-    params = inspect.signature(correspond_file).parameters
-    if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
-        unknown = sorted(set(rest) - set(params))
-        if unknown:
-            raise InputError(f"--option {unknown[0]}: not a setting of the pipeline", hint="one of: " + ", ".join(
-                sorted({f.name for f in dataclasses.fields(opts)} | (set(params) - {"scan_path", "out_dir", "template",
-                                                                                   "model", "progress", "options"}))))
-    return {"units": args.units, "options": opts, "picture": not args.no_picture, **rest}
+    return require_distributed().security.Security(**{k: v for k, v in files.items() if v}, require_encryption=True)
 
 
 def run(args) -> int:
@@ -191,6 +126,10 @@ def run(args) -> int:
         normalize_units(args.units)
     if args.scheduler is not None:
         check_scheduler(args.scheduler)
+    if args.scheduler is not None or args.dask_local is not None:
+        from bodycorr.batch.dask_backend import require_distributed
+
+        require_distributed()  # before any work: one line if Dask is not installed
     security = dask_security(args)
     out = batch.check_batch_folder(args.out)
     items = batch.collect_inputs(args.inputs, recursive=not args.no_recursive, exclude=[out])
@@ -207,7 +146,7 @@ def run(args) -> int:
     summary = batch.run_batch(items, out, spec, workers=args.workers, scheduler=args.scheduler,
                               dask_local=args.dask_local, resume=args.resume, overwrite=args.overwrite,
                               timeout=args.timeout or None, max_tasks_per_worker=args.max_tasks_per_worker,
-                              memory_per_worker_gb=args.memory_per_worker or None, progress=not args.quiet,
+                              memory_per_worker_gb=args.memory_per_worker or None, progress=args.progress,
                               security=security)
     if not args.quiet:
         print(batch.format_summary(summary))

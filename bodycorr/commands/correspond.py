@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ._options import add_option_argument
+
 NAME = "correspond"
 ORDER = 10
 HELP = "landmark-free correspondence of one scan: landmarks, 8 options, posture + shape fit, best kept"
@@ -45,6 +47,8 @@ def add_arguments(p) -> None:
     p.add_argument("--overwrite", action="store_true",
                    help="replace OUT if it holds a bodycorr result (a folder bodycorr did not write is never replaced)")
     add_common_arguments(p)
+    add_option_argument(p, "a field of bodycorr.pipeline.PipelineOptions (e.g. prune_ratio=2, "
+                           'shape={"max_rounds": 6}) or a keyword of correspond_file')
 
 
 def print_summary(report: dict, out: Path) -> None:
@@ -59,10 +63,12 @@ def print_summary(report: dict, out: Path) -> None:
 def run(args) -> int:
     from bodycorr.pipeline import correspond_file
 
+    from ._options import job_options, parse_options
+
     out = Path(args.out)
-    report = correspond_file(args.scan, out, template=args.template, model=args.model, units=args.units,
-                             progress=not args.quiet, options=pipeline_options(args), picture=not args.no_picture,
-                             overwrite=args.overwrite)
+    settings = job_options(args, parse_options(args.option), fixed=("overwrite",))
+    report = correspond_file(args.scan, out, template=args.template, model=args.model, progress=args.progress,
+                             overwrite=args.overwrite, **settings)
     if not args.quiet:
         print_summary(report, out)
     return 1 if report["flagged"] else 0

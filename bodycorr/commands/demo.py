@@ -35,7 +35,7 @@ def run(args) -> int:
     out = Path(args.out)
     scan_path, truth_path = demo_scan_paths()
     # Re-running the demo replaces its own earlier result (never a folder bodycorr did not write).
-    report = correspond_file(scan_path, out, progress=not args.quiet, overwrite=True)
+    report = correspond_file(scan_path, out, progress=args.progress, overwrite=True)
     shutil.copyfile(scan_path, out / "scan.ply")
     if truth_path is not None:
         from bodycorr.assets import default_template

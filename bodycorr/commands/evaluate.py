@@ -5,7 +5,8 @@ from pathlib import Path
 
 NAME = "evaluate"
 ORDER = 40
-HELP = "run the pipeline over a landmark database and report success, shape distance, landmark and correspondence errors"
+HELP = ("run the pipeline over a landmark database and report success, shape distance, landmark and "
+        "correspondence errors")
 DESCRIPTION = """\
 Run 'correspond' on every scan of DB (a folder with manifest.json, or shared:<set> for the research sets,
 e.g. shared:faust_dev/remeshed_10k), then measure: the paper's Table 1 (per-landmark mean, std, max error
@@ -25,7 +26,8 @@ def add_arguments(p) -> None:
 
     p.add_argument("db", help="a database folder (manifest.json) or shared:<set>")
     p.add_argument("--out", required=True, metavar="REPORT_DIR", help="report folder (results are kept here)")
-    p.add_argument("--limit", type=int, metavar="N", help="only the first N items (every k-th so subjects and poses stay mixed)")
+    p.add_argument("--limit", type=int, metavar="N",
+                   help="only the first N items (every k-th so subjects and poses stay mixed)")
     p.add_argument("--workers", type=int, default=1, help="scans fitted in parallel (processes; default 1)")
     p.add_argument("--gt-stride", type=int, default=1, metavar="K",
                    help="use every K-th ground-truth vertex for pair errors (default 1: all)")
@@ -40,7 +42,7 @@ def run(args) -> int:
     from .correspond import pipeline_options
     metrics = evaluate_database(db, Path(args.out), template=args.template, model=args.model, units=args.units,
                                 options=pipeline_options(args), workers=args.workers, gt_stride=args.gt_stride,
-                                progress=not args.quiet, picture=not args.no_picture)
+                                progress=args.progress, picture=not args.no_picture)
     s = metrics["summary"]
     if not args.quiet:
         print((Path(args.out) / "evaluation.md").read_text())

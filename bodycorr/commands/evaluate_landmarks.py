@@ -16,7 +16,8 @@ Example:
 
 
 def add_arguments(p):
-    p.add_argument("database", metavar="DB", help="database folder (manifest.json) or shared:<set>; join with +, filter with @key=v1,v2")
+    p.add_argument("database", metavar="DB",
+                   help="database folder (manifest.json) or shared:<set>; join with +, filter with @key=v1,v2")
     p.add_argument("--model", metavar="MODEL", help="landmark model (default: the shipped model)")
     p.add_argument("--out", default="landmark_eval", metavar="DIR", help="output folder (default landmark_eval/)")
     p.add_argument("--cache", metavar="DIR", help="folder to cache per-mesh features in")
@@ -33,7 +34,7 @@ def run(args) -> int:
 
     db = open_database_spec(args.database)
     result = evaluate_model(model, db, cache=FeatureCache(args.cache) if args.cache else None,
-                            progress=not args.quiet)
+                            progress=args.progress)
     result["model"]["path"] = str(args.model or "default")
     paths = write_results(result, args.out, title=f"Landmark prediction on {args.database}")
     if not args.quiet:

@@ -64,8 +64,8 @@ def run(args) -> int:
     graphs = args.graph or ["paper", "tree", "dense"]
     results = {}
     for g in graphs:
-        model = LandmarkModel(graph=g).fit(train, cache=cache, progress=not args.quiet)
-        res = evaluate_model(model, test, cache=cache, progress=not args.quiet)
+        model = LandmarkModel(graph=g).fit(train, cache=cache, progress=args.progress)
+        res = evaluate_model(model, test, cache=cache, progress=args.progress)
         name = model.graph.name
         results[name] = res
         write_results(res, args.out, stem=f"graph_{Path(name).stem}", title=f"graph {name}")
@@ -88,7 +88,7 @@ def run_training_sets(args) -> int:
     if args.n < 2:
         raise InputError(f"--n {args.n}: a training set needs at least 2 bodies", hint="e.g. --n 100")
     test = open_database_spec(args.dbs[0]).spread(args.limit)
-    training_sets(test, args.out, n=args.n, seed=args.seed, workers=max(1, args.workers), progress=not args.quiet)
+    training_sets(test, args.out, n=args.n, seed=args.seed, workers=max(1, args.workers), progress=args.progress)
     if not args.quiet:
         print((Path(args.out) / "training_sets.md").read_text())
     return 0
@@ -101,9 +101,10 @@ def side_by_side(results: dict, train: str, test: str) -> str:
     lines = [f"Trained on `{train}`, tested on `{test}`: mean error per landmark (mm), best of 8 / automatic.", "",
              "| landmark | " + " | ".join(names) + " |", "|---|" + "---:|" * len(names)]
     for lm in LANDMARK_NAMES:
-        lines.append(f"| {lm} | " + " | ".join(f"{results[n]['best'][lm]['mean']:.1f} / {results[n]['auto'][lm]['mean']:.1f}"
-                                               for n in names) + " |")
-    for key, label, fmt in (("best_mean_mm", "all, best of 8 (mm)", "{:.1f}"), ("auto_mean_mm", "all, automatic (mm)", "{:.1f}"),
+        lines.append(f"| {lm} | " + " | ".join(
+            f"{results[n]['best'][lm]['mean']:.1f} / {results[n]['auto'][lm]['mean']:.1f}" for n in names) + " |")
+    for key, label, fmt in (("best_mean_mm", "all, best of 8 (mm)", "{:.1f}"),
+                            ("auto_mean_mm", "all, automatic (mm)", "{:.1f}"),
                             ("auto_is_best_fraction", "automatic is best", "{:.0%}"),
                             ("auto_mirrored_fraction", "automatic mirrored", "{:.0%}"),
                             ("seconds_per_mesh", "s per mesh (inference)", "{:.2f}")):

@@ -1,9 +1,12 @@
 """``bodycorr fit``: fit the template's posture, then its shape, to a scan, given 14 landmarks."""
 from __future__ import annotations
 
+import argparse
 import logging
 import time
 from pathlib import Path
+
+from ._options import add_option_argument
 
 NAME = "fit"
 HELP = "fit the template (posture, then shape) to a scan from 14 given landmarks"
@@ -44,14 +47,28 @@ def add_arguments(p):
     p.add_argument("--max-rounds", type=int, default=None, metavar="N",
                    help="at most N rounds of the dense fit (closest surface points re-queried each; "
                         "default 10)")
-    p.add_argument("--no-png", action="store_true", help="do not draw fit.png")
+    p.add_argument("--no-picture", action="store_true", help="do not draw fit.png")
+    p.add_argument("--no-png", dest="no_picture", action="store_true", help=argparse.SUPPRESS)  # older spelling
+    add_option_argument(p, "keywords of a fitting stage: posture, posture_shape or shape, each a JSON object "
+                           """(e.g. shape='{"alpha": 2}')""")
+
+
+def _stage_options(pairs) -> dict:
+    """``--option`` pairs of fit: only the fitting stages' keywords (those the command sets refused)."""
+    from data_schema.errors import InputError
+
+    from ._options import STAGES, parse_options, stage_options
+
+    extra = parse_options(pairs)
+    unknown = sorted(set(extra) - set(STAGES))
+    if unknown:
+        raise InputError(f"--option {unknown[0]}: not a setting of fit", hint="one of: " + ", ".join(STAGES))
+    return stage_options(extra, fixed={"posture": ("progress",), "posture_shape": (),
+                                       "shape": ("landmark_ids", "landmarks", "method", "progress")})
 
 
 def run(args) -> int:
     import numpy as np
-
-    from ..human import check_human
-    from ..outputs import draw_fit, write_ply  # shared with correspond
 
     import fitting
     from data_schema.errors import InputError
@@ -62,6 +79,9 @@ def run(args) -> int:
     from data_schema.template import load_template
     from data_schema.units import UNIT_SCALE
 
+    from ..human import check_human
+    from ..outputs import draw_fit, write_ply  # shared with correspond
+
     t0 = time.perf_counter()
     # Everything cheap first: arguments, the output folder, the files' formats; then the fit.
     hmin, hmax = args.height
@@ -70,6 +90,7 @@ def run(args) -> int:
     if not (np.isfinite(hmin) and np.isfinite(hmax) and 0 < hmin <= hmax):
         raise InputError(f"--height {hmin} {hmax}: need 0 < MIN <= MAX (meters)")
     out = check_output_folder(args.out, overwrite=args.overwrite)
+    stages = _stage_options(args.option)
     points, lm_units, _ = read_landmarks(args.landmarks)
     if args.template:
         template = load_template(args.template)
@@ -83,22 +104,25 @@ def run(args) -> int:
         log.warning("%s: %s", args.landmarks, line)
     landmarks = points * UNIT_SCALE[lm_units]
     limits = fitting.PostureLimits(height=(hmin, hmax), forbid_head_backward=not args.allow_head_backward)
-    progress = not args.quiet
-    posture = fitting.fit_posture(template, scan, landmarks, limits=limits, progress=progress)
+    progress = args.progress
+    posture = fitting.fit_posture(template, scan, landmarks, limits=limits, progress=progress,
+                                  **stages.get("posture", {}))
     from ..assets import shape_space_for
     space = shape_space_for(template)
     both = None if space is None else fitting.fit_posture_shape(template, space, scan, landmarks, posture=posture,
-                                                                 limits=limits)
+                                                                 limits=limits, **stages.get("posture_shape", {}))
     start = posture.vertices if both is None else both.vertices
     shape = fitting.fit_shape(start, template.faces, scan, landmark_ids=template.landmark_ids,
                               landmarks=landmarks, method=args.method, progress=progress,
-                              **({} if args.max_rounds is None else {"max_rounds": args.max_rounds}))
+                              **{**stages.get("shape", {}),
+                                 **({} if args.max_rounds is None else {"max_rounds": args.max_rounds})})
     quality = fitting.fit_quality(shape.vertices, template.faces, scan.vertices, scan.faces, start)
     t_fit = time.perf_counter() - t0
     t1 = time.perf_counter()
     corr = fitting.correspondence(shape.vertices, template.faces, scan,
                                   meta={"scan": str(args.scan), "template": template.name})
     dist = fitting.shape_distance(shape.vertices, scan.vertices)
+    posture_dist = fitting.shape_distance(posture.vertices, scan.vertices)
     with writing(out, "fit", overwrite=args.overwrite) as tmp:
         write_ply(tmp / "fitted.ply", scan.to_file_units(shape.vertices), template.faces)
         write_ply(tmp / "posture.ply", scan.to_file_units(posture.vertices), template.faces)
@@ -115,7 +139,7 @@ def run(args) -> int:
                        "max_head_angle_deg": limits.max_head_angle},
             "height_m": posture.height, "head_angle_deg": posture.head_angle,
             "shape_distance": dist / scan.scale, "shape_distance_m": dist, "shape_distance_mm": 1000 * dist,
-            "posture_distance": fitting.shape_distance(posture.vertices, scan.vertices) / scan.scale,
+            "posture_distance": posture_dist / scan.scale, "posture_distance_m": posture_dist,
             "params": posture.params, "status": posture.status, "nevals": posture.nevals,
             "shape_method": shape.method, "scan_report": list(scan.report),
             "quality": quality,
@@ -125,13 +149,15 @@ def run(args) -> int:
             "landmark_warnings": landmark_warnings, "flags": [f"landmarks: {w}" for w in landmark_warnings]
                      + [f"scan: {x[len('warning: '):]}" for x in scan.report if x.startswith("warning: ")],
         }
-        if not args.no_png:
+        if not args.no_picture:
             t2 = time.perf_counter()
             draw_fit(tmp / "fit.png", scan, landmarks, template.faces, posture.vertices, shape.vertices,
                      title=f"{Path(args.scan).name}: shape distance {1000 * dist:.1f} mm")
             timings["png"] = time.perf_counter() - t2
         timings["total"] = time.perf_counter() - t0
         report["timings_s"] = timings
+        report["timings"] = timings  # the key correspond reports use (timings_s kept for older readers)
+        report["flagged"] = bool(report["flags"])  # as in correspond reports: any flag flags the result
         write_result(tmp, corr, report)
     if not args.quiet:
         act = ", ".join(posture.active_constraints) or "none"

@@ -51,7 +51,7 @@ def run(args) -> int:
     if out.exists() and not out.is_dir():
         raise InputError("--out exists and is not a folder", path=out, hint="give a folder to write the database in")
     manifest = synthesize(args.n, out, seed=args.seed, variation=args.variation, workers=args.workers,
-                          progress=not args.quiet)
+                          progress=args.progress)
     if not args.quiet:
         print(f"wrote {args.n} scans: {manifest}")
     return 0

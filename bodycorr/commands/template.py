@@ -17,6 +17,11 @@ landmark-file format that every bodycorr command reads) and DIR/template.png (fr
 views with the landmarks and the 17-bone skeleton). Without --template this is the default
 template shipped with bodycorr (the MakeHuman CC0 body).
 
+With --from-mesh MESH a human mesh of your own (standing roughly upright) becomes the template: its
+14 landmarks are predicted (the landmark model's best option, as 'bodycorr landmarks' writes it),
+its skeleton placed inside the body from them and its skinning weights found by bone-heat
+diffusion; the result is also written as DIR/template.template.npz, for --template of every command.
+
 With --edge-length MM the template is first remeshed evenly (edges of about MM millimetres,
 shorter where the body curves; skinning weights carried over, landmarks moved to the nearest new
 vertex) and also written as DIR/template.template.npz, ready for --template of every command.
@@ -28,6 +33,7 @@ example:
   bodycorr template --out /tmp/template
   bodycorr template --out /tmp/mine --template my.template.npz
   bodycorr template --out /tmp/even --edge-length 16
+  bodycorr template --from-mesh my_body.ply --out /tmp/my_template
   bodycorr fit scan.ply --landmarks scan.json --template /tmp/even/template.template.npz --out /tmp/fit
 """
 ORDER = 90
@@ -37,8 +43,13 @@ log = logging.getLogger(__name__)
 
 def add_arguments(parser) -> None:
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder (created if needed)")
-    parser.add_argument("--template", type=Path, default=None, metavar="PATH",
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument("--template", type=Path, default=None, metavar="PATH",
                         help="a *.template.npz written by bodycorr (default: the template shipped with bodycorr)")
+    source.add_argument("--from-mesh", type=Path, default=None, metavar="MESH",
+                        help="rig this human mesh (.ply, .obj, .off, .stl) and find its 14 landmarks")
+    parser.add_argument("--model", metavar="MODEL", help="--from-mesh: landmark model (default: the shipped model)")
+    parser.add_argument("--units", default="auto", help="--from-mesh: units of the mesh: auto, m, cm, mm, in")
     parser.add_argument("--edge-length", type=float, default=None, metavar="MM",
                         help="remesh the template evenly with edges of about MM millimetres (e.g. 16) and also "
                              "write DIR/template.template.npz")
@@ -85,6 +96,25 @@ def _names():
     return LANDMARK_NAMES
 
 
+def template_from_file(path, model=None, units: str = "auto"):
+    """A rigged template from a human mesh file: the landmark model's best option gives the 14
+    landmark vertices, :func:`fitting.template_from_mesh` the skeleton and the skinning weights."""
+    from data_schema.scan import load_scan
+    from fitting import template_from_mesh
+
+    from ..human import check_human
+    from ..model_assets import load_model
+
+    landmark_model = load_model(model)
+    scan = load_scan(path, units=units)
+    check_human(scan)
+    best = landmark_model.predict(scan)[0]
+    if best.chirality < 0:
+        log.warning("%s: the landmarks look mirrored (left/right exchanged): check template.png", path)
+    return template_from_mesh(scan.vertices, scan.faces, best.vertex_ids, name=Path(path).stem,
+                              meta={"source": str(path), "landmarks": "predicted by the landmark model"})
+
+
 def run(args) -> int:
     from data_schema.errors import InputError
     from data_schema.template import load_template
@@ -94,15 +124,20 @@ def run(args) -> int:
     if args.out.exists() and not args.out.is_dir():
         raise InputError("--out is an existing file, not a folder", path=args.out,
                          hint="give a folder (it is created if needed)")
-    template = load_template(args.template) if args.template is not None else default_template()
-    if args.edge_length is not None:
+    if args.edge_length is not None and not 1.0 <= args.edge_length <= 100.0:
+        raise InputError(f"--edge-length {args.edge_length:g} mm is outside 1-100 mm",
+                         hint="give millimetres, e.g. --edge-length 16")
+    if args.from_mesh is not None:
+        template = template_from_file(args.from_mesh, model=args.model, units=args.units)
+    else:
+        template = load_template(args.template) if args.template is not None else default_template()
+    if args.edge_length is not None or args.from_mesh is not None:
         from data_schema.template import save_template
-        from fitting import remesh_template
 
-        if not 1.0 <= args.edge_length <= 100.0:
-            raise InputError(f"--edge-length {args.edge_length:g} mm is outside 1-100 mm",
-                             hint="give millimetres, e.g. --edge-length 16")
-        template = remesh_template(template, args.edge_length / 1000.0)
+        if args.edge_length is not None:
+            from fitting import remesh_template
+
+            template = remesh_template(template, args.edge_length / 1000.0)
         args.out.mkdir(parents=True, exist_ok=True)
         npz = save_template(template, args.out / "template.template.npz")  # atomic itself
         log.info("wrote template: %s (%d vertices)", npz, len(template.vertices))

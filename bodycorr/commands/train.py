@@ -20,7 +20,8 @@ log = logging.getLogger(__name__)
 
 
 def add_arguments(p):
-    p.add_argument("database", metavar="DB", help="database folder (manifest.json) or shared:<set>; join with +, filter with @key=v1,v2")
+    p.add_argument("database", metavar="DB",
+                   help="database folder (manifest.json) or shared:<set>; join with +, filter with @key=v1,v2")
     p.add_argument("--out", required=True, metavar="MODEL", help="model file to write (.npz)")
     p.add_argument("--graph", default="paper", help="paper | tree | dense | FILE.json (default: paper)")
     p.add_argument("--candidates", type=int, default=60, help="candidates per landmark (default 60)")
@@ -40,7 +41,7 @@ def run(args) -> int:
                           features=FeatureParams(n_samples=args.samples),
                           train_features=FeatureParams(n_samples=args.train_samples) if args.train_samples else None)
     t = time.perf_counter()
-    model.fit(db, cache=FeatureCache(args.cache) if args.cache else None, progress=not args.quiet)
+    model.fit(db, cache=FeatureCache(args.cache) if args.cache else None, progress=args.progress)
     model.info_["database"] = str(args.database)
     path = model.save(args.out)
     if not args.quiet:

@@ -2,6 +2,10 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # numpy is imported when a command runs, not when the command line starts
+    import numpy as np
 
 NAME = "transfer"
 ORDER = 15
@@ -50,7 +54,7 @@ def load_npy(path, what: str):
     return a
 
 
-def _load_colors(spec: str, template) -> "np.ndarray":
+def _load_colors(spec: str, template) -> np.ndarray:
     import numpy as np
 
     from bodycorr.transfer import checker_colors
@@ -73,7 +77,8 @@ def _load_colors(spec: str, template) -> "np.ndarray":
             m = trimesh.load(path, process=False)
             c = np.asarray(m.visual.vertex_colors)[:, :3]
         except Exception as e:  # trimesh raises many types for broken files
-            raise CorruptFileError(f"cannot be read as a PLY with vertex colours ({type(e).__name__})", path=path) from None
+            raise CorruptFileError(f"cannot be read as a PLY with vertex colours ({type(e).__name__})",
+                                   path=path) from None
     try:
         c = np.asarray(c, float)
     except (TypeError, ValueError) as e:

@@ -1,6 +1,7 @@
 """``bodycorr view``: an interactive HTML viewer of a result folder or a batch folder."""
 from __future__ import annotations
 
+import argparse
 import logging
 from pathlib import Path
 
@@ -20,7 +21,7 @@ distance with flagged results and failures highlighted, plus one viewer page per
 
 Examples:
   bodycorr view out/                       # writes out/view.html
-  bodycorr view out/ --ground-truth gt.json --png
+  bodycorr view out/ --ground-truth gt.json --picture
   bodycorr view batch_out/ --out batch.html
 """
 ORDER = 80
@@ -46,8 +47,9 @@ def add_arguments(parser) -> None:
                         help="also take a screenshot of the page in headless Chromium (needs the chromium package)")
     parser.add_argument("--window", type=int, nargs=2, default=(1400, 850), metavar=("W", "H"),
                         help="window size of --screenshot in pixels (default 1400 850)")
-    parser.add_argument("--png", action="store_true",
+    parser.add_argument("--picture", action="store_true",
                         help="also write the static pictures view_stages.png and view_heat.png (next to the HTML)")
+    parser.add_argument("--png", dest="picture", action="store_true", help=argparse.SUPPRESS)  # older spelling
 
 
 def run(args) -> int:
@@ -87,7 +89,7 @@ def run(args) -> int:
         shot = screenshot(out, args.screenshot, size=tuple(args.window))
         if not args.quiet:
             print(f"wrote {shot}")
-    if args.png:
+    if args.picture:
         pngs = render_pngs(folder, out.parent if not is_batch_dir(folder) else None,
                            ground_truth=args.ground_truth, scan=args.scan, heat_max_mm=args.heat_max)
         if not args.quiet:

@@ -30,6 +30,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from data_schema import skeleton as sk
+from data_schema.mesh import triangle_areas
 from data_schema.scan import vertex_normals
 
 from .geometry import MeshProjector
@@ -115,7 +116,8 @@ def _compact(v: np.ndarray, f: np.ndarray, *extra: np.ndarray):
 
 
 def remesh(vertices: np.ndarray, faces: np.ndarray, rng: np.random.Generator,
-           method: str | None = None, vertex_range: tuple[int, int] = VERTEX_RANGE) -> tuple[np.ndarray, np.ndarray, dict]:
+           method: str | None = None,
+           vertex_range: tuple[int, int] = VERTEX_RANGE) -> tuple[np.ndarray, np.ndarray, dict]:
     """New connectivity for a posed body (see the module docstring); returns (v, f, meta)."""
     import pymeshlab
 
@@ -123,8 +125,7 @@ def remesh(vertices: np.ndarray, faces: np.ndarray, rng: np.random.Generator,
         method = "isotropic" if rng.random() < 0.8 else "poisson"
     target = int(np.exp(rng.uniform(np.log(vertex_range[0]), np.log(vertex_range[1]))))
     if method == "isotropic":
-        area = 0.5 * np.linalg.norm(np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]],
-                                             vertices[faces[:, 2]] - vertices[faces[:, 0]]), axis=1).sum()
+        area = triangle_areas(vertices, faces).sum()
         ms = _mesh_set(vertices, faces)
         if target <= _ISO_SPLIT_ABOVE:
             L = float(np.sqrt(_ISO_DENSITY[0] * area / target))

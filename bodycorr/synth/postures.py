@@ -76,7 +76,7 @@ class Posture:
     l_rot: tuple = (0.0, 0.0)
     r_rot: tuple = (0.0, 0.0)
 
-    def mirrored(self) -> "Posture":
+    def mirrored(self) -> Posture:
         """The left/right mirror image (sides swapped, lateral bends and twists negated)."""
         def neg(a):
             return (a[0], -a[1], -a[2])
@@ -124,7 +124,8 @@ POSTURES: dict[str, Posture] = {p.name: p for p in [
     _p("arms_forward", "both arms straight forward", arm=((88.0, 85.0), (90.0, 88.0)), leg=STAND),
     _p("arms_crossed", "forearms crossed over the chest", leg=STAND,
        l_arm=((38.0, 75.0), (105.0, 160.0)), r_arm=((28.0, 65.0), (84.0, 165.0))),
-    _p("hands_on_hips", "hands on the hips, elbows out", arm=((55.0, -35.0), (55.0, 175.0)), leg=((5.0, 0.0), (5.0, 0.0))),
+    _p("hands_on_hips", "hands on the hips, elbows out", arm=((55.0, -35.0), (55.0, 175.0)),
+       leg=((5.0, 0.0), (5.0, 0.0))),
     _p("hands_on_head", "hands on top of the head, elbows out", arm=((120.0, 15.0), (130.0, 180.0)), leg=STAND),
     _p("hands_behind_head", "hands behind the head, elbows back", arm=((115.0, -10.0), (110.0, -175.0)), leg=STAND),
     _p("hands_clasped_front", "hands together in front of the belly", arm=((22.0, 55.0), (75.0, 122.0)), leg=STAND),
@@ -349,7 +350,6 @@ def local_rotations(posture: Posture, joints: np.ndarray) -> tuple[np.ndarray, d
     # the hips hang off the root bone: undo the lower-back bend so the pelvis and legs stay put
     for side in "lr":
         R[B[f"{side}_hip"]] = R[B["lower_back"]].T
-    rests = {"arm": None, "leg": None}
     mirrored_joints = joints * np.array([-1.0, 1.0, 1.0])
     mirrored_joints = mirrored_joints[sk.mirror_joint_permutation()]
     for side in "lr":

@@ -219,7 +219,8 @@ class ShapeModel:
         return replace(params, height=mid)
 
     # -- sampling --------------------------------------------------------------------------
-    def sample(self, rng: np.random.Generator, height_range: tuple[float, float] = HEIGHT_RANGE) -> tuple[ShapeParams, float]:
+    def sample(self, rng: np.random.Generator,
+               height_range: tuple[float, float] = HEIGHT_RANGE) -> tuple[ShapeParams, float]:
         """A random adult: macro values and the stature they give (meters).
 
         Gender is bimodal (45% near female, 45% near male, 10% anywhere); age uniform over

@@ -179,7 +179,8 @@ def view_batch(folder: str | Path, out: str | Path | None = None, *, single_file
             try:
                 if single_file:
                     result = read_result(e.out)
-                    embeds[f"scan-{name}"] = scene_page(build_scene(result, max_faces=max_faces, heat_max_mm=heat_max_mm))
+                    embeds[f"scan-{name}"] = scene_page(build_scene(result, max_faces=max_faces,
+                                                                    heat_max_mm=heat_max_mm))
                     row["embed"] = f"scan-{name}"
                 else:
                     page = scans_dir / f"{name}.html"

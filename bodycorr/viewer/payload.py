@@ -4,12 +4,13 @@ Geometry is sent as base64 strings of little-endian float32 positions and uint32
 (compact, and decoded in the browser with one ``atob`` and a typed-array view). Before sending, all
 points are moved into a *viewer frame*: centred on the scan and rotated so that the subject's up is
 +y and their front faces +z (the camera starts in front of them). Meshes with more than
-``max_faces`` triangles are decimated for the page (pymeshlab quadric edge collapse, vertices kept in
-place) so that a million-vertex scan still gives a page of a few megabytes.
+``max_faces`` triangles are decimated for the page (:func:`bodycorr.render.decimate_for_drawing`:
+pymeshlab's vertex clustering, each new vertex a cluster's representative, colours taken from the
+nearest original vertex) so that a million-vertex scan still gives a page of a few megabytes.
 
 The heat map is the distance from each (displayed) scan vertex to the closest point of the fitted
-surface of each stage (point-to-triangle, not only vertex-to-vertex; pymeshlab), in millimetres; the colour map itself is applied in the browser so the scale can
-be changed there.
+surface of each stage (point-to-triangle, not only vertex-to-vertex; pymeshlab), in millimetres; the
+colour map itself is applied in the browser so the scale can be changed there.
 """
 from __future__ import annotations
 
@@ -181,12 +182,13 @@ def correspondence_colors(result: ResultData, scan_vertices: np.ndarray | None) 
     if scan_vertices is not None and result.scan is not None:
         corr = result.correspondence
         full = result.scan.vertices
-        if corr is not None and len(corr["scan_to_template_face"]) == len(full) and                 corr["scan_to_template_face"].max() < len(fit.faces):
+        if corr is not None and len(corr["scan_to_template_face"]) == len(full) \
+                and corr["scan_to_template_face"].max() < len(fit.faces):
             tri = fit.faces[corr["scan_to_template_face"]]                     # (k, 3)
             rgb_full = np.einsum("kj,kjc->kc", corr["scan_to_template_bary"], fit_rgb[tri])
             if len(scan_vertices) == len(full):
                 rgb = rgb_full
-            else:  # the scan was decimated for the page: its vertices are a subset of the original ones
+            else:  # the scan was decimated for the page: each shown vertex takes its nearest original one
                 rgb = rgb_full[cKDTree(full).query(scan_vertices)[1]]
         else:
             rgb = fit_rgb[cKDTree(fit.vertices).query(scan_vertices)[1]]

@@ -72,7 +72,8 @@ def render_result_pngs(result: ResultData, out_dir: str | Path, heat_max_mm: flo
             rgb = cmap(np.clip(d / vmax, 0, 1))[:, :3]
             layer = MeshLayer(result.scan.vertices, result.scan.faces, rgb)
             for view in ("front", "back"):
-                heat_panels.append(Panel((layer,), title=f"to {stage} fit, {view}: mean {d.mean():.2f} mm", view=view, **kw))
+                heat_panels.append(Panel((layer,), title=f"to {stage} fit, {view}: mean {d.mean():.2f} mm", view=view,
+                                         **kw))
         paths.append(render_panels(heat_panels, out_dir / "view_heat.png",
                                    title=f"{result.title}: distance of the scan to the fit, "
                                          f"0 mm (dark blue) to {vmax:g} mm and more (dark red), {HEAT_COLORMAP} scale"))

@@ -33,9 +33,10 @@ What is read from a **batch folder**: ``manifest.json``. Each entry: ``id``,
 batch folder, or absolute; used only if inside the batch folder; default ``<batch>/<id>``), ``flagged``,
 ``flags`` (list of strings) and any key figures: the shape distance is taken from
 ``shape_distance_m``, else ``shape_distance_mm``, else ``shape_distance`` in the entry's ``units``
-(:func:`data_schema.result_folder.shape_distance_m`), as ``bodycorr.batch`` writes them; other scalar fields become columns. All optional except ``id``. A
-failed scan without a reason gets the second line of its ``<out>/error.log``. The manifest may be a
-list of entries or an object whose ``"scans"`` (``bodycorr batch``) / ``"entries"`` / ``"items"`` /
+(:func:`data_schema.result_folder.shape_distance_m`), as ``bodycorr.batch`` writes them; other scalar
+fields become columns. All optional except ``id``. A failed scan without a reason gets the second line
+of its ``<out>/error.log``. The manifest may be a list of entries or an object whose ``"scans"``
+(``bodycorr batch``) / ``"entries"`` / ``"items"`` /
 ``"results"`` key holds the list.
 
 Everything returned is in **meters**, in the scan's own frame.
@@ -52,6 +53,7 @@ import numpy as np
 from data_schema.errors import InputError, MissingFileError
 from data_schema.result_folder import inside
 from data_schema.result_folder import shape_distance_m as _shape_distance_m
+from data_schema.scan import SCAN_SUFFIXES
 from data_schema.units import UNIT_SCALE, detect_units, normalize_units
 
 log = logging.getLogger(__name__)
@@ -190,7 +192,7 @@ def find_scan_path(folder: Path, report: dict, scan: str | Path | None = None) -
                 tried.append(f"{value} (outside the result folder: not read; pass --scan to show it)")
             else:
                 candidates.append(p)
-    for suffix in (".ply", ".obj", ".off", ".stl"):
+    for suffix in SCAN_SUFFIXES:
         own = inside(folder, f"scan{suffix}")  # a link to a file elsewhere is not the folder's
         if own is not None:
             candidates.append(own)

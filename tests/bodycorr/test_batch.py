@@ -22,11 +22,14 @@ import pytest
 import trimesh
 
 from bodycorr import batch
+from bodycorr.assets import demo_scan_paths
 from bodycorr.cli import main as cli_main
 from data_schema import errors
 from data_schema.result_folder import write_marker
+from data_schema.schemas import validate
 
 HERE = Path(__file__).resolve().parent
+DEMO_SCAN = demo_scan_paths()[0]
 REPO = HERE.parents[1]
 
 
@@ -64,7 +67,8 @@ def quick_job(scan_path, out_dir, *, token=None, units="auto", progress=False, *
     mesh.export(out / "posture.ply")
     np.savez(out / "correspondence.npz", scan_to_template=np.arange(scan.n_vertices))
     (out / "landmarks.json").write_text(json.dumps({"units": scan.units, "landmarks": {}}))
-    report = {"scan": str(scan_path), "status": "ok", "shape_distance_m": 0.001 * (scan.n_vertices % 7),
+    report = {"format": "bodycorr-fit-report", "version": 1, "units": scan.units,
+              "scan": str(scan_path), "status": "ok", "shape_distance_m": 0.001 * (scan.n_vertices % 7),
               "shape_distance_mm": float(scan.n_vertices % 7), "confidence": 0.9, "flagged": False, "flags": [],
               "timings": {"total": 0.01}, "worker_token": token}
     (out / "report.json").write_text(json.dumps(report))
@@ -80,14 +84,17 @@ def quick_spec(**kw):
 # --------------------------------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def bodies(shared_data, tmp_path_factory):
-    """Four real FAUST bodies (copied to a scratch folder only, never into the repository)."""
+def bodies(tmp_path_factory):
+    """Four generated bodies: the bundled demo scan (a synthetic CC0 body) scaled and turned about the
+    vertical, each its own file (no research data needed)."""
     d = tmp_path_factory.mktemp("bodies")
-    src = shared_data / "faust_dev" / "registrations"
+    demo = trimesh.load(DEMO_SCAN, process=False)
     out = []
-    for k in (0, 11, 22, 33):
-        p = d / f"tr_reg_{k:03d}.ply"
-        shutil.copy(src / p.name, p)
+    for k, (scale, degrees) in enumerate(((1.0, 0.0), (0.95, 30.0), (1.05, 90.0), (1.0, 180.0))):
+        a = np.radians(degrees)
+        turn = np.array([[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]])
+        p = d / f"body_{k}.ply"
+        trimesh.Trimesh(scale * demo.vertices @ turn.T, demo.faces, process=False).export(p)
         out.append(p)
     return out
 
@@ -95,8 +102,7 @@ def bodies(shared_data, tmp_path_factory):
 def write_corrupt(folder: Path) -> dict[str, Path]:
     """A truncated PLY, a garbage OBJ and an empty OFF."""
     folder.mkdir(parents=True, exist_ok=True)
-    src = (Path(os.environ.get("BODYCORR_SHARED_DATA", REPO.parent / "shared" / "data"))
-           / "faust_dev" / "registrations" / "tr_reg_000.ply").read_bytes()
+    src = DEMO_SCAN.read_bytes()
     paths = {"truncated": folder / "truncated.ply", "garbage": folder / "garbage.obj", "empty": folder / "empty.off"}
     paths["truncated"].write_bytes(src[: len(src) // 3])
     paths["garbage"].write_bytes(bytes(np.random.default_rng(0).integers(0, 256, 4000, dtype=np.uint8)))
@@ -166,7 +172,7 @@ def test_failures_are_isolated_and_explained(mixed_run):
     summary, out, marker, seconds = mixed_run
     by = {e["id"]: e for e in summary.entries}
     assert summary.counts["done"] == 2 and summary.counts["failed"] == 6 and summary.exit_code == 1
-    for good in ("tr_reg_000", "tr_reg_011"):
+    for good in ("body_0", "body_1"):
         assert by[good]["status"] == "done" and by[good]["confidence"] == 0.9
         assert batch.validate_result(out / good) is None
         assert by[good]["timings"]["total_s"] > 0
@@ -192,6 +198,11 @@ def test_failures_are_isolated_and_explained(mixed_run):
     assert [e["id"] for e in doc["scans"]] == [e["id"] for e in summary.entries]
     assert all(e["status"] in ("done", "failed") for e in doc["scans"])
     assert doc["engine"]["backend"] == "local" and doc["engine"]["workers"] == 2
+    validate(doc, "batch_manifest")  # the format docs/formats.md describes
+    with pytest.raises(errors.SchemaError, match="format"):
+        validate({**doc, "format": "bodycorr-batch"}, "batch_manifest")
+    with pytest.raises(errors.SchemaError, match="scans/0/status"):
+        validate({**doc, "scans": [{**doc["scans"][0], "status": "finished"}]}, "batch_manifest")
 
 
 def test_setup_runs_once_per_worker(mixed_run):
@@ -199,7 +210,7 @@ def test_setup_runs_once_per_worker(mixed_run):
     setups = marker.read_text().split()
     # 2 workers, plus one replacement for each worker killed (crash, hang); never once per scan.
     assert 2 <= len(setups) <= 4 < len(summary.entries) + 1
-    tokens = {json.loads((out / i / "report.json").read_text())["worker_token"] for i in ("tr_reg_000", "tr_reg_011")}
+    tokens = {json.loads((out / i / "report.json").read_text())["worker_token"] for i in ("body_0", "body_1")}
     assert tokens <= {int(s) for s in setups}
 
 
@@ -221,26 +232,27 @@ def test_resume_skips_valid_results_and_redoes_the_rest(mixed, mixed_run, tmp_pa
     out = tmp_path / "out"
     shutil.copytree(src_out, out)
     # A killed run: a half-written folder, and a result whose mesh was cut short.
-    (out / "tr_reg_011.tmp-abcd" / "result").mkdir(parents=True)
-    (out / "tr_reg_011.tmp-abcd" / "result" / "report.json").write_text("{}")
-    write_marker(out / "tr_reg_011.tmp-abcd", "batch-work")  # what run_scan's container carries
+    (out / "body_1.tmp-abcd" / "result").mkdir(parents=True)
+    (out / "body_1.tmp-abcd" / "result" / "report.json").write_text("{}")
+    write_marker(out / "body_1.tmp-abcd", "batch-work")  # what run_scan's container carries
     # ... and a user's folder that merely looks like one: never taken for unfinished work (issue 14)
     (out / "photos.tmp-keep").mkdir()
     (out / "photos.tmp-keep" / "me.jpg").write_bytes(b"jpeg")
-    fitted = out / "tr_reg_000" / "fitted.ply"
+    fitted = out / "body_0" / "fitted.ply"
     fitted.write_bytes(fitted.read_bytes()[:500])
-    keep = [i for i in mixed if i.id in ("tr_reg_000", "tr_reg_011", "truncated", "boom")]
+    keep = [i for i in mixed if i.id in ("body_0", "body_1", "truncated", "boom")]
     summary = batch.run_batch(keep, out, quick_spec(), workers=1, resume=True, progress=False)
     by = {e["id"]: e for e in summary.entries}
-    assert by["tr_reg_011"]["status"] == "skipped" and by["tr_reg_011"]["confidence"] == 0.9
-    assert by["tr_reg_000"]["status"] == "done"  # redone: its fitted.ply did not load
-    assert batch.validate_result(out / "tr_reg_000") is None
+    assert by["body_1"]["status"] == "skipped" and by["body_1"]["confidence"] == 0.9
+    assert by["body_0"]["status"] == "done"  # redone: its fitted.ply did not load
+    assert batch.validate_result(out / "body_0") is None
     assert by["truncated"]["status"] == "failed" and by["boom"]["status"] == "failed"
     assert [p.name for p in out.glob("*.tmp-*")] == ["photos.tmp-keep"]
     assert (out / "photos.tmp-keep" / "me.jpg").read_bytes() == b"jpeg"
     doc = batch.read_manifest(out)
     assert [e["id"] for e in doc["scans"]] == [i.id for i in keep]
     assert {e["id"] for e in doc["other_scans"]} == {"garbage", "empty", "crash", "hang"}
+    validate(doc, "batch_manifest")
 
 
 def test_resume_redoes_a_changed_input(bodies, tmp_path):
@@ -298,7 +310,7 @@ def test_dask_local_cluster_matches_local_workers(mixed, mixed_run, tmp_path):
     pytest.importorskip("distributed")
     local = {e["id"]: e for e in mixed_run[0].entries}
     out = tmp_path / "dask"
-    items = [i for i in mixed if i.id in ("tr_reg_000", "tr_reg_011", "truncated", "boom", "hang")]
+    items = [i for i in mixed if i.id in ("body_0", "body_1", "truncated", "boom", "hang")]
     summary = batch.run_batch(items, out, quick_spec(), dask_local=2, timeout=4, progress=False)
     assert summary.engine["backend"] == "dask" and summary.engine["dask_workers"] == 2
     for e in summary.entries:
@@ -489,3 +501,17 @@ def test_scheduler_address_of_a_running_cluster(bodies, tmp_path):
                                   scheduler=cluster.scheduler_address, progress=False)
     assert summary.engine["scheduler"].startswith("tcp://") and summary.counts["done"] == 2
     assert all(batch.validate_result(tmp_path / "out" / e["id"]) is None for e in summary.entries)
+
+
+def test_dask_options_without_dask_say_how_to_install_it(tmp_path, monkeypatch, capsys):
+    """Dask is an extra: without it, --dask-local / --scheduler are one line naming the extra, before any work."""
+    monkeypatch.setitem(sys.modules, "distributed", None)  # `import distributed` raises ImportError
+    for where in (["--dask-local", "2"], ["--scheduler", "tcp://127.0.0.1:8786"]):
+        out = tmp_path / where[0].strip("-")
+        assert cli_main(["batch", str(DEMO_SCAN), "--out", str(out), "-q", *where]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "pip install 'bodycorr[dask]'" in err[0]
+        assert not out.exists()
+    # The local pool does not need Dask.
+    assert batch.run_batch(batch.collect_inputs([DEMO_SCAN]), tmp_path / "local", quick_spec(), workers=1,
+                           progress=False).counts["done"] == 1

@@ -282,7 +282,7 @@ def build_corpus(root: Path) -> list[tuple[str, list]]:
                      ["fit", DEMO_SCAN, "--units", "mm", "--landmarks", DEMO_LANDMARKS, "--out", o / "f"]):
         cases.append((f"units {cmd_args[0]} {Path(cmd_args[1]).name} {cmd_args[3]}", cmd_args))
     # Output paths.
-    for cmd, extra, flag in (("landmarks", [], o / "lm.json"), ("correspond", [], None),
+    for cmd, extra, _flag in (("landmarks", [], o / "lm.json"), ("correspond", [], None),
                              ("fit", ["--landmarks", DEMO_LANDMARKS], None)):
         outs = {"a file": a_file, "under a file": a_file / "x", "user folder": user,
                 "user folder overwrite": user, "name too long": root / ("z" * 300)}

@@ -57,10 +57,12 @@ def make_bad_files(shared_data, folder: Path) -> dict[str, tuple[Path, str]]:
     cases["corrupt_off"] = (b"OFF\n6890 13776 0\n1.0 2.0 x3\n" + off.encode()[40:2000], ".off", "CorruptFileError")
     v = body.vertices.copy()
     v[123] = np.nan
-    cases["nan_coords"] = (trimesh.Trimesh(v, body.faces, process=False).export(file_type="ply"), ".ply", "NonFiniteError")
+    cases["nan_coords"] = (trimesh.Trimesh(v, body.faces, process=False).export(file_type="ply"), ".ply",
+                        "NonFiniteError")
     v = body.vertices.copy()
     v[4000, 2] = np.inf
-    cases["inf_coords"] = (trimesh.Trimesh(v, body.faces, process=False).export(file_type="ply"), ".ply", "NonFiniteError")
+    cases["inf_coords"] = (trimesh.Trimesh(v, body.faces, process=False).export(file_type="ply"), ".ply",
+                        "NonFiniteError")
     flat = body.vertices.copy()
     flat[:, 1] = 2 * flat[:, 0]  # every vertex on the plane y = 2x ...
     flat[:, 2] = 3 * flat[:, 0]  # ... and on a line: every triangle has zero area

@@ -157,7 +157,8 @@ def test_view_survives_nan_and_script_text(tmp_path):
     report["note"] = "</script><script>alert(1)</script> and <\\/script>"
     (result / "report.json").write_text(json.dumps(report))
     (tmp_path / "batch" / "manifest.json").write_text(
-        '{"scans": [{"id": "result", "status": "done", "out": "result", "confidence": NaN, "shape_distance_m": Infinity}]}')
+        '{"scans": [{"id": "result", "status": "done", "out": "result", "confidence": NaN, '
+        '"shape_distance_m": Infinity}]}')
     assert main(["view", str(tmp_path / "batch"), "--scan", str(DEMO_SCAN), "--out", str(tmp_path / "x.html"),
                  "-q"]) == 2  # --scan applies to one result folder
     out = view_batch(tmp_path / "batch", tmp_path / "all.html", single_file=True, quiet=True)

@@ -98,7 +98,8 @@ def test_sampled_heights_and_joints(model):
         inside = mesh.contains(j[[sk.JOINT_INDEX[n] for n in inner]])
         assert inside.all(), [n for n, ok in zip(inner, inside) if not ok]
         # the hip joints scale with the body (MakeHuman's joint cubes move with the targets)
-        ratio = (j[sk.JOINT_INDEX["l_hip"], 1] - v[:, 1].min()) / (tpl.joints[sk.JOINT_INDEX["l_hip"], 1] - tpl.vertices[:, 1].min())
+        hip = sk.JOINT_INDEX["l_hip"]
+        ratio = (j[hip, 1] - v[:, 1].min()) / (tpl.joints[hip, 1] - tpl.vertices[:, 1].min())
         assert ratio == pytest.approx(height / tpl.height, rel=0.06)
 
 

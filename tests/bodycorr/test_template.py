@@ -229,3 +229,28 @@ def test_template_command_remeshes_evenly(tmp_path):
     doc = json.loads((out / "landmarks.json").read_text())
     assert np.allclose([doc["landmarks"][n] for n in LANDMARK_NAMES], even.landmarks)
     assert main(["template", "--out", str(tmp_path / "bad"), "--edge-length", "0.016", "-q"]) == 2  # meters given
+
+
+def test_template_command_rigs_a_users_own_mesh(tmp_path):
+    """``--from-mesh``: the demo scan (a generated body) becomes a template whose landmarks are its true
+    ones, whose skeleton lies inside it, and which every command can load with --template."""
+    from bodycorr.assets import demo_scan_paths
+    from data_schema.landmark_io import read_landmarks
+
+    scan_path = demo_scan_paths()[0]
+    out = tmp_path / "mine"
+    assert main(["template", "--from-mesh", str(scan_path), "--out", str(out), "-q"]) == 0
+    t = load_template(out / "template.template.npz")
+    mesh = trimesh.load(scan_path, process=False)
+    assert len(t.vertices) == len(mesh.vertices) and len(t.faces) == len(mesh.faces)
+    # the landmarks found are the scan's true ones (compared rotation-free, by their pairwise distances)
+    truth = read_landmarks(scan_path.with_name("demo_scan.landmarks.json"))[0]
+    d_new = np.linalg.norm(t.landmarks[:, None] - t.landmarks[None], axis=-1)
+    d_true = np.linalg.norm(truth[:, None] - truth[None], axis=-1)
+    assert np.median(np.abs(d_new - d_true)) < 0.02
+    # a rig: weights a partition of unity, joints inside the body, the template frame (up +y)
+    assert np.allclose(t.weights.sum(axis=1), 1.0, atol=1e-6)
+    assert (winding_numbers(t.vertices, t.faces, t.joints) > 0.5).mean() >= 0.9
+    assert np.ptp(t.vertices, axis=0).argmax() == 1
+    # bad input: one line, exit 2
+    assert main(["template", "--from-mesh", str(tmp_path / "none.ply"), "--out", str(tmp_path / "x"), "-q"]) == 2

@@ -406,7 +406,8 @@ def test_centimetre_result_gives_the_same_millimetres(result_dir, tmp_path):
     lm["landmarks"] = {k: [100 * x for x in p] for k, p in lm["landmarks"].items()}
     lm.pop("options")
     (d / "landmarks.json").write_text(json.dumps(lm))
-    (d / "report.json").write_text(json.dumps({"scan_units": "cm", "note": "</script><script>document.title='x'</script>"}))
+    (d / "report.json").write_text(json.dumps({"scan_units": "cm",
+                                               "note": "</script><script>document.title='x'</script>"}))
     r = read_result(d)
     assert r.units == "cm" and r.warnings == []
     ref = build_scene(read_result(result_dir))
@@ -436,7 +437,8 @@ def test_real_fit_output_of_the_demo_scan_in_chromium(tmp_path):
         pytest.fail(f"the bundled demo scan or its landmarks are missing ({scan}, {lm})")
     out = tmp_path / "fit"
     # few shape rounds: the test is about what fit writes, not about how well it fits
-    assert main(["fit", str(scan), "--landmarks", str(lm), "--out", str(out), "-q", "--no-png", "--max-rounds", "6"]) == 0
+    assert main(["fit", str(scan), "--landmarks", str(lm), "--out", str(out), "-q", "--no-png",
+                 "--max-rounds", "6"]) == 0
     r = read_result(out, ground_truth=lm, scan=scan)  # the scan lies outside the folder: named explicitly
     assert r.warnings == [] and r.landmarks is None, r.warnings  # fit writes no landmarks.json
     assert r.scan is not None and list(r.stages) == ["posture", "shape"]

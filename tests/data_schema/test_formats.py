@@ -9,7 +9,7 @@ import pytest
 from data_schema import errors, skeleton
 from data_schema.database import open_database, shared_data_root, shared_database, write_manifest
 from data_schema.landmark_io import read_landmarks, read_vertex_id_table, write_landmarks
-from data_schema.landmarks import (LANDMARK_NAMES, LR_PAIRS, MIRROR_PERMUTATION, as_array, front_direction)
+from data_schema.landmarks import LANDMARK_NAMES, LR_PAIRS, MIRROR_PERMUTATION, as_array, front_direction
 from data_schema.template import Template, load_template, save_template
 
 
@@ -40,13 +40,15 @@ def test_front_direction_convention_holds_on_real_sets(name):
     assert np.mean(ahead) > 0.8
 
 
-def test_landmark_file_round_trip(tmp_path, faust):
-    pts = faust[0].landmarks
-    path = write_landmarks(tmp_path / "lm.json", pts, "m", options=[{"landmarks": {n: [0, 0, 0] for n in LANDMARK_NAMES},
-                                                                    "score": 1.0, "flip": [1, -1, 1]}], meta={"a": 1})
+def test_landmark_file_round_trip(tmp_path):
+    pts = np.random.default_rng(5).normal(0.0, 0.5, (len(LANDMARK_NAMES), 3))
+    option = {"landmarks": {n: [0, 0, 0] for n in LANDMARK_NAMES}, "score": 1.0, "flip": [1, -1, 1]}
+    path = write_landmarks(tmp_path / "lm.json", pts, "m", options=[option], meta={"a": 1})
     back, units, doc = read_landmarks(path)
     assert units == "m" and np.allclose(back, pts)
     assert doc["meta"] == {"a": 1} and doc["options"][0]["flip"] == [1, -1, 1]
+    record = read_landmarks(path)  # a named record as well as a tuple
+    assert record.units == "m" and np.allclose(record.points, pts) and record.document == doc
 
 
 def test_landmark_file_errors(tmp_path):

@@ -149,7 +149,8 @@ def test_damaged_files_only_raise_input_errors(data, tmp_path_factory):
 @FUZZ
 @given(raw=st.binary(max_size=2000), suffix=st.sampled_from([".ply", ".obj", ".off", ".stl"]),
        header=st.sampled_from([b"", b"ply\n", b"ply\nformat ascii 1.0\n", b"OFF\n", b"solid x\n", b"v 0 0 0\n",
-                               b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nend_header\n"]))
+                               b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\n"
+                               b"end_header\n"]))
 def test_random_bytes_only_raise_input_errors(raw, suffix, header, tmp_path_factory):
     path = tmp_path_factory.mktemp("bytes") / f"random{suffix}"
     path.write_bytes(header + raw)

@@ -73,7 +73,7 @@ def test_a_bodycorr_result_is_replaced_only_with_overwrite(tmp_path):
 def test_a_publish_race_keeps_a_user_folder(tmp_path):
     out = tmp_path / "res"
     with pytest.raises(InputError):
-        with writing(out, "fit") as tmp:
+        with writing(out, "fit"):
             out.mkdir()
             (out / "photo.jpg").write_bytes(b"x")  # appeared while bodycorr was working
     assert (out / "photo.jpg").read_bytes() == b"x"
