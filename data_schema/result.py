@@ -33,7 +33,9 @@ array                           dtype, shape     meaning
   ``head_backward``),
 * ``height_m``: the fitted standing height in meters, ``head_angle_deg``,
 * ``shape_distance``: the symmetric mean nearest-neighbour distance fitted template <-> scan (units),
-* ``timings_s``: ``{stage: seconds}``,
+* ``posture_distance`` (units) and ``posture_distance_m``: the same distance after posture fitting only,
+* ``timings``: ``{stage: seconds}`` (``timings_s``: the same, for older readers),
+* ``flags`` (list of strings) and ``flagged`` (any flag), as in ``correspond`` reports,
 * ``params``: the 72 posture parameters, ``status``: NLopt results per stage, and any extra keys.
 
 :func:`write_result` writes both atomically; :func:`read_result` reads and validates both.

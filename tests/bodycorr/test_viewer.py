@@ -28,13 +28,18 @@ SHIFT_MM = 4.0  # amplitude of the smooth displacement of the "shape fit" along 
 
 
 def _shared_data() -> Path:
-    p = Path(os.environ.get("BODYCORR_SHARED_DATA", REPO.parent / "shared" / "data"))
-    return p
+    from data_schema.database import shared_data_root
+    from data_schema.errors import MissingFileError
+
+    try:
+        return shared_data_root()
+    except MissingFileError as e:  # the tests that need it are skipped (needs_faust, result_dir)
+        return Path(e.path)
 
 
 FAUST = _shared_data() / "faust_dev"
-needs_faust = pytest.mark.skipif(not (FAUST / "remeshed_10k" / "tr_reg_000.ply").is_file(),
-                                 reason=f"FAUST development set not found under {FAUST}")
+#: Skipped, with the suite's one reason, without the research data (tests/conftest.py: shared_data).
+needs_faust = pytest.mark.usefixtures("shared_data")
 
 
 def _chromium_or_skip() -> str:
@@ -125,9 +130,7 @@ def make_batch_dir(folder: Path, n_done: int = 4) -> Path:
 
 
 @pytest.fixture(scope="module")
-def result_dir(tmp_path_factory):
-    if not (FAUST / "remeshed_10k" / "tr_reg_000.ply").is_file():
-        pytest.skip(f"FAUST development set not found under {FAUST}")
+def result_dir(shared_data, tmp_path_factory):
     return make_result_dir(tmp_path_factory.mktemp("result") / "tr_reg_000")
 
 

@@ -11,6 +11,13 @@ from data_schema.landmark_io import read_landmarks
 
 
 @pytest.fixture(scope="module")
+def faust(shared_data):
+    """FAUST registrations (real bodies, read in place from the shared data)."""
+    from data_schema.database import shared_database
+    return shared_database("faust_dev/registrations", root=shared_data)
+
+
+@pytest.fixture(scope="module")
 def tiny_db(faust, tmp_path_factory):
     """Six FAUST registrations as a database folder in centimeters (exercises unit handling)."""
     import trimesh
