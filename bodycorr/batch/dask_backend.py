@@ -55,7 +55,7 @@ def _dask_task(spec: JobSpec, item: BatchInput, out_dir: str, timeout: float | N
     limit_threads()
     try:
         context = worker_context(spec)
-    except Exception as e:  # noqa: BLE001 - reported as a set-up failure of the batch
+    except BaseException as e:  # noqa: BLE001 - reported as a set-up failure of the batch
         return setup_failure(item, e)
     timer = None
     if timeout:

@@ -9,6 +9,7 @@ both workers, and retires a worker after ``max_tasks`` tasks.
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import logging
 import os
 import time
@@ -58,17 +59,17 @@ def _init_worker(spec: JobSpec, parent_pid: int) -> None:
         os._exit(0)
     limit_threads()
     logging.basicConfig(level=spec.log_level, format="%(levelname)s %(name)s: %(message)s")
-    try:
+    # A set-up error is kept in the cache and reported by the worker's first scan: an initializer that
+    # raises would make pebble restart the worker again and again.
+    with contextlib.suppress(BaseException):
         worker_context(spec)
-    except Exception:  # noqa: BLE001, S110 - kept in the cache and reported by the scan's task
-        pass
 
 
 def _local_task(spec: JobSpec, item: BatchInput, out_dir: str) -> dict:
     """One scan in a local worker."""
     try:
         context = worker_context(spec)
-    except Exception as e:  # noqa: BLE001 - the batch stops with this reason
+    except BaseException as e:  # noqa: BLE001 - the batch stops with this reason
         return setup_failure(item, e)
     return run_scan(spec, item, out_dir, context)
 

@@ -124,7 +124,7 @@ def worker_context(spec: JobSpec) -> dict:
             _CONTEXT_CACHE.clear()  # one job per worker at a time: drop assets of an older batch
             try:
                 _CONTEXT_CACHE[key] = spec.set_up()
-            except Exception as e:  # noqa: BLE001 - kept, and raised for every scan of this worker
+            except BaseException as e:  # noqa: BLE001 - kept, and raised for every scan of this worker
                 _CONTEXT_CACHE[key] = e
         ctx = _CONTEXT_CACHE[key]
     if isinstance(ctx, BaseException):
