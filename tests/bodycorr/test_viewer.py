@@ -28,13 +28,18 @@ SHIFT_MM = 4.0  # amplitude of the smooth displacement of the "shape fit" along 
 
 
 def _shared_data() -> Path:
-    p = Path(os.environ.get("BODYCORR_SHARED_DATA", REPO.parent / "shared" / "data"))
-    return p
+    from data_schema.database import shared_data_root
+    from data_schema.errors import MissingFileError
+
+    try:
+        return shared_data_root()
+    except MissingFileError as e:  # the tests that need it are skipped (needs_faust, result_dir)
+        return Path(e.path)
 
 
 FAUST = _shared_data() / "faust_dev"
-needs_faust = pytest.mark.skipif(not (FAUST / "remeshed_10k" / "tr_reg_000.ply").is_file(),
-                                 reason=f"FAUST development set not found under {FAUST}")
+#: Skipped, with the suite's one reason, without the research data (tests/conftest.py: shared_data).
+needs_faust = pytest.mark.usefixtures("shared_data")
 
 
 def _chromium_or_skip() -> str:
@@ -125,9 +130,7 @@ def make_batch_dir(folder: Path, n_done: int = 4) -> Path:
 
 
 @pytest.fixture(scope="module")
-def result_dir(tmp_path_factory):
-    if not (FAUST / "remeshed_10k" / "tr_reg_000.ply").is_file():
-        pytest.skip(f"FAUST development set not found under {FAUST}")
+def result_dir(shared_data, tmp_path_factory):
     return make_result_dir(tmp_path_factory.mktemp("result") / "tr_reg_000")
 
 
@@ -406,7 +409,8 @@ def test_centimetre_result_gives_the_same_millimetres(result_dir, tmp_path):
     lm["landmarks"] = {k: [100 * x for x in p] for k, p in lm["landmarks"].items()}
     lm.pop("options")
     (d / "landmarks.json").write_text(json.dumps(lm))
-    (d / "report.json").write_text(json.dumps({"scan_units": "cm", "note": "</script><script>document.title='x'</script>"}))
+    (d / "report.json").write_text(json.dumps({"scan_units": "cm",
+                                               "note": "</script><script>document.title='x'</script>"}))
     r = read_result(d)
     assert r.units == "cm" and r.warnings == []
     ref = build_scene(read_result(result_dir))
@@ -436,7 +440,8 @@ def test_real_fit_output_of_the_demo_scan_in_chromium(tmp_path):
         pytest.fail(f"the bundled demo scan or its landmarks are missing ({scan}, {lm})")
     out = tmp_path / "fit"
     # few shape rounds: the test is about what fit writes, not about how well it fits
-    assert main(["fit", str(scan), "--landmarks", str(lm), "--out", str(out), "-q", "--no-png", "--max-rounds", "6"]) == 0
+    assert main(["fit", str(scan), "--landmarks", str(lm), "--out", str(out), "-q", "--no-png",
+                 "--max-rounds", "6"]) == 0
     r = read_result(out, ground_truth=lm, scan=scan)  # the scan lies outside the folder: named explicitly
     assert r.warnings == [] and r.landmarks is None, r.warnings  # fit writes no landmarks.json
     assert r.scan is not None and list(r.stages) == ["posture", "shape"]
