@@ -127,8 +127,9 @@ def pair_errors(fits: dict, gt: dict, faces: np.ndarray) -> dict:
     def pose(s):
         return int(s[-3:]) % 10
     keys = sorted(fits)
-    pairs = {"inter": [(a, b) for a, b in itertools.permutations(keys, 2) if pose(a) == pose(b) and subject(a) != subject(b)],
-             "intra": [(a, b) for a, b in itertools.permutations(keys, 2) if subject(a) == subject(b)]}
+    ordered = list(itertools.permutations(keys, 2))
+    pairs = {"inter": [(a, b) for a, b in ordered if pose(a) == pose(b) and subject(a) != subject(b)],
+             "intra": [(a, b) for a, b in ordered if subject(a) == subject(b)]}
     out = {}
     for kind, ps in pairs.items():
         errs = [pair_correspondence_error(fits[a], fits[b], faces, gt[a], gt[b]).mean() for a, b in ps]
@@ -143,7 +144,8 @@ def side_by_side(previous_root: Path, paths: list[str], work: Path, log) -> dict
 
 
 def table(rows: dict) -> list[str]:
-    lines = ["| scan | vertices | " + " | ".join(f"{s} prev / new s" for s in STAGES) + " | total CPU prev / new s | ratio |",
+    lines = ["| scan | vertices | " + " | ".join(f"{s} prev / new s" for s in STAGES)
+             + " | total CPU prev / new s | ratio |",
              "|---|---|" + "---|" * len(STAGES) + "---|---|"]
     new = {r["scan"]: r for r in rows["new"]}
     for p in rows["previous"]:
@@ -230,7 +232,8 @@ def main(argv=None) -> None:
                          f"inter {e['inter']['mean_cm']} cm ({e['inter']['pairs']} pairs), "
                          f"intra {e['intra']['mean_cm']} cm ({e['intra']['pairs']} pairs); flagged "
                          f"{sum(r['flagged'] for r in rows[version])}; flipped faces mean "
-                         f"{100 * np.mean([r['quality']['flipped_faces'] for r in rows[version] if r['quality']]):.2f}%")
+                         f"{100 * np.mean([r['quality']['flipped_faces'] for r in rows[version] if r['quality']]):.2f}"
+                         "%")
         print("\n".join(lines), flush=True)
 
         sizes = [int(s) for s in args.sizes.split(",") if s]

@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 
 import fitting
-from data_schema.errors import InputError, NotHumanError
-from data_schema.landmarks import LANDMARK_NAMES, front_direction
+from data_schema.errors import NotHumanError
+from data_schema.landmarks import front_direction
 from data_schema.scan import Scan, load_scan
 from data_schema.template import Template
 
@@ -153,10 +153,6 @@ class PipelineResult:
     @property
     def fitted_vertices(self) -> np.ndarray:
         return self.best.shape.vertices
-
-    @property
-    def posture_vertices(self) -> np.ndarray:
-        return self.best.posture.vertices
 
     @property
     def landmarks(self) -> np.ndarray:
@@ -326,7 +322,8 @@ def prune(outcomes: list[OptionOutcome], opts: PipelineOptions) -> list[OptionOu
     best = outcomes[order[0]].posture_distance
     limit = opts.prune_ratio * best + opts.prune_margin
     keep = [i for rank, i in enumerate(order)
-            if rank < max(1, opts.min_shape_fits) or outcomes[i].posture_distance <= limit][: max(1, opts.max_shape_fits)]
+            if rank < max(1, opts.min_shape_fits) or outcomes[i].posture_distance <= limit]
+    keep = keep[: max(1, opts.max_shape_fits)]
     out = list(outcomes)
     for i, o in enumerate(outcomes):
         if i not in keep:
@@ -439,7 +436,8 @@ def assess(outcomes: list[OptionOutcome], chosen: int, opts: PipelineOptions) ->
     best = outcomes[chosen]
     flags = []
     if not np.isfinite(best.shape_distance) or best.shape_distance > opts.flag_distance:
-        flags.append(f"large shape distance ({1000 * best.shape_distance:.1f} mm > {1000 * opts.flag_distance:.0f} mm): "
+        flags.append(f"large shape distance ({1000 * best.shape_distance:.1f} mm > "
+                     f"{1000 * opts.flag_distance:.0f} mm): "
                      "the fit is likely wrong or the scan is not a whole human body")
     if best.posture is not None and crossed_limbs(np.asarray(best.posture.joints)):
         flags.append("the fitted posture crosses a pair of limbs (likely swapped left/right landmark labels)")

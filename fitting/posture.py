@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -104,6 +104,10 @@ class PostureLimits:
     max_head_angle: float = 90.0
 
 
+#: The limits of the reference paper: standing height 1.40-2.10 m, the head not backwards.
+DEFAULT_LIMITS = PostureLimits()
+
+
 @dataclass(frozen=True)
 class InitialSkeleton:
     joints: np.ndarray        # (18, 3) joints on the scan, from the landmarks
@@ -166,7 +170,7 @@ def scale_bounds(template, limits: PostureLimits) -> tuple[float, float]:
     return limits.height[0] / h, limits.height[1] / h
 
 
-def initial_skeleton(template, landmarks, limits: PostureLimits = PostureLimits()) -> InitialSkeleton:
+def initial_skeleton(template, landmarks, limits: PostureLimits = DEFAULT_LIMITS) -> InitialSkeleton:
     """Joints from the landmarks and the parameters taking the template's skeleton onto them.
 
     The joints are affine combinations of the landmarks (:func:`joint_regressor`, fitted on the
@@ -245,7 +249,8 @@ class _PostureProblem:
         return self.reg * (float(d @ d) + n0 * n0), g
 
     def energy(self, x, terms):
-        """``terms``: list of (points :class:`~fitting.skeleton.SkinnedPoints`, targets (k, 3), weight per point (k,))."""
+        """``terms``: list of (points :class:`~fitting.skeleton.SkinnedPoints`, targets (k, 3), weight per
+        point (k,))."""
         G_dG = sk.forward_kinematics(x, self.JT, jacobian=True)
         e, g = self.regularizer(x)
         for points, target, c in terms:
@@ -278,7 +283,7 @@ def solver_limits(limits: PostureLimits) -> tuple[np.ndarray, np.ndarray, list]:
     return lo, hi, cons
 
 
-def fit_posture(template, scan, landmarks, limits: PostureLimits = PostureLimits(), *,
+def fit_posture(template, scan, landmarks, limits: PostureLimits = DEFAULT_LIMITS, *,
                 initial: InitialSkeleton | None = None, algorithm: str = "AUGLAG:LD_LBFGS",
                 landmark_maxeval: int = 300, nn_rounds: int = 8, nn_maxeval: int = 60,
                 ftol_rel: float = 1e-6, normal_angle: float = 110.0, nn_landmark_weight: float = 0.1,
@@ -371,7 +376,7 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = PostureLimits
         terms = [(sk.SkinnedPoints(TV[k], TW[k]), sv[nn[keep]], np.full(len(k), 1.0 / len(k)))]
         if nn_landmark_weight > 0:
             terms.append((lm_term[0], lm_term[1], lm_term[2] * nn_landmark_weight))
-        sol = solve(lambda xx: prob.energy(xx, terms), x, nn_maxeval)
+        sol = solve(lambda xx, terms=terms: prob.energy(xx, terms), x, nn_maxeval)
         x = sol.x
         nevals["nearest"] += sol.nevals
         status["nearest"] = sol.status

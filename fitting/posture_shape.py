@@ -33,7 +33,8 @@ from data_schema.scan import vertex_normals
 from . import skeleton as sk
 from ._nlopt import minimize
 from .energies import NORMAL_GATE_DEGREES, normal_gate, skinned_points_energy
-from .posture import (_E_SCALE, PostureFit, PostureLimits, _as_landmarks, _PostureProblem, _scan_arrays, head_angle,
+from .posture import (_E_SCALE, DEFAULT_LIMITS, PostureFit, PostureLimits, _as_landmarks, _PostureProblem,
+                      _scan_arrays, head_angle,
                       solver_limits)
 from .surface import SurfaceQuery
 
@@ -124,7 +125,7 @@ class ShapedSkeleton:
 
 
 def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | None = None,
-                      limits: PostureLimits = PostureLimits(), *, n_components: int | None = None,
+                      limits: PostureLimits = DEFAULT_LIMITS, *, n_components: int | None = None,
                       bound: float = COEFFICIENT_BOUND, prior: float = SHAPE_PRIOR,
                       landmark_weight: float = LANDMARK_WEIGHT, cover_weight: float = COVER_WEIGHT,
                       rounds: int = ROUNDS, maxeval: int = MAXEVAL, max_points: int = MAX_POINTS,
@@ -201,7 +202,7 @@ def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | No
         # the skeleton, shape fixed
         pts = sk.SkinnedPoints(V[ids], model.weights[ids])
 
-        def fun(xx):
+        def fun(xx, J=J, pts=pts, tgt=tgt, c=c):
             e, g = skinned_points_energy(xx, J, pts, tgt, c)
             er, gr = regularizer_(xx)
             return e + er, g + gr

@@ -155,7 +155,7 @@ class BlockPattern:
         self.diagonal = self.locate(np.arange(n), np.arange(n))
 
     @classmethod
-    def from_laplacian(cls, laplacian: sp.spmatrix) -> "BlockPattern":
+    def from_laplacian(cls, laplacian: sp.spmatrix) -> BlockPattern:
         """The pattern of a graph Laplacian's nonzeros (its edges)."""
         c = sp.triu(laplacian, k=1).tocoo()
         return cls(laplacian.shape[0], np.column_stack([c.row, c.col]))

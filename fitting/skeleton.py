@@ -299,9 +299,9 @@ def posed_joints(params: np.ndarray, joints: np.ndarray, G: np.ndarray | None = 
         G = forward_kinematics(params, J)
     out = np.empty_like(J)
     owner = {}
-    for b, (h, t) in enumerate(BONE_JOINTS):
+    for b, (h, _) in enumerate(BONE_JOINTS):
         owner.setdefault(h, b)
-    for b, (h, t) in enumerate(BONE_JOINTS):
+    for b, (_, t) in enumerate(BONE_JOINTS):
         owner.setdefault(t, b)
     for j in range(N_JOINTS):
         b = owner[j]

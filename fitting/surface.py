@@ -16,7 +16,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 #: Nearest vertices whose incident faces are the candidates of one query.
@@ -83,8 +82,8 @@ class SurfaceQuery:
         # distance to a face, which rules out most candidates before the exact test
         tri = self.vertices[self.faces]
         self._centers = tri.mean(axis=1)
-        self._radii = np.sqrt(np.max(np.einsum("fcd,fcd->fc", tri - self._centers[:, None], tri - self._centers[:, None]),
-                                     axis=1))
+        offsets = tri - self._centers[:, None]
+        self._radii = np.sqrt(np.max(np.einsum("fcd,fcd->fc", offsets, offsets), axis=1))
 
     def closest(self, points: np.ndarray) -> SurfaceHits:
         """The closest surface point of each query point (k, 3)."""

@@ -90,7 +90,7 @@ def test_shape_terms_gradients_and_assembled_quadratic():
     ]
     for term in terms:
         e, g = term(X)
-        assert np.allclose(g, _fd(lambda Z: term(Z)[0], X), rtol=1e-5, atol=1e-7)
+        assert np.allclose(g, _fd(lambda Z, term=term: term(Z)[0], X), rtol=1e-5, atol=1e-7)
     # E_smooth hand case: identity affines everywhere except one translated vertex
     Y = np.tile(np.vstack([np.eye(3), np.zeros((1, 3))]), (n, 1))
     Y[4 * 5 + 3] = (1.0, 0.0, 0.0)
