@@ -49,9 +49,10 @@ COVER_WEIGHT = 1.0
 #: Rounds of closest-point targets (re-queried between rounds) and evaluations per round.
 ROUNDS = 12
 MAXEVAL = 60
-#: Points of each surface term (even subsamples): 1500 fitted as well as 3000 (inter-subject 1.69 vs
-#: 1.70 cm on 5 FAUST scans after the dense stage) in 80% of the time.
-MAX_POINTS = 1500
+#: Points of each surface term (even subsamples). 1500 fitted 5 FAUST scans of one pose as well in 80% of
+#: the time but lost 0.1 cm intra-subject on 10 scans of two poses (tr_reg_037's start 7.4 vs 7.0 mm
+#: from the scan): kept at 3000.
+MAX_POINTS = 3000
 #: Rounds stop when the energy changes by less than this fraction.
 ROUND_TOL = 5e-3
 #: Regulariser of the bone quaternions towards the posture fit's (as in :func:`fitting.fit_posture`).
