@@ -321,10 +321,11 @@ def _draw_panel(ax, panel: Panel, box_aspect: float = 1.5, cache: dict | None = 
 
 
 def render_panels(panels: Sequence[Panel], path, *, panel_size=(4, 6), dpi: int = 100,
-                  title: str | None = None) -> Path:
+                  title: str | None = None, metadata: dict | None = None) -> Path:
     """Draw panels side by side into one PNG file (written atomically) and return its path.
 
     The image is ``len(panels) * panel_size[0] * dpi`` by ``panel_size[1] * dpi`` pixels.
+    ``metadata``: PNG text entries (e.g. ``{"Software": ...}``), as matplotlib's ``savefig`` takes them.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -344,7 +345,7 @@ def render_panels(panels: Sequence[Panel], path, *, panel_size=(4, 6), dpi: int 
     if title:
         fig.suptitle(title, fontsize=11, y=0.99, va="top")
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=dpi, format="png", facecolor="white")
+        fig.savefig(tmp, dpi=dpi, format="png", facecolor="white", metadata=metadata)
     return path
 
 

@@ -32,12 +32,18 @@ from . import skeleton as sk
 #: norm of a quaternion does not change its rotation, so without it the least-squares problem has
 #: 17 flat directions.
 QUATERNION_NORM_WEIGHT = 1.0
-#: Weight (meters per unit of quaternion distance) pulling each bone's rotation relative to its parent
+#: Weight (meters of root-mean-square vertex distance per unit of quaternion distance) pulling each bone's rotation relative to its parent
 #: towards none. Several skeletons skin a body almost equally well (a hip bone turned 45 degrees
 #: about its own axis with the thigh turned back leaves the leg where it was); the least-turned one
 #: is chosen, because rest-posing through a strongly turned blend inflates the surface it blends.
-ROTATION_REGULARIZER = 1.0
+ROTATION_REGULARIZER = 0.005
+#: Vertices (an even subsample) the skeleton is fitted to.
+MAX_POINTS = 3000
 _IDENTITY_QUATERNION = np.array([1.0, 0.0, 0.0, 0.0])
+#: Weight of the tie between mirror bones' turns (see :func:`fit_skeleton`).
+MIRROR_WEIGHT = 0.05
+#: The mirror image across x = 0 of the rotation of quaternion (w, x, y, z) is (w, x, -y, -z).
+_MIRROR = np.array([1.0, 1.0, -1.0, -1.0])
 #: A blended transform whose determinant is below this (relative to ``s^3``) is not inverted:
 #: linear blending of two bones turned by nearly 180 degrees relative to each other can collapse it.
 MIN_RELATIVE_DETERMINANT = 1e-6
@@ -102,13 +108,14 @@ def _normalised(params: np.ndarray) -> np.ndarray:
 
 def fit_skeleton(posed: np.ndarray, rest_vertices: np.ndarray, rest_joints: np.ndarray, weights: np.ndarray,
                  params0: np.ndarray | None = None, max_nfev: int = 50,
-                 regularizer: float = ROTATION_REGULARIZER) -> SkeletonFit:
+                 regularizer: float = ROTATION_REGULARIZER, max_points: int | None = MAX_POINTS,
+                 mirror_pairs=(), mirror_weight: float = MIRROR_WEIGHT) -> SkeletonFit:
     """The skeleton parameters that skin ``rest_vertices`` closest to ``posed`` (least squares).
 
-    Minimises ``sum_i |skin(v_i, W_i, FK(x, J)) - p_i|^2`` over the 72 parameters ``x`` (Levenberg-
-    Marquardt-style trust region, scipy ``least_squares``, exact Jacobian from
+    Minimises ``mean_i |skin(v_i, W_i, FK(x, J)) - p_i|^2 + lambda^2 sum_b |q_b - 1|^2`` over the 72
+    parameters ``x`` (trust-region least squares, scipy ``least_squares``, exact Jacobian from
     :func:`fitting.skeleton.skin_jacobian`), plus ``|q_b|^2 - 1`` for every quaternion (their norm is
-    free otherwise).
+    free otherwise); ``q_b - 1``: each non-root bone's quaternion minus the identity.
 
     Parameters
     ----------
@@ -119,6 +126,13 @@ def fit_skeleton(posed: np.ndarray, rest_vertices: np.ndarray, rest_joints: np.n
     params0 : (72,) start (e.g. a stored posture fit); default: the rest pose at the posed body's
         centroid.
     max_nfev : most residual evaluations.
+    regularizer : weight of the pull of each bone's turn towards none (:data:`ROTATION_REGULARIZER`).
+    mirror_pairs : pairs of bones (right, left) whose turns are tied to be mirror images of each
+        other (across the template's x = 0 plane), for bones that are symmetric in a real body and do
+        not move by themselves (the pelvis's hip bones).
+    mirror_weight : weight of that tie, like ``regularizer``.
+    max_points : fit an even subsample of at most this many vertices (None: all); the reported
+        ``rms`` is over all vertices.
 
     Returns
     -------
@@ -132,23 +146,34 @@ def fit_skeleton(posed: np.ndarray, rest_vertices: np.ndarray, rest_joints: np.n
         params0 = sk.identity_params()
         params0[sk.TRANSLATION_SLICE] = P.mean(0) - V.mean(0)
     x0 = _normalised(params0)
+    # The full body is evaluated only at the end: 72 parameters are fixed by a few thousand points.
+    ids = np.arange(len(P)) if max_points is None or len(P) <= max_points else \
+        np.linspace(0, len(P) - 1, int(max_points)).round().astype(np.int64)
+    Pf, Vf, Wf = P[ids], V[ids], W[ids]
+    pairs = [(int(a), int(b)) for a, b in mirror_pairs]
+    root_n = np.sqrt(len(ids))  # vertex residuals as a root mean square, whatever the subsample
 
     def residuals(x):
         G = sk.forward_kinematics(x, J)
-        r = sk.skin(V, W, G) - P
+        r = (sk.skin(Vf, Wf, G) - Pf) / root_n
         q = x[sk.QUAT_INDEX]
+        tie = [mirror_weight * (q[a] - _MIRROR * q[b]) for a, b in pairs]
         return np.concatenate([r.ravel(), QUATERNION_NORM_WEIGHT * (np.sum(q * q, axis=1) - 1.0),
-                               regularizer * (q[1:] - _IDENTITY_QUATERNION).ravel()])
+                               regularizer * (q[1:] - _IDENTITY_QUATERNION).ravel(), *tie])
 
     def jacobian(x):
         _, dG = sk.forward_kinematics(x, J, jacobian=True)
-        Jv = sk.skin_jacobian(V, W, dG).reshape(-1, sk.N_PARAMS)
+        Jv = sk.skin_jacobian(Vf, Wf, dG).reshape(-1, sk.N_PARAMS) / root_n
         Jq = np.zeros((sk.N_BONES, sk.N_PARAMS))
         rows = np.repeat(np.arange(sk.N_BONES), 4)
         Jq[rows, sk.QUAT_INDEX.ravel()] = 2.0 * QUATERNION_NORM_WEIGHT * x[sk.QUAT_INDEX].ravel()
         Jr = np.zeros((4 * (sk.N_BONES - 1), sk.N_PARAMS))
         Jr[np.arange(len(Jr)), sk.QUAT_INDEX[1:].ravel()] = regularizer
-        return np.vstack([Jv, Jq, Jr])
+        Jm = np.zeros((4 * len(pairs), sk.N_PARAMS))
+        for k, (a, b) in enumerate(pairs):
+            Jm[4 * k + np.arange(4), sk.QUAT_INDEX[a]] = mirror_weight
+            Jm[4 * k + np.arange(4), sk.QUAT_INDEX[b]] = -mirror_weight * _MIRROR
+        return np.vstack([Jv, Jq, Jr, Jm])
 
     sol = least_squares(residuals, x0, jac=jacobian, method="trf", x_scale="jac", max_nfev=max_nfev)
     x = _normalised(sol.x)
