@@ -337,7 +337,9 @@ def render_panels(panels: Sequence[Panel], path, *, panel_size=(4, 6), dpi: int 
     w, h = panel_size
     fig = Figure(figsize=(w * len(panels), h), dpi=dpi)
     FigureCanvasAgg(fig)
-    top = 0.91 if title else 0.96
+    lines = title.count("\n") + 1 if title else 0
+    # One title line takes the top 9% of a 6-inch panel; each further line about 0.19 inch more.
+    top = 0.96 if not title else 0.91 if lines == 1 else 1.0 - (0.35 + 0.19 * lines) / h
     cache: dict = {}  # decimated meshes, shared by the panels of this call only
     for i, panel in enumerate(panels):
         ax = fig.add_axes((i / len(panels), 0.01, 1.0 / len(panels), top - 0.01))

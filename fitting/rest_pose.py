@@ -36,7 +36,7 @@ QUATERNION_NORM_WEIGHT = 1.0
 #: towards none. Several skeletons skin a body almost equally well (a hip bone turned 45 degrees
 #: about its own axis with the thigh turned back leaves the leg where it was); the least-turned one
 #: is chosen, because rest-posing through a strongly turned blend inflates the surface it blends.
-ROTATION_REGULARIZER = 0.005
+ROTATION_REGULARIZER = 0.0005
 #: Vertices (an even subsample) the skeleton is fitted to.
 MAX_POINTS = 3000
 _IDENTITY_QUATERNION = np.array([1.0, 0.0, 0.0, 0.0])
