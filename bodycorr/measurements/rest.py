@@ -39,6 +39,7 @@ class RestBody:
     landmark_ids: np.ndarray      # (14,)
     weights: np.ndarray           # (n, 17)
     info: dict = field(default_factory=dict)
+    fitted: np.ndarray | None = None   # (n, 3) the fit itself, in its posture (meters, the scan's frame)
 
 
 def _rest_shape(template, coefficients):
@@ -94,7 +95,7 @@ def rest_body(fitted_vertices: np.ndarray, template, params=None, coefficients=N
             "kept_bones": list(RIGID_BONES)}
     return RestBody(vertices=verts, faces=np.asarray(template.faces, np.int64), joints=joints,
                     landmark_ids=np.asarray(template.landmark_ids, np.int64),
-                    weights=np.asarray(template.weights, float), info=info)
+                    weights=np.asarray(template.weights, float), info=info, fitted=P)
 
 
 def _template_for(report: dict, template, folder: Path):

@@ -31,6 +31,9 @@ class Tape:
     loop: np.ndarray         # (k, 2, 3) the cut segments of the chosen loop
     encloses_anchor: bool    # the hull contains the anchor point (else the nearest loop was taken)
     loops: int               # how many loops the plane cut
+    faces: np.ndarray        # (k,) ids of the faces the chosen loop crosses
+    origin: np.ndarray       # (3,) the plane
+    normal: np.ndarray       # (3,)
 
 
 def plane_basis(normal: np.ndarray) -> np.ndarray:
@@ -55,8 +58,8 @@ def cut_loops(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, norma
 
     Returns
     -------
-    list of (k, 2, 3) arrays: the cut segments of each piece (faces cut by the plane and connected
-    through shared edges), largest first.
+    list of ``(segments (k, 2, 3), face ids (k,))``: the cut segments of each piece (faces cut by
+    the plane and connected through shared edges) and the faces they lie in, largest first.
     """
     import trimesh
     from trimesh.intersections import mesh_plane
@@ -74,8 +77,8 @@ def cut_loops(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, norma
     a, b = local[adj[both, 0]], local[adj[both, 1]]
     graph = coo_matrix((np.ones(len(a)), (a, b)), shape=(len(face_ids), len(face_ids)))
     n, labels = connected_components(graph, directed=False)
-    pieces = [segments[labels == k] for k in range(n)]
-    return sorted(pieces, key=len, reverse=True)
+    pieces = [(segments[labels == k], np.asarray(face_ids)[labels == k]) for k in range(n)]
+    return sorted(pieces, key=lambda p: len(p[1]), reverse=True)
 
 
 def hull_of(points: np.ndarray, origin: np.ndarray, normal: np.ndarray):
@@ -110,7 +113,8 @@ def circumference(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, n
     """
     origin = np.asarray(origin, float)
     normal = np.asarray(normal, float) / np.linalg.norm(normal)
-    pieces = [p for p in cut_loops(vertices, faces, origin, normal, mesh=mesh) if len(p) >= MIN_LOOP_SEGMENTS]
+    cut = [p for p in cut_loops(vertices, faces, origin, normal, mesh=mesh) if len(p[1]) >= MIN_LOOP_SEGMENTS]
+    pieces = [p[0] for p in cut]
     if not pieces:
         return None
     hulls = [hull_of(p.reshape(-1, 3), origin, normal) for p in pieces]
@@ -133,18 +137,57 @@ def circumference(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, n
         if chosen is None:
             chosen = [near[0]]
     loop = np.concatenate([pieces[k] for k in chosen])
+    loop_faces = np.concatenate([cut[k][1] for k in chosen])
     hull, p2 = hull_of(loop.reshape(-1, 3), origin, normal) or (None, None)
     if hull is None:
         return None
     ring = p2[hull.vertices]                       # counter-clockwise for 2-D hulls
     hull3 = origin + ring @ plane_basis(normal)
     # In 2-D, scipy's ``area`` is the hull's perimeter (and ``volume`` its area).
-    return Tape(length=float(hull.area), hull=hull3, loop=loop, encloses_anchor=_encloses(hull), loops=len(pieces))
+    return Tape(length=float(hull.area), hull=hull3, loop=loop, encloses_anchor=_encloses(hull), loops=len(pieces),
+                faces=loop_faces, origin=origin, normal=normal)
 
 
 def _encloses(hull) -> bool:
     """Whether a 2-D hull of points relative to the anchor contains the anchor (the origin)."""
     return bool(np.all(hull.equations[:, 2] <= 1e-12))
+
+
+def crossing_points(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, normal: np.ndarray):
+    """Where a plane crosses the edges of some faces, as edge interpolations.
+
+    Returns ``(a, b, t)``: the crossing points are ``(1 - t) v[a] + t v[b]`` (one per crossed edge),
+    so the same material points can be found on any mesh of the same topology.
+    """
+    v = np.asarray(vertices, float)
+    f = np.asarray(faces, np.int64)
+    d = (v - origin) @ normal
+    edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    edges = np.unique(edges, axis=0)
+    da, db = d[edges[:, 0]], d[edges[:, 1]]
+    cross = (da * db < 0) | ((da == 0) != (db == 0))
+    a, b = edges[cross, 0], edges[cross, 1]
+    denom = d[a] - d[b]
+    t = np.where(denom == 0, 0.0, d[a] / np.where(denom == 0, 1.0, denom))
+    return a, b, np.clip(t, 0.0, 1.0)
+
+
+def carried_circumference(tape_: Tape, rest_vertices: np.ndarray, faces: np.ndarray, vertices: np.ndarray):
+    """The same loop's tape on another pose of the mesh (same topology): the material points where the
+    rest plane crosses the loop's edges, found on ``vertices``, their best-fit plane (least squares),
+    the convex-hull perimeter there. Returns ``(length, hull (h, 3))``, or None if degenerate."""
+    a, b, t = crossing_points(rest_vertices, np.asarray(faces)[tape_.faces], tape_.origin, tape_.normal)
+    p = np.asarray(vertices, float)
+    pts = (1 - t)[:, None] * p[a] + t[:, None] * p[b]
+    if len(pts) < 3:
+        return None
+    c = pts.mean(axis=0)
+    normal = np.linalg.svd(pts - c, full_matrices=False)[2][2]
+    h = hull_of(pts, c, normal)
+    if h is None:
+        return None
+    hull, p2 = h
+    return float(hull.area), c + p2[hull.vertices] @ plane_basis(normal)
 
 
 def path_length(points: np.ndarray) -> float:
@@ -153,4 +196,5 @@ def path_length(points: np.ndarray) -> float:
     return float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1))) if len(p) > 1 else 0.0
 
 
-__all__ = ["Tape", "circumference", "cut_loops", "hull_of", "path_length", "plane_basis"]
+__all__ = ["Tape", "carried_circumference", "circumference", "crossing_points", "cut_loops", "hull_of", "path_length",
+           "plane_basis"]

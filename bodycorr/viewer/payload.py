@@ -244,6 +244,23 @@ def report_figures(report: dict) -> tuple[list, list]:
     return rows, tables
 
 
+def measurement_rows(result: ResultData) -> list | None:
+    """The result's body measurements (``bodycorr measure``, in the rest posture) as panel rows
+    ``[[name, centimetres], ...]``; None (and a warning of the result) when it cannot be measured."""
+    from data_schema.errors import InputError
+
+    from ..measurements import measure
+
+    if not (result.folder / "correspondence.npz").is_file():
+        return None
+    try:
+        doc = measure(result.folder)
+    except (InputError, ValueError) as e:
+        result.warnings.append(f"no measurements ({e})")
+        return None
+    return [[name, "-" if v is None else f"{100 * v:.1f}"] for name, v in doc["measurements"].items()]
+
+
 def build_scene(result: ResultData, *, max_faces: int = DEFAULT_MAX_FACES, heat_max_mm: float | None = None) -> dict:
     """The JSON-ready scene of one result (see the module docstring)."""
     from data_schema.landmarks import LANDMARK_NAMES
@@ -304,4 +321,6 @@ def build_scene(result: ResultData, *, max_faces: int = DEFAULT_MAX_FACES, heat_
                         for label, p in result.options]
     rows, tables = report_figures(result.report)
     scene["figures"], scene["tables"] = rows, tables
+    scene["measurements"] = measurement_rows(result)
+    scene["warnings"] = list(result.warnings)
     return scene

@@ -606,6 +606,9 @@
         el("p", { text: "mean " + fmt(mean) + " mm, max " + fmt(Math.max.apply(null, lm.errors_mm)) + " mm" }),
         table(["landmark", "mm"], lm.names.map(function (n, i) { return [n, fmt(lm.errors_mm[i])]; }), "compact")]));
     }
+    if (sc.measurements && sc.measurements.length) {
+      parts.push(section("Measurements (rest posture, bodycorr measure)", [table(["measurement", "cm"], sc.measurements, "compact")]));
+    }
     if (sc.figures && sc.figures.length) parts.push(section("Report", [table(["key", "value"], sc.figures, "figures")]));
     (sc.tables || []).forEach(function (t) { parts.push(section(t.title, [el("div", { class: "scroll" }, [table(t.columns, t.rows, "compact")])])); });
     var files = Object.keys(sc.files || {}).map(function (k) { return [k, sc.files[k]]; });
