@@ -23,7 +23,9 @@ Kinds:
 * ``circumference``: a tape measure around the cut of the plane through ``at`` with ``normal``: the
   convex-hull perimeter of the cut's loop that encloses ``at``; ``bones`` (optional) restricts the cut
   to the faces whose vertices all move mostly with those bones; ``search`` (optional) slides the
-  plane from ``at`` to ``to`` in ``steps`` positions and keeps the ``min`` or ``max``;
+  plane from ``at`` to ``to`` in ``steps`` positions and keeps the ``min`` or ``max``; ``"on": "fit"``
+  measures the same loop (the material points where the rest plane crosses the mesh's edges) on the
+  fit in its own posture instead (hull in their least-squares plane; default ``"rest"``);
 * ``stature``: the body's extent along +y (the top of the head above the soles);
 * ``height``: the height of ``at`` above the soles (the body's lowest point), along +y;
 * ``vertical``: the distance along +y between two ``points``;

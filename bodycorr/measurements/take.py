@@ -22,7 +22,6 @@ UP = np.array([0.0, 1.0, 0.0])
 BONE_SHARE = 0.5
 #: Plane positions tried by a ``search`` when the definition gives no ``steps``.
 DEFAULT_STEPS = 12
-CARRY = True
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,7 +98,7 @@ def _circumference(name: str, d: dict, body: RestBody, meshes: dict) -> Taken:
         return Taken(name, "circumference", None, np.zeros((0, 3)),
                      note="no loop of the cut encloses the anchor point")
     best = pick(tapes, key=lambda t: t.length)
-    if CARRY and body.fitted is not None:
+    if d.get("on", "rest") == "fit" and body.fitted is not None:
         carried = tape.carried_circumference(best, body.vertices, mesh.faces, body.fitted)
         if carried is not None:
             return Taken(name, "circumference", carried[0], np.vstack([best.hull, best.hull[:1]]))

@@ -1,0 +1,118 @@
+"""Benchmark of ``bodycorr measure`` (issue 17): the same person measures the same in every posture.
+
+Measures every result folder under RESULTS (a ``batch`` / ``evaluate`` output, or any folder of
+``correspond`` results), groups them by subject and prints, per subject, each measurement's mean and
+standard deviation across its postures (centimetres), the stature against the height of the subject's
+standing posture, and the seconds per result.
+
+Subjects: FAUST ids ``tr_reg_{10 * subject + pose}`` (pose 0 standing; its height is the vertical
+extent of ``faust_dev/registrations/tr_reg_{10 * subject}.ply``), anything else (SCAPE ``meshNNN``) one
+subject ``all``.
+
+Usage::
+
+    OMP_NUM_THREADS=1 python benchmarks/bench_measure.py RESULTS [--json OUT.json] [--shared DIR]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+FAUST_ID = re.compile(r"^tr_reg_(\d{3})$")
+
+
+def subject_of(sid: str) -> tuple[str, int | None]:
+    m = FAUST_ID.match(sid)
+    if m:
+        k = int(m.group(1))
+        return f"faust subject {k // 10}", k % 10
+    return "all", None
+
+
+def standing_height(shared: Path, subject: str) -> float | None:
+    """Vertical extent of the subject's standing posture (FAUST pose 0), meters."""
+    import trimesh
+
+    m = re.match(r"faust subject (\d)", subject)
+    if not m:
+        return None
+    p = shared / "faust_dev" / "registrations" / f"tr_reg_{10 * int(m.group(1)):03d}.ply"
+    if not p.is_file():
+        return None
+    return float(np.ptp(trimesh.load(p, process=False).vertices[:, 1]))
+
+
+def main(argv=None) -> int:
+    from bodycorr.measurements import measure
+    from data_schema.result_folder import marker_kind
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("results", type=Path)
+    ap.add_argument("--json", type=Path, help="also write every measurement and the table here")
+    ap.add_argument("--shared", type=Path, default=Path(os.environ.get("BODYCORR_SHARED_DATA", REPO.parent / "shared" / "data")))
+    args = ap.parse_args(argv)
+
+    folders = sorted(d for d in args.results.iterdir() if d.is_dir() and ".tmp-" not in d.name
+                     and marker_kind(d) in ("correspond", "fit", "batch-item", "result"))
+    values: dict[str, dict] = {}
+    seconds = []
+    for d in folders:
+        t0 = time.perf_counter()
+        doc = measure(d)
+        seconds.append(time.perf_counter() - t0)
+        values[d.name] = doc["measurements"]
+    if not values:
+        print("no results found under", args.results)
+        return 1
+    names = list(next(iter(values.values())))
+    groups: dict[str, list[str]] = {}
+    for sid in values:
+        groups.setdefault(subject_of(sid)[0], []).append(sid)
+
+    table = {}
+    for subject, ids in sorted(groups.items()):
+        a = np.array([[np.nan if values[i][n] is None else values[i][n] for n in names] for i in ids])
+        standing = standing_height(args.shared, subject)
+        stature_standing = None
+        for i in ids:
+            if subject_of(i)[1] == 0:
+                stature_standing = values[i]["stature"]
+        table[subject] = {"scans": len(ids), "mean_cm": dict(zip(names, np.round(100 * np.nanmean(a, 0), 2))),
+                          "sd_cm": dict(zip(names, np.round(100 * np.nanstd(a, 0), 2))),
+                          "max_minus_min_cm": dict(zip(names, np.round(100 * (np.nanmax(a, 0) - np.nanmin(a, 0)), 2))),
+                          "missing": {n: int(np.isnan(a[:, k]).sum()) for k, n in enumerate(names) if np.isnan(a[:, k]).any()},
+                          "standing_height_cm": None if standing is None else round(100 * standing, 2),
+                          "stature_of_standing_pose_cm": None if stature_standing is None else round(100 * stature_standing, 2),
+                          "mean_stature_minus_standing_cm": None if standing is None else
+                          round(100 * (np.nanmean(a[:, names.index("stature")]) - standing), 2)}
+    short = {n: n.replace("_circumference", "").replace("_left", "_l").replace("_right", "_r") for n in names}
+    print(f"{len(values)} results, {np.mean(seconds):.1f} s per result (measure, one core)")
+    print("sd across postures (cm):")
+    print("subject".ljust(17) + " n " + " ".join(short[n][:8].rjust(8) for n in names))
+    for subject, row in table.items():
+        print(subject.ljust(17) + f"{row['scans']:2d} " + " ".join(f"{row['sd_cm'][n]:8.2f}" for n in names))
+    print("mean (cm):")
+    for subject, row in table.items():
+        print(subject.ljust(17) + f"{row['scans']:2d} " + " ".join(f"{row['mean_cm'][n]:8.1f}" for n in names))
+    for subject, row in table.items():
+        if row["standing_height_cm"] is not None:
+            print(f"{subject}: standing height {row['standing_height_cm']:.1f} cm, stature of the standing pose "
+                  f"{row['stature_of_standing_pose_cm']}, mean stature - standing height "
+                  f"{row['mean_stature_minus_standing_cm']:+.1f} cm")
+    if args.json:
+        args.json.write_text(json.dumps({"values": values, "table": table, "seconds": seconds}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
