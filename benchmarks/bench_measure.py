@@ -9,9 +9,17 @@ Subjects: FAUST ids ``tr_reg_{10 * subject + pose}`` (pose 0 standing; its heigh
 extent of ``faust_dev/registrations/tr_reg_{10 * subject}.ply``), anything else (SCAPE ``meshNNN``) one
 subject ``all``.
 
+``--reference``: what a perfect fit could give. On the FAUST registrations (the dataset's own
+alignments of the scans, one topology for all 50), one material ring per girth is defined on the
+subject's standing pose (a horizontal cut at a fraction of the height, the loop around an anchor
+placed from the landmarks) and measured, as the same vertices, in the subject's 10 postures (convex
+hull in the ring's least-squares plane, ``tape.carried_circumference``): the spread of the body's own
+girths across postures.
+
 Usage::
 
     OMP_NUM_THREADS=1 python benchmarks/bench_measure.py RESULTS [--json OUT.json] [--shared DIR]
+    OMP_NUM_THREADS=1 python benchmarks/bench_measure.py --reference
 """
 from __future__ import annotations
 
@@ -52,15 +60,54 @@ def standing_height(shared: Path, subject: str) -> float | None:
     return float(np.ptp(trimesh.load(p, process=False).vertices[:, 1]))
 
 
+#: Reference rings on the registrations: name -> (fraction of the standing height, anchor landmarks
+#: whose mean gives the loop's x and z).
+REFERENCE_RINGS = {"chest": (0.72, ("crotch",)), "waist": (0.62, ("crotch",)), "hip": (0.52, ("crotch",)),
+                   "thigh_l": (0.43, ("crotch", "l_knee")), "calf_l": (0.20, ("l_knee", "l_heel"))}
+
+
+def registration_reference(shared: Path) -> dict:
+    """Per FAUST subject, mean and sd (cm) of each reference ring across its 10 registrations."""
+    import trimesh
+
+    from bodycorr.measurements.tape import carried_circumference, circumference
+    from data_schema.landmark_io import read_vertex_id_table
+    from data_schema.landmarks import LANDMARK_INDEX
+
+    ids, _ = read_vertex_id_table(shared / "faust_dev/landmarks.json")
+    path = shared / "faust_dev" / "registrations" / "tr_reg_{:03d}.ply"
+    out = {}
+    for s in range(5):
+        base = trimesh.load(str(path).format(10 * s), process=False)
+        v0 = np.asarray(base.vertices)
+        low, h = v0[:, 1].min(), np.ptp(v0[:, 1])
+        poses = [np.asarray(trimesh.load(str(path).format(10 * s + p), process=False).vertices) for p in range(10)]
+        row = {}
+        for name, (f, anchors) in REFERENCE_RINGS.items():
+            a = np.mean([v0[ids[LANDMARK_INDEX[n]]] for n in anchors], axis=0)
+            tape = circumference(v0, base.faces, [a[0], low + f * h, a[2]], [0, 1, 0])
+            vals = [carried_circumference(tape, v0, base.faces, v)[0] for v in poses]
+            row[name] = (round(100 * float(np.mean(vals)), 2), round(100 * float(np.std(vals)), 2))
+        out[f"faust subject {s}"] = row
+    return out
+
+
 def main(argv=None) -> int:
     from bodycorr.measurements import measure
     from data_schema.result_folder import marker_kind
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("results", type=Path)
+    ap.add_argument("results", type=Path, nargs="?")
+    ap.add_argument("--reference", action="store_true", help="the registrations' own ring spreads (see above)")
     ap.add_argument("--json", type=Path, help="also write every measurement and the table here")
     ap.add_argument("--shared", type=Path, default=Path(os.environ.get("BODYCORR_SHARED_DATA", REPO.parent / "shared" / "data")))
     args = ap.parse_args(argv)
+    if args.reference:
+        ref = registration_reference(args.shared)
+        print("registrations: the same material ring across the 10 postures, mean +- sd (cm)")
+        for subject, row in ref.items():
+            print(subject.ljust(17) + "  ".join(f"{k} {m:.1f} +- {sd:.2f}" for k, (m, sd) in row.items()))
+        return 0
 
     folders = sorted(d for d in args.results.iterdir() if d.is_dir() and ".tmp-" not in d.name
                      and marker_kind(d) in ("correspond", "fit", "batch-item", "result"))
