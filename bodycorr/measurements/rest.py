@@ -114,6 +114,10 @@ def _template_for(report: dict, template, folder: Path):
     if p.suffix == ".npz" and p.is_file():
         from data_schema.template import load_template
         return load_template(p)
+    from ..assets import DEFAULT_TEMPLATE_FILE
+    if p.name == DEFAULT_TEMPLATE_FILE:  # ``fit`` names the default template by its path, on another machine too
+        return default
+
     raise InputError(f"the result was fitted with template {name!r}, which is not the default one", path=folder,
                      hint="give it with --template PATH")
 

@@ -45,7 +45,7 @@ def posture_params(turns: dict, root_deg: float = 30.0) -> np.ndarray:
     return x
 
 
-def write_skinned_result(out: Path, template, params: np.ndarray, kind: str = "fit") -> Path:
+def write_skinned_result(out: Path, template, params: np.ndarray, kind: str = "fit", name: str | None = None) -> Path:
     """A result folder holding the template skinned with ``params``, in centimetres; the report's
     ``params`` are a few degrees off (as a posture fit's are, before the later stages)."""
     from data_schema.result import Correspondence, write_result
@@ -63,7 +63,7 @@ def write_skinned_result(out: Path, template, params: np.ndarray, kind: str = "f
     start = np.array(params)
     start[sk.QUAT_INDEX[1:]] += np.random.default_rng(7).normal(scale=0.03, size=(sk.N_BONES - 1, 4))
     with writing(out, kind) as tmp:
-        write_result(tmp, corr, {"template": template.name, "params": start, "posture_shape": None})
+        write_result(tmp, corr, {"template": name or template.name, "params": start, "posture_shape": None})
     return out
 
 
@@ -186,6 +186,23 @@ def test_document_format_and_api(results, tmp_path):
     assert out.stat().st_mode & 0o777 == 0o666 & ~_umask()
 
 
+def test_measure_an_in_memory_pipeline_result(default_template, rest_truth):
+    """``bodycorr.measure`` of a ``PipelineResult``: its exact rest body and skeleton are used."""
+    from types import SimpleNamespace
+
+    import bodycorr
+
+    t = default_template
+    x = posture_params(POSTURES["reach"])
+    posed = sk.skin(t.vertices, t.weights, sk.forward_kinematics(x, t.joints))
+    best = SimpleNamespace(shape=SimpleNamespace(vertices=posed),
+                           posture_shape=SimpleNamespace(params=x, rest_vertices=t.vertices, rest_joints=t.joints))
+    result = SimpleNamespace(best=best, template=t, scan=SimpleNamespace(path="scan.ply"))
+    m = bodycorr.measure(result)["measurements"]
+    for key in REQUIRED:
+        assert abs(m[key] - rest_truth[key]) < 0.002, key
+
+
 def _umask() -> int:
     import os
     m = os.umask(0o022)
@@ -194,7 +211,7 @@ def _umask() -> int:
 
 
 def test_definitions_file_adds_changes_and_drops(results, tmp_path, rest_truth):
-    from bodycorr.measurements import measure
+    from bodycorr.measurements import default_definitions_path, measure
 
     user = {"format": "bodycorr-measurement-definitions", "version": 1, "measurements": {
         "knee_circumference_left": {"kind": "circumference", "at": {"joint": "l_knee"}, "normal": [0, 1, 0],
@@ -202,15 +219,19 @@ def test_definitions_file_adds_changes_and_drops(results, tmp_path, rest_truth):
         "waist_circumference": {"kind": "circumference", "at": {"between": [{"joint": "spine"}, {"joint": "neck"}],
                                                                 "t": 0.45}, "normal": [0, 1, 0]},
         "hand_span": {"kind": "distance", "points": [{"landmark": "l_hand"}, {"landmark": "r_hand"}]},
+        "calf_on_fit": {**json.loads(default_definitions_path().read_text())["measurements"]["calf_circumference_left"],
+                        "on": "fit"},
         "inseam": None}}
     path = tmp_path / "mine.json"
     path.write_text(json.dumps(user))
-    doc = measure(results["reach"], definitions_file=path)
+    doc = measure(results["walk"], definitions_file=path)
     m = doc["measurements"]
     assert "inseam" not in m and 0.25 < m["knee_circumference_left"] < 0.5
     assert m["waist_circumference"] > rest_truth["waist_circumference"] + 0.02  # changed: higher, not the narrowest
     assert m["hand_span"] > 0.8 and m["stature"] == pytest.approx(rest_truth["stature"], abs=0.002)
-    code, out, err = run_cli(["measure", results["reach"], "--definitions", path, "-q"])
+    # The calf's loop measured on the posed body itself (a knee bent by 40 degrees above it).
+    assert m["calf_on_fit"] == pytest.approx(rest_truth["calf_circumference_left"], abs=0.005)
+    code, out, err = run_cli(["measure", results["walk"], "--definitions", path, "-q"])
     assert code == 0 and json.loads(out)["measurements"]["hand_span"] == pytest.approx(m["hand_span"], abs=1e-5)
 
 
@@ -325,6 +346,26 @@ def test_bad_input_is_refused_in_one_line(results, tmp_path):
     assert notes.read_text() == "mine"
     assert sorted(p.name for p in results["walk"].iterdir()) == sorted(
         [".bodycorr-result", "correspondence.npz", "report.json"])   # nothing written into the result
+
+
+def test_the_template_of_a_result(default_template, tmp_path, rest_truth):
+    """``fit`` names its template by path: the default one is found on any machine; another one
+    must be given with --template (and must match the fit)."""
+    from bodycorr.assets import default_template_path
+
+    x = posture_params(POSTURES["walk"])
+    moved = write_skinned_result(tmp_path / "moved", default_template, x, name="/elsewhere/default.template.npz")
+    code, out, err = run_cli(["measure", moved, "-q"])
+    assert code == 0 and abs(json.loads(out)["measurements"]["stature"] - rest_truth["stature"]) < 0.002
+    other = write_skinned_result(tmp_path / "other", default_template, x, name="my-template")
+    code, _, err = run_cli(["measure", other])
+    assert code == 2 and "--template" in err
+    assert run_cli(["measure", other, "--template", default_template_path(), "-q"])[0] == 0
+    from fitting import remesh_template
+    from data_schema.template import save_template
+    small = save_template(remesh_template(default_template, 0.03), tmp_path / "small.template.npz")
+    code, _, err = run_cli(["measure", other, "--template", small])
+    assert code == 2 and "vertices" in err and len(err.strip().splitlines()) == 1
 
 
 def test_picture_shows_the_measurements(results, tmp_path):

@@ -14,6 +14,8 @@ from data_schema import load_scan, read_landmarks, scan_from_arrays
 from data_schema.errors import NotHumanError
 from data_schema.landmarks import MIRROR_PERMUTATION
 
+from test_fuzz_cli import run_cli
+
 
 @pytest.fixture(scope="module")
 def demo_result(tmp_path_factory):
@@ -164,3 +166,26 @@ def test_stages_posture_shape_for_survivors_dense_for_the_best(default_template)
     assert q["surface_distance_fit_to_scan_m"] < 0.002 and q["surface_distance_scan_to_fit_m"] < 0.002, q
     report = res.report()
     assert report["quality"] == q and len(report["posture_shape"]["coefficients"]) > 0
+
+
+def test_measure_the_demo_result_against_its_known_rest_body(demo_result, default_template):
+    """Issue 17 end to end: the demo scan (a synthetic body in a walking step, remeshed, noisy) through
+    ``correspond`` and ``measure``, against the same measurements of the body it was made from, in
+    the rest posture (the synthetic population's subject 0 of seed 0)."""
+    from bodycorr.measurements import definitions
+    from bodycorr.measurements.rest import RestBody
+    from bodycorr.measurements.take import take_all
+    from bodycorr.synth.population import _context, subject_shape
+
+    out, _, _, _ = demo_result
+    code, text, err = run_cli(["measure", out])
+    assert code == 0, err
+    got = json.loads(text)["measurements"]
+    ctx = _context()
+    v, j = ctx.model.body(subject_shape(ctx, 0, 0)[0])
+    t = default_template
+    truth = {n: x.value for n, x in take_all(definitions(), RestBody(v, t.faces, j, t.landmark_ids, t.weights)).items()}
+    errors = {n: abs(got[n] - truth[n]) for n in truth}
+    girths = [n for n in truth if n.endswith("circumference") or "_circumference_" in n]
+    assert abs(got["stature"] - truth["stature"]) < 0.02, errors
+    assert np.median([errors[n] for n in girths]) < 0.01, errors
