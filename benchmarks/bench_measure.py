@@ -11,15 +11,16 @@ subject ``all``.
 
 ``--reference``: what a perfect fit could give. On the FAUST registrations (the dataset's own
 alignments of the scans, one topology for all 50), one material ring per girth is defined on the
-subject's standing pose (a horizontal cut at a fraction of the height, the loop around an anchor
-placed from the landmarks) and measured, as the same vertices, in the subject's 10 postures (convex
-hull in the ring's least-squares plane, ``tape.carried_circumference``): the spread of the body's own
-girths across postures.
+subject's standing pose (a cut across the crotch-to-head direction at a fraction of the height, the
+loop around an anchor placed from the landmarks) and measured, as the same material points, in the
+subject's 10 postures (convex hull in the ring's least-squares plane, ``tape.carried_circumference``):
+the spread of the body's own girths across postures. ``--scape 0 9 ...`` does the same on SCAPE
+meshes (one topology by vertex index).
 
 Usage::
 
     OMP_NUM_THREADS=1 python benchmarks/bench_measure.py RESULTS [--json OUT.json] [--shared DIR]
-    OMP_NUM_THREADS=1 python benchmarks/bench_measure.py --reference
+    OMP_NUM_THREADS=1 python benchmarks/bench_measure.py --reference [--scape 0 5 9 18 27 36 45 54 63 70]
 """
 from __future__ import annotations
 
@@ -66,29 +67,45 @@ REFERENCE_RINGS = {"chest": (0.72, ("crotch",)), "waist": (0.62, ("crotch",)), "
                    "thigh_l": (0.43, ("crotch", "l_knee")), "calf_l": (0.20, ("l_knee", "l_heel"))}
 
 
-def registration_reference(shared: Path) -> dict:
-    """Per FAUST subject, mean and sd (cm) of each reference ring across its 10 registrations."""
-    import trimesh
-
+def ring_reference(meshes: list, landmark_ids) -> dict:
+    """Mean and sd (cm) of each reference ring, defined on ``meshes[0]`` (one topology by vertex index;
+    up from the crotch to the head landmark) and measured as the same material points on every mesh."""
     from bodycorr.measurements.tape import carried_circumference, circumference
-    from data_schema.landmark_io import read_vertex_id_table
     from data_schema.landmarks import LANDMARK_INDEX
 
+    v0, f0 = meshes[0]
+    up = v0[landmark_ids[LANDMARK_INDEX["head"]]] - v0[landmark_ids[LANDMARK_INDEX["crotch"]]]
+    up /= np.linalg.norm(up)
+    low, h = float(np.min(v0 @ up)), float(np.ptp(v0 @ up))
+    row = {}
+    for name, (f, anchors) in REFERENCE_RINGS.items():
+        a = np.mean([v0[landmark_ids[LANDMARK_INDEX[n]]] for n in anchors], axis=0)
+        a = a + (low + f * h - a @ up) * up
+        tape = circumference(v0, f0, a, up)
+        vals = [carried_circumference(tape, v0, f0, v)[0] for v, _ in meshes]
+        row[name] = (round(100 * float(np.mean(vals)), 2), round(100 * float(np.std(vals)), 2))
+    return row
+
+
+def registration_reference(shared: Path, scape: list[int] | None = None) -> dict:
+    """The reference rings per FAUST subject (its 10 registrations) and on SCAPE (``scape``: mesh
+    numbers, the first one defining the rings)."""
+    import trimesh
+
+    from data_schema.landmark_io import read_vertex_id_table
+
+    def load(p):
+        m = trimesh.load(p, process=False)
+        return np.asarray(m.vertices), np.asarray(m.faces)
+
     ids, _ = read_vertex_id_table(shared / "faust_dev/landmarks.json")
-    path = shared / "faust_dev" / "registrations" / "tr_reg_{:03d}.ply"
     out = {}
     for s in range(5):
-        base = trimesh.load(str(path).format(10 * s), process=False)
-        v0 = np.asarray(base.vertices)
-        low, h = v0[:, 1].min(), np.ptp(v0[:, 1])
-        poses = [np.asarray(trimesh.load(str(path).format(10 * s + p), process=False).vertices) for p in range(10)]
-        row = {}
-        for name, (f, anchors) in REFERENCE_RINGS.items():
-            a = np.mean([v0[ids[LANDMARK_INDEX[n]]] for n in anchors], axis=0)
-            tape = circumference(v0, base.faces, [a[0], low + f * h, a[2]], [0, 1, 0])
-            vals = [carried_circumference(tape, v0, base.faces, v)[0] for v in poses]
-            row[name] = (round(100 * float(np.mean(vals)), 2), round(100 * float(np.std(vals)), 2))
-        out[f"faust subject {s}"] = row
+        meshes = [load(shared / "faust_dev" / "registrations" / f"tr_reg_{10 * s + p:03d}.ply") for p in range(10)]
+        out[f"faust subject {s}"] = ring_reference(meshes, ids)
+    if scape:
+        sids, _ = read_vertex_id_table(shared / "scape/landmarks.json")
+        out["scape"] = ring_reference([load(shared / "scape" / f"mesh{k:03d}.ply") for k in scape], sids)
     return out
 
 
@@ -99,11 +116,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("results", type=Path, nargs="?")
     ap.add_argument("--reference", action="store_true", help="the registrations' own ring spreads (see above)")
+    ap.add_argument("--scape", type=int, nargs="*", default=None,
+                    help="with --reference: SCAPE mesh numbers to compare as well (the first defines the rings)")
     ap.add_argument("--json", type=Path, help="also write every measurement and the table here")
     ap.add_argument("--shared", type=Path, default=Path(os.environ.get("BODYCORR_SHARED_DATA", REPO.parent / "shared" / "data")))
     args = ap.parse_args(argv)
     if args.reference:
-        ref = registration_reference(args.shared)
+        ref = registration_reference(args.shared, args.scape)
         print("registrations: the same material ring across the 10 postures, mean +- sd (cm)")
         for subject, row in ref.items():
             print(subject.ljust(17) + "  ".join(f"{k} {m:.1f} +- {sd:.2f}" for k, (m, sd) in row.items()))
