@@ -118,10 +118,11 @@ def circumference(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, n
     if not pieces:
         return None
     hulls = [hull_of(p.reshape(-1, 3), origin, normal) for p in pieces]
-    # 1. the smallest single loop around the anchor;
+    # 1. the largest single loop around the anchor (the outer surface: a fold of the fit inside it
+    # can form a smaller loop around the anchor too);
     found = [(h[0].volume, k) for k, h in enumerate(hulls) if h is not None and _encloses(h[0])]
     if found:
-        chosen = [min(found)[1]]
+        chosen = [max(found)[1]]
     else:
         # 2. a loop broken into pieces (a cut restricted to some bones leaves gaps): the pieces nearest
         # to the anchor, joined one by one until together they enclose it;
