@@ -323,10 +323,11 @@ def _draw_panel(ax, panel: Panel, box_aspect: float = 1.5, cache: dict | None = 
 
 
 def render_panels(panels: Sequence[Panel], path, *, panel_size=(4, 6), dpi: int = 100,
-                  title: str | None = None) -> Path:
+                  title: str | None = None, metadata: dict | None = None) -> Path:
     """Draw panels side by side into one PNG file (written atomically) and return its path.
 
     The image is ``len(panels) * panel_size[0] * dpi`` by ``panel_size[1] * dpi`` pixels.
+    ``metadata``: PNG text entries (e.g. ``{"Software": ...}``), as matplotlib's ``savefig`` takes them.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -338,7 +339,9 @@ def render_panels(panels: Sequence[Panel], path, *, panel_size=(4, 6), dpi: int 
     w, h = panel_size
     fig = Figure(figsize=(w * len(panels), h), dpi=dpi)
     FigureCanvasAgg(fig)
-    top = 0.91 if title else 0.96
+    lines = title.count("\n") + 1 if title else 0
+    # One title line takes the top 9% of a 6-inch panel; each further line about 0.19 inch more.
+    top = 0.96 if not title else 0.91 if lines == 1 else 1.0 - (0.35 + 0.19 * lines) / h
     cache: dict = {}  # decimated meshes, shared by the panels of this call only
     for i, panel in enumerate(panels):
         ax = fig.add_axes((i / len(panels), 0.01, 1.0 / len(panels), top - 0.01))
@@ -346,7 +349,7 @@ def render_panels(panels: Sequence[Panel], path, *, panel_size=(4, 6), dpi: int 
     if title:
         fig.suptitle(title, fontsize=11, y=0.99, va="top")
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=dpi, format="png", facecolor="white")
+        fig.savefig(tmp, dpi=dpi, format="png", facecolor="white", metadata=metadata)
     return path
 
 
