@@ -1,4 +1,4 @@
-"""Rigid alignment helpers: orthogonal Procrustes (with or without reflection) and trimmed ICP."""
+"""Rigid alignment: orthogonal Procrustes (with or without reflection), generalised Procrustes, trimmed ICP."""
 from __future__ import annotations
 
 import numpy as np
@@ -51,3 +51,33 @@ def icp(points: np.ndarray, tree: cKDTree, reference: np.ndarray, iterations: in
             break
         prev = rms
     return r_tot, t_tot, rms
+
+
+def generalized_procrustes(shapes: np.ndarray, allow_reflection: bool = True, iterations: int = 8,
+                           tol: float = 1e-7) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]], np.ndarray]:
+    """Rigid generalised Procrustes: align every shape to their common mean, iterated.
+
+    Parameters
+    ----------
+    shapes : (M, L, 3) M corresponding point sets.
+    allow_reflection : also allow improper rotations (det -1).
+    iterations : at most this many rounds; tol : stop when the mean moves less than this.
+
+    Returns
+    -------
+    aligned : (M, L, 3) ``shapes[m] @ R_m + t_m``.
+    transforms : the M pairs ``(R_m (3, 3), t_m (3,))``.
+    reference : (L, 3) the mean the last round aligned to (the first shape to start with).
+    """
+    shapes = np.asarray(shapes, float)
+    ref = shapes[0]
+    aligned = shapes.copy()
+    transforms = [(np.eye(3), np.zeros(3))] * len(shapes)
+    for _ in range(iterations):
+        transforms = [procrustes(s, ref, allow_reflection=allow_reflection) for s in shapes]
+        aligned = np.stack([s @ r + t for s, (r, t) in zip(shapes, transforms)])
+        new = aligned.mean(axis=0)
+        if np.abs(new - ref).max() < tol:
+            break
+        ref = new
+    return aligned, transforms, ref

@@ -63,11 +63,9 @@ class ScanFeatures:
     scale : sqrt(surface area), meters.
     query_coords, query_descriptors, query_points : canonical coordinates (Q, 3), descriptors
         (Q, R) and snapped positions (Q, 3) of the query points (empty if none were given).
+    query_normals : (Q, 3) outward unit normals of the input mesh at the query points.
     sample_working : (N,) the sample's vertex ids in the working mesh (for :func:`add_queries`).
-    query_normals : (Q, 3) outward unit normals of the input mesh at the query points, or None
-        (features cached by older versions).
-    vertex_ids : (V,) the working-mesh vertices as indices into the input mesh, or None (then the
-        ``vertex_*`` fields are None too and prediction stays on the sample).
+    vertex_ids : (V,) the working-mesh vertices as indices into the input mesh.
     vertex_points : (V, 3) their positions, meters (input frame).
     vertex_coords : (V, 3) canonical coordinates of every working-mesh vertex (same frame as
         ``canonical.coords``).
@@ -84,13 +82,13 @@ class ScanFeatures:
     query_coords: np.ndarray
     query_descriptors: np.ndarray
     query_points: np.ndarray
-    sample_working: np.ndarray | None = None
-    query_normals: np.ndarray | None = None
-    vertex_ids: np.ndarray | None = None
-    vertex_points: np.ndarray | None = None
-    vertex_coords: np.ndarray | None = None
-    vertex_normals: np.ndarray | None = None
-    vertex_cell: np.ndarray | None = None
+    query_normals: np.ndarray
+    sample_working: np.ndarray
+    vertex_ids: np.ndarray
+    vertex_points: np.ndarray
+    vertex_coords: np.ndarray
+    vertex_normals: np.ndarray
+    vertex_cell: np.ndarray
 
 
 def disc_descriptors(dist_rows: np.ndarray, vertex_area: np.ndarray, radii_m: np.ndarray) -> np.ndarray:
@@ -136,7 +134,7 @@ def compute_features(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarra
     ft = ScanFeatures(sample_points=v[sv], sample_vertex=sv, canonical=canon, descriptors=desc,
                       normals=normals[sv], scale=scale, query_coords=np.zeros((0, 3)),
                       query_descriptors=np.zeros((0, len(params.radii))), query_points=np.zeros((0, 3)),
-                      sample_working=sample, vertex_ids=wm.to_scan.copy(), vertex_points=v[wm.to_scan],
+                      query_normals=np.zeros((0, 3)), sample_working=sample, vertex_ids=wm.to_scan.copy(), vertex_points=v[wm.to_scan],
                       vertex_normals=normals[wm.to_scan], **_vertex_fields(canon, rows))
     if query_points is not None and len(query_points):
         ft = _with_queries(ft, wm, solver, query_points, params, normals)
@@ -160,7 +158,7 @@ def _vertex_fields(canon: CanonicalForm, rows: np.ndarray, chunk: int = 1024) ->
 
 
 def _with_queries(ft: ScanFeatures, wm, solver, query_points, params: FeatureParams,
-                  normals: np.ndarray | None = None) -> ScanFeatures:
+                  normals: np.ndarray) -> ScanFeatures:
     from dataclasses import replace
 
     q = np.asarray(query_points, float)
@@ -170,7 +168,7 @@ def _with_queries(ft: ScanFeatures, wm, solver, query_points, params: FeaturePar
     # their rows read at the sample vertices (no need to keep the sample's own rows).
     qcoords = ft.canonical.extend(qrows[:, ft.sample_working].T)
     qdesc = disc_descriptors(qrows, wm.vertex_area, np.asarray(params.radii) * ft.scale)
-    qn = None if normals is None else np.asarray(normals, float)[wm.to_scan[qv]]
+    qn = np.asarray(normals, float)[wm.to_scan[qv]]
     return replace(ft, query_coords=qcoords, query_descriptors=qdesc, query_points=wm.vertices[qv],
                    query_normals=qn)
 
@@ -185,8 +183,6 @@ def add_queries(ft: ScanFeatures, vertices: np.ndarray, faces: np.ndarray, query
     """
     from data_schema.scan import vertex_normals
 
-    if ft.sample_working is None:
-        raise ValueError("these features have no working-mesh sample ids; recompute them")
     wm = working_mesh(np.asarray(vertices, float), np.asarray(faces, np.int64), params.max_vertices)
     if ft.sample_working.max() >= len(wm.vertices) or not np.allclose(
             np.asarray(vertices, float)[wm.to_scan[ft.sample_working]], ft.sample_points):
@@ -199,36 +195,35 @@ def add_queries(ft: ScanFeatures, vertices: np.ndarray, faces: np.ndarray, query
 # ------------------------------------------------------------------------------------------------
 # Cache
 
+#: Version of the cached feature record; part of every cache key, so an entry written by another
+#: version is never read (it is recomputed under the new key). Bump it whenever the fields or their
+#: meaning change.
+FEATURE_CACHE_VERSION = 2
+
+#: The array fields of :class:`ScanFeatures` (the canonical form and the scale are stored apart).
 _FIELDS = ("sample_points", "sample_vertex", "descriptors", "normals", "query_coords", "query_descriptors",
-           "query_points")
+           "query_points", "query_normals", "sample_working", "vertex_ids", "vertex_points", "vertex_coords",
+           "vertex_normals", "vertex_cell")
+#: Per-vertex float fields stored as float32: enough for positions, coordinates and normals, half the size.
+_FLOAT32 = ("vertex_points", "vertex_coords", "vertex_normals")
 
 
 def features_to_arrays(ft: ScanFeatures) -> dict[str, np.ndarray]:
+    """The arrays of ``ft`` for one NPZ (see :func:`features_from_arrays`)."""
     c = ft.canonical
-    out = {k: getattr(ft, k) for k in _FIELDS}
-    if ft.sample_working is not None:
-        out["sample_working"] = ft.sample_working
-    for k in ("query_normals", "vertex_ids", "vertex_points", "vertex_coords", "vertex_normals",
-              "vertex_cell"):
-        val = getattr(ft, k)
-        if val is not None:
-            # per-vertex floats as float32: enough for positions, coordinates and normals, half the size
-            out[k] = val.astype(np.float32) if k in ("vertex_points", "vertex_coords", "vertex_normals") else val
+    out = {k: getattr(ft, k).astype(np.float32) if k in _FLOAT32 else getattr(ft, k) for k in _FIELDS}
     out.update(c_coords=c.coords, c_eigvals=c.eigvals, c_eigvecs=c.eigvecs, c_sq_mean=c.sq_mean,
                scale=np.array(ft.scale))
     return out
 
 
 def features_from_arrays(a) -> ScanFeatures:
+    """:class:`ScanFeatures` from a mapping of arrays written by :func:`features_to_arrays`
+    (KeyError if a field is missing)."""
     scale = float(a["scale"])
     canon = CanonicalForm(coords=a["c_coords"], eigvals=a["c_eigvals"], eigvecs=a["c_eigvecs"],
                           sq_mean=a["c_sq_mean"], scale=scale)
-    names = getattr(a, "files", a)
-    sw = np.asarray(a["sample_working"]) if "sample_working" in names else None
-    opt = {k: np.asarray(a[k]) for k in ("query_normals", "vertex_ids", "vertex_points", "vertex_coords",
-                                         "vertex_normals", "vertex_cell") if k in names}
-    return ScanFeatures(canonical=canon, scale=scale, sample_working=sw, **opt,
-                        **{k: np.asarray(a[k]) for k in _FIELDS})
+    return ScanFeatures(canonical=canon, scale=scale, **{k: np.asarray(a[k]) for k in _FIELDS})
 
 
 class FeatureCache:
@@ -249,30 +244,24 @@ class FeatureCache:
         p = Path(mesh_path)
         st = p.stat()
         h = hashlib.sha1()
-        h.update(json.dumps([str(p.resolve()), st.st_size, int(st.st_mtime), params.key()]).encode())
+        h.update(json.dumps([FEATURE_CACHE_VERSION, str(p.resolve()), st.st_size, int(st.st_mtime),
+                             params.key()]).encode())
         if query_points is not None:
             h.update(np.round(np.asarray(query_points, float), 6).tobytes())
         return h.hexdigest()[:20]
 
-    def get(self, mesh_path, params: FeatureParams, compute, query_points=None,
-            need: tuple[str, ...] = ()) -> ScanFeatures:
-        """Cached features of ``mesh_path``; ``compute()`` makes them when missing.
-
-        ``need``: optional fields (e.g. ``vertex_coords``) the caller requires; an entry written by
-        an older version without them is recomputed and replaced.
-        """
+    def get(self, mesh_path, params: FeatureParams, compute, query_points=None) -> ScanFeatures:
+        """Cached features of ``mesh_path``; ``compute()`` makes them when missing."""
         k = self.key(mesh_path, params, query_points)
-        if k in self._mem and all(getattr(self._mem[k], n) is not None for n in need):
+        if k in self._mem:
             return self._mem[k]
         file = self.directory / f"{k}.npz" if self.directory else None
         if file is not None and file.is_file():
             try:
                 with np.load(file) as a:
                     ft = features_from_arrays(a)
-                if all(getattr(ft, n) is not None for n in need):
-                    self._mem[k] = ft
-                    return ft
-                log.debug("cache entry %s lacks %s: recomputing", file, need)
+                self._mem[k] = ft
+                return ft
             except (OSError, KeyError, ValueError):
                 log.warning("ignoring unreadable cache file %s", file)
         ft = compute()

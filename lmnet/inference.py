@@ -24,13 +24,6 @@ import networkx as nx
 import numpy as np
 
 
-def _graph(n: int, pairwise: dict) -> nx.Graph:
-    g = nx.Graph()
-    g.add_nodes_from(range(n))
-    g.add_edges_from(pairwise.keys())
-    return g
-
-
 def min_fill_order(n: int, edges) -> list[int]:
     """A min-fill elimination order (ties: fewest neighbours, then lowest index)."""
     adj = {i: set() for i in range(n)}

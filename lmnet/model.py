@@ -46,7 +46,7 @@ from data_schema.atomic import atomic_path
 from data_schema.errors import CorruptFileError, InputError, MissingFileError, SchemaError
 from data_schema.landmarks import LANDMARK_NAMES, MIRROR_PERMUTATION, N_LANDMARKS
 
-from .alignment import icp, procrustes
+from .alignment import generalized_procrustes, icp, procrustes
 from .canonical import FLIPS
 from .chirality import chirality
 from .extremes import ExtremeParams, edge_graph, refine_extremes
@@ -131,9 +131,9 @@ class _CondGauss:
     cov: np.ndarray
 
     @classmethod
-    def fit(cls, n: np.ndarray, d: np.ndarray, floor: float, shrink: float = 0.1) -> "_CondGauss":
+    def fit(cls, n: np.ndarray, d: np.ndarray, floor: float, covariance: str = "fixed") -> "_CondGauss":
         z = np.c_[n, d]
-        s = _shrunk_cov(z, shrink)
+        s = _covariance(z, covariance)
         snn, snd, sdd = s[:3, :3], s[:3, 3:], s[3:, 3:] + 1e-3 * np.eye(3)
         gain = snd @ np.linalg.inv(sdd)
         return cls(z[:, :3].mean(axis=0), z[:, 3:].mean(axis=0), gain, snn - gain @ snd.T + floor * np.eye(3))
@@ -146,25 +146,37 @@ class _CondGauss:
 ORIENT_FLOOR = 0.02
 
 
-def _with_query_normals(ft: ScanFeatures, item) -> ScanFeatures:
-    """``ft`` with the item's mesh normals at its query points (features cached without them)."""
-    from dataclasses import replace
+#: Covariance estimators of the model's Gaussians (``LandmarkModel.covariance``): ``fixed`` keeps
+#: the sample covariance with its off-diagonal part shrunk by ``FIXED_SHRINK``; ``ledoit_wolf``
+#: and ``oas`` shrink it towards the same target (its diagonal) by an amount scikit-learn's
+#: estimators choose from the data.
+COVARIANCES = ("fixed", "ledoit_wolf", "oas")
+FIXED_SHRINK = 0.1
 
-    scan = item.load_scan()
-    _, idx = cKDTree(scan.vertices).query(ft.query_points)
-    return replace(ft, query_normals=np.asarray(scan.normals, float)[idx])
 
-
-def _shrunk_cov(x: np.ndarray, shrink: float) -> np.ndarray:
-    """Sample covariance of the rows of ``x``, its off-diagonal part shrunk by ``shrink`` (0 for one row)."""
+def _covariance(x: np.ndarray, method: str = "fixed") -> np.ndarray:
+    """(D, D) covariance of the rows of ``x`` (N, D) by ``method`` (:data:`COVARIANCES`; zeros for one row)."""
     x = np.asarray(x, float)
-    cov = np.cov(x, rowvar=False) if len(x) > 1 else np.zeros((x.shape[1], x.shape[1]))
-    return (1 - shrink) * cov + shrink * np.diag(np.diag(cov))
+    if len(x) < 2:
+        return np.zeros((x.shape[1], x.shape[1]))
+    if method == "fixed":
+        cov = np.cov(x, rowvar=False)
+        return (1 - FIXED_SHRINK) * cov + FIXED_SHRINK * np.diag(np.diag(cov))
+    from sklearn.covariance import OAS, LedoitWolf
+
+    # On standardised columns, so the shrinkage target (a scaled identity of the correlations) is
+    # the covariance's own diagonal, as for ``fixed``: the coordinates, descriptor radii and normal
+    # components have variances that differ by orders of magnitude, and a scaled identity of the
+    # raw covariance would erase them.
+    sd = x.std(axis=0)
+    sd = np.where(sd > 0, sd, 1.0)
+    corr = {"ledoit_wolf": LedoitWolf, "oas": OAS}[method]().fit((x - x.mean(axis=0)) / sd).covariance_
+    return corr * np.outer(sd, sd)
 
 
-def _fit_gauss(x: np.ndarray, floor: float, shrink: float = 0.1) -> _Gauss:
+def _fit_gauss(x: np.ndarray, floor: float, covariance: str = "fixed") -> _Gauss:
     x = np.asarray(x, float)
-    return _Gauss(x.mean(axis=0), _shrunk_cov(x, shrink) + floor * np.eye(x.shape[1]))
+    return _Gauss(x.mean(axis=0), _covariance(x, covariance) + floor * np.eye(x.shape[1]))
 
 
 @dataclass
@@ -200,6 +212,7 @@ class LandmarkModel:
     elbows : with ``extremes``, also move the elbows along the arm to their expected geodesic
         distance from the refined fingertip (:mod:`lmnet.limbs`); geometry and one constant of
         the synthetic population, so older model files use it too.
+    covariance : estimator of every Gaussian's covariance at training (:data:`COVARIANCES`).
     inference : ``numpy`` (max-sum, fast) or ``pgmpy`` (reference junction tree).
     seed : for the reference-cloud subsample.
     train_features : feature parameters for the training meshes (default: ``features``). A smaller
@@ -223,53 +236,45 @@ class LandmarkModel:
     extremes: bool = True
     elbows: bool = True
     mirror_augment: bool = True
+    covariance: str = "fixed"
     inference: str = "numpy"
     seed: int = 0
     train_features: FeatureParams | None = None
 
     def __post_init__(self):
         self.graph = load_graph(self.graph)
+        if self.covariance not in COVARIANCES:
+            raise InputError(f"unknown covariance estimator {self.covariance!r}",
+                             hint=f"one of {', '.join(COVARIANCES)}")
         self.info_: dict = {}
         self.orient_cond_: dict[int, _CondGauss] | None = None
         self.orient_: list[_Gauss] | None = None
 
     # ------------------------------------------------------------------ training
     def item_features(self, item, cache: FeatureCache | None = None, landmarks: bool = True,
-                      params: FeatureParams | None = None, for_prediction: bool = True) -> ScanFeatures:
-        """Features of a database item (with its landmarks as query points), cached if a cache is given.
-
-        ``for_prediction``: the features will be predicted on, so cached entries of older versions
-        without the per-vertex fields of the sub-sample refinement are recomputed (training does
-        not need them).
-        """
+                      params: FeatureParams | None = None) -> ScanFeatures:
+        """Features of a database item (with its landmarks as query points), cached if a cache is given."""
         params = params or self.features
-        need = ("vertex_coords",) if for_prediction and self.dense_candidates > 0 else ()
-
-        def load():
-            return item.load_scan()
 
         def compute_base():
-            scan = load()
+            scan = item.load_scan()
             return compute_features(scan.vertices, scan.faces, scan.normals, params)
 
         if not landmarks:
-            return compute_base() if cache is None else cache.get(item.mesh, params, compute_base, need=need)
+            return compute_base() if cache is None else cache.get(item.mesh, params, compute_base)
         q = item.landmarks_m
         if cache is None:
-            scan = load()
+            scan = item.load_scan()
             return compute_features(scan.vertices, scan.faces, scan.normals, params, query_points=q)
 
         def compute_with_queries():
             # Sample features are cached on their own (shared with prediction-only runs); the
             # landmarks only add one heat solve each.
-            base = cache.get(item.mesh, params, compute_base, need=need)
-            if base.sample_working is None:
-                scan = load()
-                return compute_features(scan.vertices, scan.faces, scan.normals, params, query_points=q)
-            scan = load()
+            base = cache.get(item.mesh, params, compute_base)
+            scan = item.load_scan()
             return add_queries(base, scan.vertices, scan.faces, q, params, normals=scan.normals)
 
-        return cache.get(item.mesh, params, compute_with_queries, query_points=q, need=need)
+        return cache.get(item.mesh, params, compute_with_queries, query_points=q)
 
     def fit(self, database, cache: FeatureCache | None = None, progress: bool = False) -> "LandmarkModel":
         """Learn from a :class:`~data_schema.database.LandmarkDatabase` (or any iterable of items)."""
@@ -279,9 +284,8 @@ class LandmarkModel:
         if len(items) < 2:
             raise InputError(f"a landmark model needs at least 2 training meshes, got {len(items)}")
         params = self.train_features or self.features
-        feats = [self.item_features(it, cache, params=params, for_prediction=False) for it in tqdm(items, desc="training features", disable=not progress,
-                                                             unit="mesh")]
-        feats = [ft if ft.query_normals is not None else _with_query_normals(ft, it) for ft, it in zip(feats, items)]
+        feats = [self.item_features(it, cache, params=params)
+                 for it in tqdm(items, desc="training features", disable=not progress, unit="mesh")]
         self.info_ = {"n_train": len(items), "database": getattr(database, "name", ""),
                       "train_n_samples": params.n_samples}
         return self.fit_features(feats)
@@ -293,9 +297,6 @@ class LandmarkModel:
         clouds = [f.canonical.coords for f in feats]
         if lms.shape[1] != N_LANDMARKS:
             raise InputError("training features must have the 14 landmarks as query points")
-        if any(f.query_normals is None for f in feats):
-            raise InputError("training features lack the normals at the landmarks",
-                             hint="recompute them (compute_features with normals, or LandmarkModel.fit)")
         orient, limbs = [], []
         for f in feats:
             frame = body_frame(f.query_points)
@@ -310,17 +311,7 @@ class LandmarkModel:
             orient = np.concatenate([orient, orient[:, MIRROR_PERMUTATION] * MIRROR_SIGNS])
             limbs = np.concatenate([limbs, limbs[:, MIRROR_PERMUTATION] * MIRROR_SIGNS])
             clouds = clouds + [c * refl for c in clouds]
-        # Generalised Procrustes (rigid, reflections allowed) of the landmark sets.
-        ref = lms[0]
-        aligned = lms.copy()
-        transforms = [(np.eye(3), np.zeros(3))] * len(lms)
-        for _ in range(8):
-            transforms = [procrustes(l, ref, allow_reflection=True) for l in lms]
-            aligned = np.stack([l @ r + t for l, (r, t) in zip(lms, transforms)])
-            new = aligned.mean(axis=0)
-            if np.abs(new - ref).max() < 1e-7:
-                break
-            ref = new
+        aligned, transforms, ref = generalized_procrustes(lms, allow_reflection=True)
         # Express the common frame along the mean layout's principal axes, centred (cosmetic, stable).
         c0 = ref.mean(axis=0)
         _, _, vt = np.linalg.svd(ref - c0)
@@ -330,11 +321,12 @@ class LandmarkModel:
         aligned = (aligned - c0) @ rot
         self.mean_ = aligned.mean(axis=0)
         floor_loc = (0.015) ** 2
-        self.loc_ = [_fit_gauss(aligned[:, l], floor_loc) for l in range(N_LANDMARKS)]
-        self.desc_ = [_fit_gauss(descs[:, l], 2e-3) for l in range(N_LANDMARKS)]
-        self.edge_ = [_fit_gauss(aligned[:, j] - aligned[:, i], floor_loc) for i, j in self.graph.edges]
-        self.orient_ = [_fit_gauss(orient[:, l], ORIENT_FLOOR) for l in range(N_LANDMARKS)]
-        self.orient_cond_ = ({l: _CondGauss.fit(orient[:, l], limbs[:, l], ORIENT_FLOOR) for l in LIMB_PARTNER_INDEX}
+        cv = self.covariance
+        self.loc_ = [_fit_gauss(aligned[:, l], floor_loc, cv) for l in range(N_LANDMARKS)]
+        self.desc_ = [_fit_gauss(descs[:, l], 2e-3, cv) for l in range(N_LANDMARKS)]
+        self.edge_ = [_fit_gauss(aligned[:, j] - aligned[:, i], floor_loc, cv) for i, j in self.graph.edges]
+        self.orient_ = [_fit_gauss(orient[:, l], ORIENT_FLOOR, cv) for l in range(N_LANDMARKS)]
+        self.orient_cond_ = ({l: _CondGauss.fit(orient[:, l], limbs[:, l], ORIENT_FLOOR, cv) for l in LIMB_PARTNER_INDEX}
                              if self.orient_limbs and len(orient) > 3 else None)
         rng = np.random.default_rng(self.seed)
         pooled = np.concatenate([((c @ r + t) - c0) @ rot for c, (r, t) in zip(clouds, transforms)])
@@ -384,7 +376,7 @@ class LandmarkModel:
             chosen, value = self._solve(x, ft.descriptors)
             first.append((flip, x, chosen, value))
         ranked = sorted(range(len(first)), key=lambda k: -self._score(ft, *first[k][2:]))
-        dense_tree = cKDTree(ft.vertex_coords) if self.dense_candidates > 0 and ft.vertex_coords is not None else None
+        dense_tree = cKDTree(ft.vertex_coords) if self.dense_candidates > 0 else None
         if self.extremes and mesh is not None:
             mesh_v = np.asarray(mesh[0], float)
             graph = edge_graph(mesh_v, mesh[1])
@@ -464,15 +456,8 @@ class LandmarkModel:
         dv = ft.descriptors[ft.vertex_cell[cand]]           # (14, k, R)
         frame = body_frame(ft.sample_points[chosen])
         use_orient = self.orient_weight > 0 and orient_g is not None and frame is not None
-        unary = []
-        for l in range(N_LANDMARKS):
-            u = self.desc_weight * self.desc_[l].logpdf(dv[l]) + self.loc_weight * self.loc_[l].logpdf(xv[l])
-            if use_orient:
-                u = u + self.orient_weight * orient_g[l].logpdf(oriented_normals(ft.vertex_normals[cand[l]], frame))
-            unary.append(u)
-        pairwise = {(i, j): self.edge_weight * self.edge_[e].logpdf(xv[j][None, :, :] - xv[i][:, None, :])
-                    for e, (i, j) in enumerate(self.graph.edges)}
-        a, value = self._map(unary, pairwise)
+        on = oriented_normals(ft.vertex_normals[cand], frame) if use_orient else None
+        a, value = self._map(*self._tables(xv, dv, on, orient_g))
         w = cand[np.arange(N_LANDMARKS), a]
         vids = ft.vertex_ids[w]
         return ft.vertex_points[w], ft.vertex_normals[w], vids, float(value)
@@ -491,16 +476,34 @@ class LandmarkModel:
         k = min(self.k_, len(x))
         _, cand = tree.query(self.mean_, k=k)
         cand = np.asarray(cand).reshape(N_LANDMARKS, k)
-        unary = [self.desc_weight * self.desc_[l].logpdf(desc[cand[l]])
-                 + self.loc_weight * self.loc_[l].logpdf(x[cand[l]]) for l in range(N_LANDMARKS)]
+        on = None
         if orient is not None:
-            gauss = orient_g if orient_g is not None else self.orient_
-            unary = [u + self.orient_weight * gauss[l].logpdf(orient[cand[l]]) for l, u in enumerate(unary)]
-        pairwise = {}
-        for e, (i, j) in enumerate(self.graph.edges):
-            off = x[cand[j]][None, :, :] - x[cand[i]][:, None, :]
-            pairwise[(i, j)] = self.edge_weight * self.edge_[e].logpdf(off)
-        return cand, unary, pairwise
+            on = orient[cand]
+            orient_g = orient_g if orient_g is not None else self.orient_
+        return (cand, *self._tables(x[cand], desc[cand], on, orient_g))
+
+    def _tables(self, xc: np.ndarray, dc: np.ndarray, oc: np.ndarray | None = None,
+                orient_g: list[_Gauss] | None = None) -> tuple[list[np.ndarray], dict]:
+        """Log-potential tables of the Markov network over given candidates.
+
+        Parameters
+        ----------
+        xc : (14, K, 3) the candidates' canonical coordinates (aligned to the model's frame).
+        dc : (14, K, R) their descriptors.
+        oc : (14, K, 3) their oriented normals, or None (no oriented-normal term).
+        orient_g : the 14 oriented-normal Gaussians to score ``oc`` with (with ``oc``).
+
+        Returns
+        -------
+        unary : 14 arrays (K,); pairwise : ``{(i, j): (K, K)}`` over the graph's edges.
+        """
+        unary = [self.desc_weight * self.desc_[l].logpdf(dc[l]) + self.loc_weight * self.loc_[l].logpdf(xc[l])
+                 for l in range(N_LANDMARKS)]
+        if oc is not None:
+            unary = [u + self.orient_weight * orient_g[l].logpdf(oc[l]) for l, u in enumerate(unary)]
+        pairwise = {(i, j): self.edge_weight * self.edge_[e].logpdf(xc[j][None, :, :] - xc[i][:, None, :])
+                    for e, (i, j) in enumerate(self.graph.edges)}
+        return unary, pairwise
 
     def _solve(self, x: np.ndarray, desc: np.ndarray, orient: np.ndarray | None = None,
                orient_g: list[_Gauss] | None = None) -> tuple[np.ndarray, float]:
@@ -529,7 +532,8 @@ class LandmarkModel:
                 "orient_rounds": self.orient_rounds, "orient_limbs": self.orient_cond_ is not None,
                 "dense_candidates": self.dense_candidates, "refine": self.refine, "refine_options": self.refine_options,
                 "extremes": self.extremes, "elbows": self.elbows,
-                "mirror_augment": self.mirror_augment, "seed": self.seed, "info": self.info_,
+                "mirror_augment": self.mirror_augment, "covariance": self.covariance, "seed": self.seed,
+                "info": self.info_,
                 "landmark_order": list(LANDMARK_NAMES)}
 
     def save(self, path: str | Path) -> Path:
@@ -587,7 +591,8 @@ class LandmarkModel:
                 orient_limbs=header.get("orient_limbs", False),
                 dense_candidates=header.get("dense_candidates", 60), refine=header["refine"], refine_options=header.get("refine_options", 4),
                 extremes=header.get("extremes", True), elbows=header.get("elbows", True),
-                mirror_augment=header["mirror_augment"], seed=header["seed"])
+                mirror_augment=header["mirror_augment"], covariance=header.get("covariance", "fixed"),
+                seed=header["seed"])
         m.info_ = header.get("info", {})
         m.mean_ = arr["mean"]
         m.loc_ = [_Gauss(mu, c) for mu, c in zip(arr["loc_mean"], arr["loc_cov"])]

@@ -52,6 +52,8 @@ def main() -> int:
     ap.add_argument("--train-samples", type=int, default=300,
                     help="sample size for the training meshes (prediction keeps the model default)")
     ap.add_argument("--cache", help="feature cache folder")
+    ap.add_argument("--covariance", default="fixed", choices=("fixed", "ledoit_wolf", "oas"),
+                    help="covariance estimator of the model's Gaussians")
     ap.add_argument("--limit", type=int, help="train on the first N items only")
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
@@ -73,7 +75,8 @@ def main() -> int:
         db = db[: args.limit]
     check_synthetic(db)
     t = time.perf_counter()
-    model = LandmarkModel(graph=args.graph, train_features=FeatureParams(n_samples=args.train_samples))
+    model = LandmarkModel(graph=args.graph, train_features=FeatureParams(n_samples=args.train_samples),
+                          covariance=args.covariance)
     model.fit(db, cache=FeatureCache(args.cache) if args.cache else None, progress=True)
     model.info_.update({"database": "bodycorr synth", "synth": synth_info[0] if len(synth_info) == 1 else synth_info,
                         "trained_by": "tools/train_default_model.py", "seconds": round(time.perf_counter() - t)})

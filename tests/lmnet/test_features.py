@@ -1,6 +1,4 @@
 """Per-vertex fields of the features (for the sub-sample refinement) and the feature cache."""
-from dataclasses import replace
-
 import numpy as np
 
 from lmnet import FeatureCache, compute_features
@@ -33,26 +31,42 @@ def test_vertex_fields_extend_the_sample(faust, small_params, tmp_path):
     assert np.array_equal(back.vertex_cell, ft.vertex_cell)
 
 
-def test_cache_recomputes_entries_without_needed_fields(faust, small_params, tmp_path):
+def test_cache_key_carries_the_format_version(faust, small_params, tmp_path, monkeypatch):
+    """An entry written by another feature-cache version is never read: it is recomputed."""
+    import lmnet.features as features
+
     item = faust["tr_reg_003"]
     scan = item.load_scan()
     full = compute_features(scan.vertices, scan.faces, scan.normals, small_params)
-    old = replace(full, vertex_ids=None, vertex_points=None, vertex_coords=None, vertex_normals=None, vertex_cell=None)
     calls = []
 
-    def compute_old():
-        calls.append("old")
-        return old
-
-    def compute_full():
-        calls.append("full")
+    def compute():
+        calls.append(1)
         return full
 
-    cache = FeatureCache(tmp_path)
-    assert cache.get(item.mesh, small_params, compute_old).vertex_coords is None
-    fresh = FeatureCache(tmp_path)          # a later run reading the older entry from disk
-    assert fresh.get(item.mesh, small_params, compute_full).vertex_coords is None   # not needed: reused
-    got = fresh.get(item.mesh, small_params, compute_full, need=("vertex_coords",))
-    assert got.vertex_coords is not None and calls == ["old", "full"]
-    assert FeatureCache(tmp_path).get(item.mesh, small_params, compute_old, need=("vertex_coords",)).vertex_coords is not None
-    assert calls == ["old", "full"]
+    FeatureCache(tmp_path).get(item.mesh, small_params, compute)
+    got = FeatureCache(tmp_path).get(item.mesh, small_params, compute)     # read back from disk
+    assert len(calls) == 1 and np.allclose(got.vertex_coords, full.vertex_coords, atol=1e-5)
+    old_key = FeatureCache.key(item.mesh, small_params)
+    monkeypatch.setattr(features, "FEATURE_CACHE_VERSION", features.FEATURE_CACHE_VERSION + 1)
+    assert FeatureCache.key(item.mesh, small_params) != old_key
+    FeatureCache(tmp_path).get(item.mesh, small_params, compute)
+    assert len(calls) == 2 and len(list(tmp_path.glob("*.npz"))) == 2
+
+
+def test_cache_entries_lacking_a_field_are_recomputed(faust, small_params, tmp_path):
+    """Every ScanFeatures field is required: a cache file without one is not used."""
+    item = faust["tr_reg_003"]
+    scan = item.load_scan()
+    full = compute_features(scan.vertices, scan.faces, scan.normals, small_params)
+    arrays = features_to_arrays(full)
+    arrays.pop("vertex_cell")
+    np.savez(tmp_path / f"{FeatureCache.key(item.mesh, small_params)}.npz", **arrays)
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return full
+
+    got = FeatureCache(tmp_path).get(item.mesh, small_params, compute)
+    assert calls == [1] and np.array_equal(got.vertex_cell, full.vertex_cell)
