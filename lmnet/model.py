@@ -26,8 +26,9 @@ extension, the descriptor of the vertex's nearest sample, the vertex normal), an
 solved once more. Last, when the mesh is at hand (always in :meth:`predict`), the tip landmarks
 (head top, middle-finger tips, toe tips, backs of the heels) are moved to the surface extreme
 their definition names, within a geodesic neighbourhood of the prediction
-(:mod:`lmnet.extremes`), and the elbows are moved along the arm to their expected geodesic
-distance from the fingertip (:mod:`lmnet.limbs`); both after the ranking, so the ranking and the
+(:mod:`lmnet.extremes`), the elbows and knees are moved along the limb to their expected geodesic
+distance from the fingertip and the heel, and the crotch to the front of the saddle between the
+legs (:mod:`lmnet.limbs`); all after the ranking, so the ranking and the
 automatic choice are those of the network alone. The 8 options are ranked by
 ``score = map_score + chirality_weight * chirality`` where ``chirality`` (see
 :mod:`lmnet.chirality`) tells the body from its mirror image using the surface's orientation.
@@ -50,7 +51,7 @@ from .alignment import generalized_procrustes, icp, procrustes
 from .canonical import FLIPS
 from .chirality import chirality
 from .extremes import ExtremeParams, edge_graph, refine_extremes
-from .limbs import place_elbows, surface_scale
+from .limbs import place_crotch, place_elbows, place_knees, surface_scale
 from .features import FeatureCache, FeatureParams, ScanFeatures, add_queries, compute_features
 from .graph import LandmarkGraph, graph_from_edges, load_graph
 from .inference import elimination_width, map_max_sum, map_pgmpy, min_fill_order
@@ -213,6 +214,12 @@ class LandmarkModel:
         distance from the refined fingertip (:mod:`lmnet.limbs`); geometry and one constant of
         the synthetic population, so older model files use it too.
     covariance : estimator of every Gaussian's covariance at training (:data:`COVARIANCES`).
+    knees : with ``extremes``, also move the knees along the leg to their expected geodesic
+        distance from the refined heel (:func:`lmnet.limbs.place_knees`). Its constant is the
+        template's knee on the flexion axis, so model files that do not say (trained on the
+        template's earlier, raised knee) leave it off.
+    crotch : with ``extremes``, also move the crotch to the front end of the saddle between the
+        legs (:func:`lmnet.limbs.place_crotch`); geometry only, so older model files use it too.
     inference : ``numpy`` (max-sum, fast) or ``pgmpy`` (reference junction tree).
     seed : for the reference-cloud subsample.
     train_features : feature parameters for the training meshes (default: ``features``). A smaller
@@ -235,6 +242,8 @@ class LandmarkModel:
     refine_options: int = 4
     extremes: bool = True
     elbows: bool = True
+    knees: bool = True
+    crotch: bool = True
     mirror_augment: bool = True
     covariance: str = "fixed"
     inference: str = "numpy"
@@ -402,6 +411,10 @@ class LandmarkModel:
                 pts, vids = refine_extremes(mesh_v, graph, pts, vids, ExtremeParams())
                 if self.elbows:
                     pts, vids = place_elbows(mesh_v, graph, scale, pts, vids)
+                if self.knees:
+                    pts, vids = place_knees(mesh_v, graph, scale, pts, vids)
+                if self.crotch:
+                    pts, vids = place_crotch(mesh_v, graph, pts, vids)
             options.append(LandmarkOption(points=pts.copy(), score=float(value + self.chirality_weight * chi),
                                           flip=flip.copy(), vertex_ids=vids.copy(),
                                           map_score=float(value), chirality=chi))
@@ -531,7 +544,7 @@ class LandmarkModel:
                 "orient_weight": self.orient_weight if self.orient_ is not None else 0.0,
                 "orient_rounds": self.orient_rounds, "orient_limbs": self.orient_cond_ is not None,
                 "dense_candidates": self.dense_candidates, "refine": self.refine, "refine_options": self.refine_options,
-                "extremes": self.extremes, "elbows": self.elbows,
+                "extremes": self.extremes, "elbows": self.elbows, "knees": self.knees, "crotch": self.crotch,
                 "mirror_augment": self.mirror_augment, "covariance": self.covariance, "seed": self.seed,
                 "info": self.info_,
                 "landmark_order": list(LANDMARK_NAMES)}
@@ -591,6 +604,7 @@ class LandmarkModel:
                 orient_limbs=header.get("orient_limbs", False),
                 dense_candidates=header.get("dense_candidates", 60), refine=header["refine"], refine_options=header.get("refine_options", 4),
                 extremes=header.get("extremes", True), elbows=header.get("elbows", True),
+                knees=header.get("knees", False), crotch=header.get("crotch", True),
                 mirror_augment=header["mirror_augment"], covariance=header.get("covariance", "fixed"),
                 seed=header["seed"])
         m.info_ = header.get("info", {})

@@ -1,5 +1,5 @@
-"""Tip landmarks moved to the surface extremes (lmnet.extremes), elbows placed along the arm
-(lmnet.limbs), alone and inside LandmarkModel."""
+"""Tip landmarks moved to the surface extremes (lmnet.extremes), elbows placed along the arm and
+the crotch between the legs (lmnet.limbs), alone and inside LandmarkModel."""
 import numpy as np
 import pytest
 from scipy.sparse.csgraph import dijkstra
@@ -10,12 +10,14 @@ from data_schema.landmarks import LANDMARK_INDEX
 from data_schema.scan import load_scan
 from lmnet import LandmarkModel
 from lmnet.extremes import EXTREME_LANDMARKS, edge_graph, extreme_direction, refine_extremes
-from lmnet.limbs import ELBOW_FROM_TIP, place_elbows, surface_scale
+from lmnet.limbs import ELBOW_FROM_TIP, KNEE_FROM_HEEL, place_crotch, place_elbows, place_knees, surface_scale
 
 TIPS = [LANDMARK_INDEX[n] for n in EXTREME_LANDMARKS]
 OTHERS = [i for i in range(14) if i not in TIPS]
 ELBOWS = [LANDMARK_INDEX["r_elbow"], LANDMARK_INDEX["l_elbow"]]
 HANDS = [LANDMARK_INDEX["r_hand"], LANDMARK_INDEX["l_hand"]]
+KNEES = [LANDMARK_INDEX["r_knee"], LANDMARK_INDEX["l_knee"]]
+HEELS = [LANDMARK_INDEX["r_heel"], LANDMARK_INDEX["l_heel"]]
 #: How far (m, geodesically) the elbows are slid up the arm.
 SLIDE = 0.08
 UNMOVED = [i for i in OTHERS if i not in ELBOWS]
@@ -96,34 +98,66 @@ def test_neighbourhood_is_geodesic(shared_data):
     assert np.linalg.norm(pts[hand] - tip) < 0.006
 
 
-@pytest.mark.parametrize("body", ["synthetic demo body", "FAUST tr_reg_047"])
-def test_elbows_slid_along_the_arm_come_back(body, shared_data):
-    """Elbows slid 8 cm up the arm (towards the shoulder) come back down the arm: the placement
-    averages the given distance from the fingertip with the expected one, so it takes back about
-    half of such a shift (less the body's own deviation from the constant)."""
+@pytest.mark.parametrize("body, limb, keep", [("synthetic demo body", "arm", 0.75), ("FAUST tr_reg_047", "arm", 0.75),
+                                              ("synthetic demo body", "leg", 0.9)])
+def test_joints_slid_along_the_limb_come_back(body, limb, keep, shared_data):
+    """Elbows (knees) slid 8 cm up the limb, away from the fingertip (heel), come back down it: the
+    placement averages the given distance from the tip with the expected one, so it takes back
+    about half of such a shift, less the body's own deviation from the constant. The knee's
+    constant holds less well (the demo body's legs are 10% off it, FAUST tr_reg_047's 14-20%: no
+    knee case there), so only a tenth of the shift is asked back for the knees."""
+    joints, tips, constant, place = ((ELBOWS, HANDS, ELBOW_FROM_TIP, place_elbows) if limb == "arm"
+                                     else (KNEES, HEELS, KNEE_FROM_HEEL, place_knees))
     scan, truth = _demo_body() if body.startswith("synthetic") else _faust_body()
     graph = edge_graph(scan.vertices, scan.faces)
     scale = surface_scale(scan.vertices, scan.faces)
     _, vid = cKDTree(scan.vertices).query(truth)
-    dist = dijkstra(graph, directed=False, indices=vid[HANDS])
+    dist = dijkstra(graph, directed=False, indices=vid[tips])
     # the constant holds on this body to within 12% (it is what makes the placement work)
-    own = dist[[0, 1], vid[ELBOWS]]
-    assert np.all(np.abs(own / scale - ELBOW_FROM_TIP) < 0.12 * ELBOW_FROM_TIP), own / scale
+    own = dist[[0, 1], vid[joints]]
+    assert np.all(np.abs(own / scale - constant) < 0.12 * constant), own / scale
     moved = vid.copy()
-    for row, e in enumerate(ELBOWS):
+    for row, e in enumerate(joints):
         ring = np.flatnonzero(np.abs(dist[row] - (own[row] + SLIDE)) < 0.005)
         moved[e] = ring[np.argmin(np.linalg.norm(scan.vertices[ring] - truth[e], axis=1))]
     start = scan.vertices[moved]
-    pts, ids = place_elbows(scan.vertices, graph, scale, start, moved)
-    assert np.array_equal(pts[[i for i in range(14) if i not in ELBOWS]],
-                          start[[i for i in range(14) if i not in ELBOWS]])
+    pts, ids = place(scan.vertices, graph, scale, start, moved)
+    assert np.array_equal(pts[[i for i in range(14) if i not in joints]],
+                          start[[i for i in range(14) if i not in joints]])
     assert np.array_equal(scan.vertices[ids], pts)
-    for row, e in enumerate(ELBOWS):
+    for row, e in enumerate(joints):
         got = dist[row, ids[e]]
-        target = 0.5 * (ELBOW_FROM_TIP * scale + dist[row, moved[e]])
+        target = 0.5 * (constant * scale + dist[row, moved[e]])
         assert abs(got - target) < 0.005                       # on the ring at the averaged distance
-        # along the arm (distance from the fingertip) the error shrinks by at least a quarter
-        assert abs(got - own[row]) < 0.75 * abs(dist[row, moved[e]] - own[row]), (got, own[row])
+        # along the limb (distance from the tip) the error shrinks (by at least a quarter for the elbows)
+        assert abs(got - own[row]) < keep * abs(dist[row, moved[e]] - own[row]), (got, own[row])
+
+
+def test_crotch_goes_to_the_saddle_between_the_legs():
+    """From anywhere within 7 cm of the true crotch (in front, behind, beside), the crotch goes to
+    one point, the front of the saddle between the legs: within 25 mm of the demo body's truth (its
+    generator's rule, the front end of the perineum); only the crotch moves."""
+    from lmnet.orientation import body_frame
+
+    scan, truth = _demo_body()
+    v = scan.vertices
+    graph = edge_graph(v, scan.faces)
+    _, vid = cKDTree(v).query(truth)
+    c = LANDMARK_INDEX["crotch"]
+    dist = dijkstra(graph, directed=False, indices=[vid[c]], limit=0.08)[0]
+    frame = body_frame(truth)
+    ring = np.flatnonzero((dist > 0.03) & (dist < 0.07))
+    starts = [ring[np.argmax(v[ring] @ frame[2])], ring[np.argmin(v[ring] @ frame[2])], ring[np.argmax(v[ring] @ frame[0])]]
+    got = set()
+    for k in starts:
+        start = vid.copy()
+        start[c] = k
+        assert np.linalg.norm(v[k] - truth[c]) > 0.03
+        pts, ids = place_crotch(v, graph, v[start], start)
+        assert np.array_equal(np.delete(ids, c), np.delete(start, c))
+        assert np.linalg.norm(pts[c] - truth[c]) < 0.025
+        got.add(int(ids[c]))
+    assert len(got) == 1
 
 
 def test_model_refines_tips_on_held_out_faust(trained, faust, feature_cache):
