@@ -20,7 +20,8 @@ KNEES = [LANDMARK_INDEX["r_knee"], LANDMARK_INDEX["l_knee"]]
 HEELS = [LANDMARK_INDEX["r_heel"], LANDMARK_INDEX["l_heel"]]
 #: How far (m, geodesically) the elbows are slid up the arm.
 SLIDE = 0.08
-UNMOVED = [i for i in OTHERS if i not in ELBOWS]
+#: Landmarks no refinement moves: shoulders (the tips, elbows, knees and crotch are placed by geometry).
+UNMOVED = [i for i in OTHERS if i not in ELBOWS + [LANDMARK_INDEX[n] for n in ("r_knee", "l_knee", "crotch")]]
 #: How far (m, geodesically) each tip is moved back from its true place before refining.
 SHIFT = (0.035, 0.045)
 
@@ -161,14 +162,14 @@ def test_crotch_goes_to_the_saddle_between_the_legs():
 
 
 def test_model_refines_tips_on_held_out_faust(trained, faust, feature_cache):
-    """On held-out FAUST bodies: the tips get better, the elbows no worse, the other landmarks
-    and the ranking stay."""
+    """On held-out FAUST bodies: the tips get better, the elbows and the crotch no worse, the
+    shoulders and the ranking stay."""
     plain = LandmarkModel(graph=trained.graph, features=trained.features, n_candidates=trained.n_candidates,
                           extremes=False)
     for k in ("mean_", "loc_", "desc_", "edge_", "orient_", "orient_cond_", "ref_cloud_"):
         setattr(plain, k, getattr(trained, k))
     plain._prepare()
-    tip_before, tip_after, elbow_before, elbow_after = [], [], [], []
+    tip_before, tip_after, elbow_before, elbow_after, crotch_before, crotch_after = [], [], [], [], [], []
     for name in ("tr_reg_040", "tr_reg_043", "tr_reg_046"):
         item = faust[name]
         scan = item.load_scan()
@@ -187,19 +188,24 @@ def test_model_refines_tips_on_held_out_faust(trained, faust, feature_cache):
         tip_after.append(np.linalg.norm(b[0].points - item.landmarks_m, axis=1)[TIPS])
         elbow_before.append(np.linalg.norm(a[0].points - item.landmarks_m, axis=1)[ELBOWS])
         elbow_after.append(np.linalg.norm(b[0].points - item.landmarks_m, axis=1)[ELBOWS])
+        crotch_before.append(np.linalg.norm(a[0].points - item.landmarks_m, axis=1)[LANDMARK_INDEX["crotch"]])
+        crotch_after.append(np.linalg.norm(b[0].points - item.landmarks_m, axis=1)[LANDMARK_INDEX["crotch"]])
     assert np.mean(elbow_after) < np.mean(elbow_before) + 0.005, (elbow_before, elbow_after)
+    assert np.mean(crotch_after) < np.mean(crotch_before) + 0.005, (crotch_before, crotch_after)
     tip_before, tip_after = np.array(tip_before), np.array(tip_after)
     assert tip_after.mean() < tip_before.mean() - 0.005, (tip_before.mean(0), tip_after.mean(0))
     assert tip_after.mean() < 0.02, tip_after.mean(0)
 
 
-def test_extremes_flag_survives_save_and_load(trained, tmp_path):
+def test_refinement_flags_survive_save_and_load(trained, tmp_path):
     off = LandmarkModel(graph=trained.graph, features=trained.features, n_candidates=trained.n_candidates,
-                        extremes=False, elbows=False)
+                        extremes=False, elbows=False, knees=False, crotch=False, covariance="fixed")
     for k in ("mean_", "loc_", "desc_", "edge_", "orient_", "orient_cond_", "ref_cloud_"):
         setattr(off, k, getattr(trained, k))
     off._prepare()
     loaded = LandmarkModel.load(off.save(tmp_path / "off.lmnet.npz"))
-    assert loaded.extremes is False and loaded.elbows is False
+    assert not (loaded.extremes or loaded.elbows or loaded.knees or loaded.crotch)
+    assert loaded.covariance == "fixed"
     loaded = LandmarkModel.load(trained.save(tmp_path / "on.lmnet.npz"))
-    assert loaded.extremes is True and loaded.elbows is True
+    assert loaded.extremes and loaded.elbows and loaded.knees and loaded.crotch
+    assert loaded.covariance == trained.covariance == "oas"
