@@ -32,7 +32,9 @@ def test_generalized_procrustes_brings_moved_copies_together(reflect_every):
     assert np.allclose(aligned[3], shapes[3] @ transforms[3][0] + transforms[3][1])
     assert all(abs(abs(np.linalg.det(r)) - 1) < 1e-9 for r, _ in transforms)
     # the mean shape is the base up to one rigid motion (pairwise distances agree)
-    d = lambda x: np.linalg.norm(x[:, None] - x[None], axis=2)   # noqa: E731
+    def d(x):
+        return np.linalg.norm(x[:, None] - x[None], axis=2)
+
     assert np.abs(d(ref) - d(base)).max() < 0.02
 
 

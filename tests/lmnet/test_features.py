@@ -33,7 +33,7 @@ def test_vertex_fields_extend_the_sample(faust, small_params, tmp_path):
 
 def test_cache_key_carries_the_format_version(faust, small_params, tmp_path, monkeypatch):
     """An entry written by another feature-cache version is never read: it is recomputed."""
-    import lmnet.features as features
+    from lmnet import features
 
     item = faust["tr_reg_003"]
     scan = item.load_scan()
