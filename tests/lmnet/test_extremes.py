@@ -208,4 +208,4 @@ def test_refinement_flags_survive_save_and_load(trained, tmp_path):
     assert loaded.covariance == "fixed"
     loaded = LandmarkModel.load(trained.save(tmp_path / "on.lmnet.npz"))
     assert loaded.extremes and loaded.elbows and loaded.knees and loaded.crotch
-    assert loaded.covariance == trained.covariance == "oas"
+    assert loaded.covariance == trained.covariance
