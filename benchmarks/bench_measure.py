@@ -119,7 +119,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scape", type=int, nargs="*", default=None,
                     help="with --reference: SCAPE mesh numbers to compare as well (the first defines the rings)")
     ap.add_argument("--json", type=Path, help="also write every measurement and the table here")
-    ap.add_argument("--shared", type=Path, default=Path(os.environ.get("BODYCORR_SHARED_DATA", REPO.parent / "shared" / "data")))
+    ap.add_argument("--shared", type=Path,
+                    default=Path(os.environ.get("BODYCORR_SHARED_DATA", REPO.parent / "shared" / "data")))
     args = ap.parse_args(argv)
     if args.reference:
         ref = registration_reference(args.shared, args.scape)
@@ -156,9 +157,11 @@ def main(argv=None) -> int:
         table[subject] = {"scans": len(ids), "mean_cm": dict(zip(names, np.round(100 * np.nanmean(a, 0), 2))),
                           "sd_cm": dict(zip(names, np.round(100 * np.nanstd(a, 0), 2))),
                           "max_minus_min_cm": dict(zip(names, np.round(100 * (np.nanmax(a, 0) - np.nanmin(a, 0)), 2))),
-                          "missing": {n: int(np.isnan(a[:, k]).sum()) for k, n in enumerate(names) if np.isnan(a[:, k]).any()},
+                          "missing": {n: int(np.isnan(a[:, k]).sum()) for k, n in enumerate(names)
+                                      if np.isnan(a[:, k]).any()},
                           "standing_height_cm": None if standing is None else round(100 * standing, 2),
-                          "stature_of_standing_pose_cm": None if stature_standing is None else round(100 * stature_standing, 2),
+                          "stature_of_standing_pose_cm": (None if stature_standing is None
+                                                          else round(100 * stature_standing, 2)),
                           "mean_stature_minus_standing_cm": None if standing is None else
                           round(100 * (np.nanmean(a[:, names.index("stature")]) - standing), 2)}
     short = {n: n.replace("_circumference", "").replace("_left", "_l").replace("_right", "_r") for n in names}
