@@ -33,9 +33,10 @@ from . import skeleton as sk
 #: 17 flat directions.
 QUATERNION_NORM_WEIGHT = 1.0
 #: Weight (meters of root-mean-square vertex distance per unit of quaternion distance) pulling each bone's
-#: rotation relative to its parent towards none. Several skeletons skin a body almost equally well (a hip bone turned 45 degrees
-#: about its own axis with the thigh turned back leaves the leg where it was); the least-turned one
-#: is chosen, because rest-posing through a strongly turned blend inflates the surface it blends.
+#: rotation relative to its parent towards none. Several skeletons skin a body almost equally well (a
+#: hip bone turned 45 degrees about its own axis with the thigh turned back leaves the leg where it
+#: was); the least-turned one is chosen, because rest-posing through a strongly turned blend inflates
+#: the surface it blends.
 ROTATION_REGULARIZER = 0.0005
 #: Vertices (an even subsample) the skeleton is fitted to.
 MAX_POINTS = 3000
