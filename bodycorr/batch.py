@@ -72,11 +72,10 @@ from data_schema.result import jsonable
 from data_schema.result_folder import (TMP_INFIX, check_output_folder, is_bodycorr_folder, make_temporary_folder,
                                        marker_kind, publish, remove_folder, write_marker)
 from data_schema.result_folder import shape_distance_m as _shape_distance_m
+from data_schema.scan import SCAN_SUFFIXES
 
 log = logging.getLogger(__name__)
 
-#: Scan file suffixes picked up when a folder is given.
-SCAN_SUFFIXES = (".ply", ".obj", ".off", ".stl")
 #: The job that runs by default.
 DEFAULT_JOB = "bodycorr.pipeline:correspond_file"
 #: Loads the template and the landmark model once per worker for the default job.

@@ -1,8 +1,10 @@
 """Scans: loading, validation and repair of triangle meshes of human bodies.
 
-:func:`load_scan` reads PLY, OBJ, OFF and STL files and returns a :class:`Scan` in **meters**, in
-the file's own frame, with what was repaired listed in ``Scan.report``. Anything it cannot repair
-raises an :class:`~data_schema.errors.InputError` subclass with a one-line message.
+:func:`load_scan` reads the files of :data:`SCAN_SUFFIXES` (PLY, OBJ, OFF, STL, glTF/GLB meshes; PLY,
+OBJ and XYZ point clouds, whose surface is reconstructed by :mod:`data_schema.reconstruct`) and returns
+a :class:`Scan` in **meters**, in the file's own frame, with what was repaired listed in
+``Scan.report``. Anything it cannot repair raises an :class:`~data_schema.errors.InputError` subclass
+with a one-line message.
 """
 from __future__ import annotations
 
@@ -18,7 +20,10 @@ from .units import HUMAN_EXTENT_M, UNIT_SCALE, detect_units, normalize_units
 
 log = logging.getLogger(__name__)
 
-SCAN_SUFFIXES = (".ply", ".obj", ".off", ".stl")
+#: The scan files bodycorr reads (the one list: the commands, the batch and the viewer use it).
+SCAN_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".glb", ".gltf", ".xyz")
+#: How the accepted inputs are named to users (error hints, --help).
+SCAN_FORMATS_TEXT = "a PLY, OBJ, OFF, STL, GLB or glTF triangle mesh, or a PLY, OBJ or XYZ point cloud"
 
 
 @dataclass(frozen=True, eq=False)
@@ -32,7 +37,9 @@ class Scan:
     normals : float64 (n, 3), unit outward vertex normals.
     units : the file's units ('m', 'cm', 'mm', 'in'); outputs are written back in them.
     source_ids : int64 (n,), index of each vertex in the file as read (before debris and
-        unreferenced vertices were removed), so results can be mapped back to the user's vertices.
+        unreferenced vertices were removed), so results can be mapped back to the user's vertices;
+        for a surface reconstructed from a point cloud, the index of the file's point nearest each
+        vertex (``meta["reconstructed"]`` is then True).
     path : the file it came from ('' for arrays).
     report : what was repaired or noticed, one sentence each.
     """
@@ -84,6 +91,58 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return n / length[:, None]
 
 
+@dataclass(frozen=True)
+class PointCloud:
+    """Points read from a file without faces: (k, 3) positions and, when the file has them, normals."""
+
+    points: np.ndarray
+    normals: np.ndarray | None = None
+
+
+def _file_normals(path: Path, count: int) -> np.ndarray | None:
+    """The per-point normals a PLY or XYZ point cloud stores (trimesh drops them), or None.
+
+    pymeshlab reads them; an OBJ's ``vn`` lines belong to face corners, so points without faces have none.
+    """
+    if path.suffix.lower() not in (".ply", ".xyz"):
+        return None
+    import pymeshlab
+
+    try:
+        ms = pymeshlab.MeshSet()
+        ms.load_new_mesh(str(path))
+        m = ms.current_mesh()
+        if m.vertex_number() != count:
+            return None
+        n = np.asarray(m.vertex_normal_matrix(), dtype=np.float64)
+    except pymeshlab.PyMeshLabException:
+        return None
+    return n if np.all(np.linalg.norm(n, axis=1) > 1e-12) else None
+
+
+def _weld_close_vertices(mesh, distance: float):
+    """``mesh`` with vertices closer than ``distance`` merged (first of each group kept).
+
+    trimesh's merge rounds coordinates, which splits pairs straddling a rounding step, and pymeshlab's
+    merge works in float32; pairs from a k-d tree joined into groups have neither problem."""
+    import scipy.sparse as sp
+    import trimesh
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    v = np.asarray(mesh.vertices, dtype=np.float64)
+    pairs = cKDTree(v).query_pairs(distance, output_type="ndarray")
+    if len(pairs) == 0:
+        return mesh
+    graph = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(v), len(v)))
+    _, label = connected_components(graph, directed=False)
+    _, first, inverse = np.unique(label, return_index=True, return_inverse=True)
+    order = np.argsort(first)  # groups in the order of their first vertex: the file's order is kept
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    return trimesh.Trimesh(v[np.sort(first)], rank[inverse][np.asarray(mesh.faces)], process=False)
+
+
 def _read_mesh(path: Path):
     import trimesh
 
@@ -110,22 +169,32 @@ def _read_mesh(path: Path):
         raise CorruptFileError(f"cannot be read as {path.suffix[1:].upper()} ({type(e).__name__}: {e})".strip(),
                                path=path, hint="check that the file is complete and a valid mesh") from None
     if isinstance(loaded, trimesh.Scene):
-        geoms = [g for g in loaded.geometry.values()]
-        meshes = [g for g in geoms if isinstance(g, trimesh.Trimesh)]
+        # A glTF/GLB (or multi-object) scene: its meshes placed by their node transforms, in one mesh.
+        geoms = loaded.dump()
+        meshes = [g for g in geoms if isinstance(g, trimesh.Trimesh) and len(g.faces)]
         if not meshes:
-            if any(isinstance(g, trimesh.PointCloud) for g in geoms):
-                raise PointCloudError("holds a point cloud with no faces", path=path,
-                                      hint="bodycorr needs a triangle mesh; reconstruct a surface first (e.g. screened Poisson)")
+            clouds = [g for g in geoms if isinstance(g, trimesh.PointCloud)]
+            if clouds:
+                return PointCloud(np.concatenate([np.asarray(c.vertices, float) for c in clouds]))
             raise EmptyMeshError("holds no mesh", path=path)
         loaded = trimesh.util.concatenate(meshes) if len(meshes) > 1 else meshes[0]
-    if isinstance(loaded, trimesh.PointCloud):
-        raise PointCloudError("holds a point cloud with no faces", path=path,
-                              hint="bodycorr needs a triangle mesh; reconstruct a surface first (e.g. screened Poisson)")
+        if len(meshes) > 1:
+            # Parts exported as separate meshes share their seams' positions (to float32 round-off after
+            # their node transforms), not their vertices: weld them.
+            loaded = _weld_close_vertices(loaded, SEAM_WELD * float(np.ptp(loaded.vertices, axis=0).max()))
+            loaded.metadata["bodycorr_note"] = f"{len(meshes)} meshes of the scene were joined"
+    if isinstance(loaded, trimesh.PointCloud) or (isinstance(loaded, trimesh.Trimesh) and len(loaded.faces) == 0
+                                                  and len(loaded.vertices)):
+        points = np.asarray(loaded.vertices, dtype=np.float64)
+        return PointCloud(points, _file_normals(path, len(points)))
     if not isinstance(loaded, trimesh.Trimesh):
         raise UnsupportedFormatError(f"holds a {type(loaded).__name__}, not a triangle mesh", path=path)
     return loaded
 
 
+#: Seam vertices of a scene's meshes closer than this share of the extent (~2 micrometres on a body)
+#: are one vertex.
+SEAM_WELD = 1e-6
 #: More vertices outside every face than this share flags the scan (real scans: none).
 MAX_LOOSE_VERTEX_SHARE = 0.05
 #: Total length of open (one-face) edges over the largest extent above which the scan is flagged.
@@ -193,7 +262,7 @@ def load_scan(path: str | Path, units: str = "auto") -> Scan:
         raise MissingFileError(f"cannot be read ({e.strerror or e})", path=path) from None
     if path.suffix.lower() not in SCAN_SUFFIXES:
         raise UnsupportedFormatError(f"unsupported format '{path.suffix}'", path=path,
-                                     hint="give a PLY, OBJ, OFF or STL triangle mesh")
+                                     hint=f"give {SCAN_FORMATS_TEXT}")
     try:
         with open(path, "rb") as fh:
             head = fh.read(1)
@@ -202,15 +271,31 @@ def load_scan(path: str | Path, units: str = "auto") -> Scan:
     if not head:
         raise EmptyMeshError("is empty (0 bytes)", path=path)
     mesh = _read_mesh(path)
-    n_read = len(mesh.vertices)  # before a triangle soup is welded
+    n_read = len(mesh.points if isinstance(mesh, PointCloud) else mesh.vertices)  # before a soup is welded
+    declared_v, declared = _declared_counts(path)
+    if isinstance(mesh, PointCloud):
+        if path.suffix.lower() == ".ply" and declared_v is not None and n_read < declared_v:
+            raise CorruptFileError(f"is truncated: it declares {declared_v} vertices and holds {n_read}",
+                                   path=path, hint="the file is incomplete; copy or export it again")
+        if path.suffix.lower() in (".obj", ".xyz"):
+            # Text without faces: an OBJ mesh cut short in its vertex list reads as a point cloud; the
+            # sign of the cut is a last line without its newline (writers end every line).
+            with open(path, "rb") as fh:
+                fh.seek(-1, 2)
+                if fh.read(1) not in (b"\n", b"\r"):
+                    raise CorruptFileError("has no faces and ends mid-line: the file looks cut short", path=path,
+                                           hint="copy or export it again (a point cloud's last line ends with a newline)")
+        return scan_from_arrays(mesh.points, None, units=units, path=str(path), normals=mesh.normals)
     report = []
+    note = mesh.metadata.get("bodycorr_note")
+    if note:
+        report.append(note)
     if len(mesh.faces) and len(mesh.vertices) >= 3 * len(mesh.faces):
         # A triangle soup (STL always is): weld coincident corners so the surface is connected.
         mesh.merge_vertices(merge_tex=True, merge_norm=True)
         report.append("coincident vertices of a triangle soup were welded (vertex ids are not the file's)")
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64)
-    declared_v, declared = _declared_counts(path)
     # PLY and OFF declare their counts: fewer elements than declared is a file cut short (trimesh
     # reads what is there without complaint). Polygons split into triangles only add faces.
     if path.suffix.lower() in (".ply", ".off"):
@@ -225,20 +310,34 @@ def load_scan(path: str | Path, units: str = "auto") -> Scan:
     return scan_from_arrays(vertices, faces, units=units, path=str(path), report=report)
 
 
-def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", report=None) -> Scan:
-    """Validate and repair arrays as :func:`load_scan` does (vertices in ``units``)."""
+def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", report=None,
+                     normals=None) -> Scan:
+    """Validate and repair arrays as :func:`load_scan` does (vertices in ``units``).
+
+    ``faces`` None or empty: ``vertices`` are a point cloud (``normals`` (k, 3) optional) whose surface
+    :func:`data_schema.reconstruct.reconstruct_surface` reconstructs first.
+    """
     name = path or "<arrays>"
     report = list(report or [])
     try:
         v = np.asarray(vertices, dtype=np.float64)
-        f = np.asarray(faces)
+        f = np.asarray(faces if faces is not None else np.zeros((0, 3), np.int64))
     except (ValueError, TypeError) as e:  # ragged lists, non-numbers
         raise CorruptFileError(f"vertices or faces are not a numeric array ({e})", path=name) from None
     if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0:
         raise EmptyMeshError("has no vertices", path=name)
+    nearest_point, n_points = None, 0
     if f.size == 0:
-        raise PointCloudError(f"has {len(v)} points but no faces", path=name,
-                              hint="bodycorr needs a triangle mesh; reconstruct a surface first (e.g. screened Poisson)")
+        from .reconstruct import reconstruct_surface
+
+        try:
+            rec = reconstruct_surface(v, normals)
+        except ValueError as e:
+            raise PointCloudError(f"is a point cloud of {len(v)} points whose surface cannot be reconstructed: {e}",
+                                  path=name, hint="give a triangle mesh or a denser point cloud of the body") from None
+        n_points = len(v)
+        v, f, nearest_point = rec.vertices, rec.faces, rec.nearest_point
+        report += list(rec.notes)
     if f.ndim != 2 or f.shape[1] < 3:
         raise CorruptFileError(f"faces have shape {f.shape}, expected (m, 3)", path=name)
     if f.shape[1] > 3:  # fan-triangulate polygons given as arrays
@@ -284,7 +383,7 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
     in_faces = np.zeros(len(v), bool)
     in_faces[f.ravel()] = True
     loose = 1.0 - in_faces.mean()
-    if loose > MAX_LOOSE_VERTEX_SHARE:
+    if loose > MAX_LOOSE_VERTEX_SHARE and nearest_point is None:  # trimmed reconstructions leave some
         report.append(f"warning: {100 * loose:.0f}% of the vertices are in no face: the file may be truncated")
     # Connected components (through shared vertices): keep the largest by area, report debris.
     import scipy.sparse as sp
@@ -319,7 +418,10 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
         remap[source_ids] = np.arange(len(source_ids))
         f = remap[f]
         v = v[source_ids]
-        report.append(f"{n_unref} unreferenced or debris vertices were dropped")
+        if nearest_point is None:
+            report.append(f"{n_unref} unreferenced or debris vertices were dropped")
+    if nearest_point is not None:
+        source_ids = nearest_point[source_ids]
     # Units.
     if units == "auto" or units is None:
         u = detect_units(v, path=name)
@@ -351,7 +453,8 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
     for line in report:
         log.info("%s: %s", name, line)
     return Scan(vertices=np.ascontiguousarray(v), faces=np.ascontiguousarray(f), normals=normals, units=u,
-                source_ids=source_ids, path=path, report=tuple(report))
+                source_ids=source_ids, path=path, report=tuple(report),
+                meta={"reconstructed": True, "input_points": n_points} if nearest_point is not None else {})
 
 
 def _orient_outward(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, str]:

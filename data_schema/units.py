@@ -13,8 +13,11 @@ _ALIASES = {
     "mm": "mm", "millimeter": "mm", "millimeters": "mm", "millimetre": "mm", "millimetres": "mm",
     "in": "in", "inch": "in", "inches": "in",
 }
-#: The largest extent (bounding-box diagonal's biggest side) a human in any posture can have, in meters.
-HUMAN_EXTENT_M = (0.5, 2.5)
+#: The largest extent (bounding box's biggest side) a human in any posture can have, in meters. Low end:
+#: the fit's shortest person (1.40 m standing, fitting.posture) kneeling on the heels is ~0.8 m tall
+#: (sitting height ~0.52 of the stature plus the folded legs); anything smaller would be fitted at
+#: the height bound, so a 0.5 m "body" is refused here with a hint to --units instead.
+HUMAN_EXTENT_M = (0.75, 2.5)
 
 
 def normalize_units(units: str) -> str:
@@ -26,7 +29,7 @@ def normalize_units(units: str) -> str:
 
 
 def detect_units(vertices: np.ndarray, path: object | None = None) -> str:
-    """Units in which a human body of this extent is 0.5-2.5 m in its largest dimension.
+    """Units in which a human body of this extent is 0.75-2.5 m (:data:`HUMAN_EXTENT_M`) in its largest dimension.
 
     The candidates m, in, cm, mm have scale ratios 39.4, 2.54 and 10, so the ranges overlap a little;
     where two fit, the one that puts the extent nearest 1.7 m (a typical standing height) wins.
@@ -38,7 +41,9 @@ def detect_units(vertices: np.ndarray, path: object | None = None) -> str:
         if HUMAN_EXTENT_M[0] <= e <= HUMAN_EXTENT_M[1]:
             fits.append((abs(np.log(e / 1.7)), unit))
     if not fits:
+        lo, hi = HUMAN_EXTENT_M
         raise UnitsError(
-            f"a body whose largest extent is {extent:g} file units is not 0.5-2.5 m tall in m, cm, mm or inches",
-            path=path, hint="pass --units if the scale is right, or check that the file is a human body")
+            f"a body whose largest extent is {extent:g} file units ({extent:g} m in meters) is not "
+            f"{lo:g}-{hi:g} m tall in m, cm, mm or inches",
+            path=path, hint="give the file's units with --units m|cm|mm|in, or rescale the scan to a person's size")
     return min(fits)[1]

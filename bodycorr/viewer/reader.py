@@ -53,6 +53,7 @@ from data_schema.errors import InputError, MissingFileError
 from data_schema.result_folder import inside
 from data_schema.result_folder import shape_distance_m as _shape_distance_m
 from data_schema.units import UNIT_SCALE, detect_units, normalize_units
+from data_schema.scan import SCAN_SUFFIXES
 
 log = logging.getLogger(__name__)
 
@@ -190,7 +191,7 @@ def find_scan_path(folder: Path, report: dict, scan: str | Path | None = None) -
                 tried.append(f"{value} (outside the result folder: not read; pass --scan to show it)")
             else:
                 candidates.append(p)
-    for suffix in (".ply", ".obj", ".off", ".stl"):
+    for suffix in SCAN_SUFFIXES:
         own = inside(folder, f"scan{suffix}")  # a link to a file elsewhere is not the folder's
         if own is not None:
             candidates.append(own)

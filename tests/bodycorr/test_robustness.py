@@ -2,7 +2,7 @@
 traceback or a hang, through ``bodycorr correspond`` and ``bodycorr batch``.
 
 Cases (generated from real FAUST bodies in a scratch folder): truncated and corrupt PLY/OBJ/OFF, NaN
-and infinite coordinates, a zero-area mesh, a point cloud, a sphere and a box (not human: they must be
+and infinite coordinates, a zero-area mesh, a face-less OBJ cut mid-line, a sphere and a box (not human: they must be
 refused or flagged, not "fitted"), two bodies in one file, a body in millimetres, one lying on its
 side, and a 640k-vertex body (a real body subdivided), which must finish within the timeout.
 """
@@ -47,7 +47,9 @@ def make_bad_files(shared_data, folder: Path) -> dict[str, tuple[Path, str]]:
     cases: dict[str, tuple[bytes, str, str]] = {}
     cases["truncated_ply"] = (ply[: int(len(ply) * 0.6)], ".ply", "CorruptFileError")
     first_f = obj.index("\nf ")
-    cases["truncated_obj"] = (obj[: first_f // 2].encode(), ".obj", "PointCloudError")  # cut in the vertices
+    cut = obj[: first_f // 2]
+    cut = cut if not cut.endswith("\n") else cut[:-3]  # ends mid-line, as a file cut short does
+    cases["truncated_obj"] = (cut.encode(), ".obj", "CorruptFileError")  # cut in the vertices
     cases["truncated_off"] = (off[: int(len(off) * 0.4)].encode(), ".off", "CorruptFileError")
     header_end = ply.index(b"end_header\n") + len(b"end_header\n")
     rng = np.random.default_rng(7)
@@ -66,7 +68,6 @@ def make_bad_files(shared_data, folder: Path) -> dict[str, tuple[Path, str]]:
     flat[:, 2] = 3 * flat[:, 0]  # ... and on a line: every triangle has zero area
     cases["zero_area"] = (trimesh.Trimesh(flat, body.faces, process=False).export(file_type="ply"), ".ply",
                           "EmptyMeshError")
-    cases["point_cloud"] = (trimesh.PointCloud(body.vertices).export(file_type="ply"), ".ply", "PointCloudError")
     out = {}
     for name, (raw, suffix, expected) in cases.items():
         p = folder / f"{name}{suffix}"

@@ -69,7 +69,7 @@ def test_units_override_and_unknown(tmp_path):
     m.export(path)
     assert load_scan(path, units="m").units == "m"
     # Given units set the scale, but not to an impossible body: 1.7 "cm" tall is refused (issue 14).
-    with pytest.raises(errors.UnitsError, match="not the 0.5-2.5 m of a person"):
+    with pytest.raises(errors.UnitsError, match="not the 0.75-2.5 m of a person"):
         load_scan(path, units="centimeters")
     m.apply_scale(100.0)
     m.export(path)
@@ -100,7 +100,7 @@ def test_empty_and_unsupported(tmp_path):
     with pytest.raises(errors.EmptyMeshError, match="0 bytes"):
         load_scan(tmp_path / "e.ply")
     (tmp_path / "x.fbx").write_text("x")
-    with pytest.raises(errors.UnsupportedFormatError, match="PLY, OBJ, OFF or STL"):
+    with pytest.raises(errors.UnsupportedFormatError, match="PLY, OBJ, OFF, STL, GLB or glTF triangle mesh, or a PLY, OBJ or XYZ point cloud"):
         load_scan(tmp_path / "x.fbx")
 
 
@@ -122,14 +122,15 @@ def test_corrupt_and_truncated_files(tmp_path, suffix):
         load_scan(garbage)
 
 
-def test_point_cloud(tmp_path):
-    pts = body_like().vertices
+def test_point_cloud_that_is_not_a_surface(tmp_path):
+    """Points filling a volume, or too few points, are refused with one clear error (surfaces: test_inputs)."""
+    rng = np.random.default_rng(2)
     path = tmp_path / "cloud.ply"
-    trimesh.PointCloud(pts).export(path)
-    with pytest.raises(errors.PointCloudError, match="point cloud.*no faces"):
+    trimesh.PointCloud(rng.uniform(0, 1.7, (2000, 3))).export(path)
+    with pytest.raises(errors.PointCloudError, match="point cloud.*do not sample one surface"):
         load_scan(path)
-    with pytest.raises(errors.PointCloudError):
-        scan_from_arrays(pts, np.zeros((0, 3), int))
+    with pytest.raises(errors.PointCloudError, match="too few"):
+        scan_from_arrays(body_like().vertices[:50], np.zeros((0, 3), int))
 
 
 def test_non_finite(tmp_path):

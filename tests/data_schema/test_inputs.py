@@ -1,0 +1,105 @@
+"""Scans as they come: point clouds (PLY, XYZ, OBJ; with and without normals), glTF/GLB scenes, and
+bodies at an impossible scale, on real FAUST bodies."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from data_schema import errors, load_scan
+from data_schema.scan import SCAN_SUFFIXES
+
+
+@pytest.fixture(scope="module")
+def body(shared_data):
+    """FAUST remeshed_10k tr_reg_000 (10000 vertices, meters), as read."""
+    return trimesh.load(shared_data / "faust_dev" / "remeshed_10k" / "tr_reg_000.ply", process=False,
+                        maintain_order=True)
+
+
+def surface_gap(scan, body) -> np.ndarray:
+    """Distance (m) of each of the scan's vertices to the body's true surface."""
+    return trimesh.proximity.closest_point(body, scan.vertices)[1]
+
+
+def test_ply_point_cloud_is_reconstructed_close_to_the_body(body, tmp_path):
+    path = tmp_path / "cloud.ply"
+    trimesh.PointCloud(body.vertices).export(path)
+    scan = load_scan(path)
+    assert scan.meta["reconstructed"] and scan.meta["input_points"] == len(body.vertices)
+    assert any("reconstructed from 10000 points: normals estimated" in r for r in scan.report), scan.report
+    assert scan.units == "m" and len(scan.faces) > 10000
+    gap = surface_gap(scan, body)
+    assert np.percentile(gap, 95) < 0.005, np.percentile(gap, [50, 95, 99])
+    assert abs(scan.area / body.area - 1) < 0.05
+    # Outward: the top of the head's normal points up.
+    assert scan.normals[np.argmax(scan.vertices[:, 1]), 1] > 0.5
+    # source_ids: the input point nearest each vertex.
+    d = np.linalg.norm(body.vertices[scan.source_ids] - scan.vertices, axis=1)
+    assert scan.source_ids.max() < len(body.vertices) and np.percentile(d, 95) < 0.015
+
+
+def test_xyz_with_normals_uses_them_and_obj_vertices_only_loads(body, tmp_path):
+    xyz = tmp_path / "cloud.xyz"
+    np.savetxt(xyz, np.c_[body.vertices, body.vertex_normals])
+    scan = load_scan(xyz)
+    assert any("with the file's normals" in r for r in scan.report), scan.report
+    assert np.percentile(surface_gap(scan, body), 95) < 0.005
+    obj = tmp_path / "cloud.obj"
+    obj.write_text("".join(f"v {x:.6f} {y:.6f} {z:.6f}\n" for x, y, z in body.vertices * 100))  # in cm
+    scan = load_scan(obj)
+    assert scan.units == "cm" and any("normals estimated" in r for r in scan.report)
+    assert np.percentile(surface_gap(scan, body), 95) < 0.005
+    # The same OBJ cut short in its vertex list (its last line incomplete) is refused, not reconstructed.
+    cut = obj.read_text()[: len(obj.read_text()) // 2 - 3]
+    obj.write_text(cut)
+    with pytest.raises(errors.CorruptFileError, match="ends mid-line"):
+        load_scan(obj)
+
+
+def test_noisy_sparse_cloud_still_gives_the_body(body, tmp_path):
+    rng = np.random.default_rng(0)
+    keep = rng.choice(len(body.vertices), 8000, replace=False)
+    path = tmp_path / "noisy.ply"
+    trimesh.PointCloud(body.vertices[keep] + rng.normal(0, 0.001, (8000, 3))).export(path)
+    scan = load_scan(path)
+    assert np.percentile(surface_gap(scan, body), 95) < 0.006
+    assert abs(scan.area / body.area - 1) < 0.06
+
+
+def test_glb_and_gltf_scenes(body, tmp_path):
+    assert {".glb", ".gltf", ".xyz"} <= set(SCAN_SUFFIXES)
+    glb = tmp_path / "body.glb"
+    body.export(glb)
+    scan = load_scan(glb)
+    assert scan.n_vertices == len(body.vertices)
+    assert np.abs(scan.vertices - body.vertices).max() < 1e-6  # float32 in the file
+    # A scene of two meshes (upper and lower body), the lower one placed by its node transform:
+    # joined at the seam into one body.
+    upper = body.triangles_center[:, 1] > 0.2
+    top = body.submesh([np.flatnonzero(upper)], append=True)
+    bottom = body.submesh([np.flatnonzero(~upper)], append=True)
+    bottom.apply_translation([0.0, -1.0, 0.0])
+    scene = trimesh.Scene()
+    scene.add_geometry(top, node_name="top")
+    scene.add_geometry(bottom, node_name="bottom", transform=trimesh.transformations.translation_matrix([0, 1.0, 0]))
+    gltf = tmp_path / "scene.gltf"
+    scene.export(gltf)
+    scan = load_scan(gltf)
+    assert any("2 meshes of the scene were joined" in r for r in scan.report), scan.report
+    assert not any("debris" in r for r in scan.report), scan.report
+    assert scan.n_vertices == len(body.vertices)
+    assert abs(scan.area - body.area) < 1e-3 * body.area
+
+
+@pytest.mark.parametrize("height", [0.5, 7.0])
+def test_a_body_of_impossible_size_is_refused_with_a_hint_to_units(body, tmp_path, height):
+    small = body.copy()
+    small.apply_scale(height / np.ptp(body.vertices, axis=0).max())
+    path = tmp_path / f"body_{height:g}m.ply"
+    small.export(path)
+    with pytest.raises(errors.UnitsError, match="--units") as e:
+        load_scan(path)
+    assert len(str(e.value).splitlines()) == 1
+    with pytest.raises(errors.UnitsError, match="not the 0.75-2.5 m of a person"):
+        load_scan(path, units="m")
