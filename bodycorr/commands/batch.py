@@ -14,7 +14,7 @@ HELP = "run correspond on many scans (folders, globs), resumable, in parallel or
 ORDER = 30
 DESCRIPTION = """\
 Run the whole correspondence pipeline on every scan given (files, folders searched recursively for
-.ply/.obj/.off/.stl, or glob patterns) and write, per scan, OUT/<id>/ with the outputs of
+.ply/.obj/.off/.stl/.glb/.gltf/.xyz, or glob patterns) and write, per scan, OUT/<id>/ with the outputs of
 'bodycorr correspond' (ids are the file stems, made unique with their folder names). Failed scans get
 OUT/<id>/error.log instead, with the reason (and the traceback of unexpected errors); a crash, an
 out-of-memory kill or a timeout in one scan never stops the others. OUT/manifest.json lists every

@@ -39,7 +39,10 @@ def pipeline_options(args):
 
 
 def add_arguments(p) -> None:
-    p.add_argument("scan", help="a PLY, OBJ, OFF or STL triangle mesh of one person")
+    from data_schema.scan import SCAN_FORMATS_TEXT
+
+    p.add_argument("scan", help=f"{SCAN_FORMATS_TEXT} of one person (a point cloud's\n"
+                   "surface is reconstructed)")
     p.add_argument("--out", required=True, metavar="DIR",
                    help="output folder (created; an existing one must be empty, or a bodycorr result with --overwrite)")
     p.add_argument("--overwrite", action="store_true",

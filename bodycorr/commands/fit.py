@@ -27,7 +27,10 @@ log = logging.getLogger(__name__)
 
 
 def add_arguments(p):
-    p.add_argument("scan", metavar="SCAN", help="triangle mesh (.ply, .obj, .off, .stl)")
+    from data_schema.scan import SCAN_FORMATS_TEXT
+
+    p.add_argument("scan", metavar="SCAN", help=f"{SCAN_FORMATS_TEXT} of one person (a point cloud's\n"
+                   "surface is reconstructed)")
     p.add_argument("--landmarks", required=True, metavar="FILE.json",
                    help="landmark file {'units', 'landmarks': {name: [x, y, z]}} in the scan's frame")
     p.add_argument("--template", metavar="PATH", help="rigged template (*.template.npz; default: the shipped one)")

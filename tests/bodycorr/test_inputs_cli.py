@@ -1,0 +1,66 @@
+"""Scans as they come, through the commands: a FAUST body given as a point cloud gets its landmarks,
+a body of impossible size is one clear error with a hint to --units, and --help names the inputs."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from bodycorr.cli import main as cli_main
+from bodycorr.evaluation import is_mirrored
+from data_schema.landmark_io import read_landmarks, read_vertex_id_table
+from data_schema.landmarks import as_array
+
+
+@pytest.fixture(scope="module")
+def faust(shared_data):
+    m = trimesh.load(shared_data / "faust_dev" / "remeshed_10k" / "tr_reg_013.ply", process=False,
+                     maintain_order=True)
+    ids, _ = read_vertex_id_table(shared_data / "faust_dev" / "landmarks.json")
+    return m, np.asarray(m.vertices)[ids]
+
+
+def test_landmarks_on_a_point_cloud_of_a_real_body(faust, tmp_path, capsys):
+    body, truth = faust
+    cloud = tmp_path / "cloud.xyz"
+    np.savetxt(cloud, body.vertices * 1000)  # millimetres, no normals
+    out = tmp_path / "lm.json"
+    assert cli_main(["landmarks", str(cloud), "--out", str(out), "-q"]) == 0, capsys.readouterr().err
+    points, units, doc = read_landmarks(out)
+    assert units == "mm"
+    found = points * 0.001
+    err = np.linalg.norm(found - truth, axis=1)
+    # The shipped model's mean on FAUST meshes is 3.3 cm; the surface made of the points is as good.
+    assert err.mean() < 0.06 and not is_mirrored(found, truth), err
+    # vertex_ids name the input points (the ones nearest the landmarks).
+    ids = np.asarray(doc["meta"]["vertex_ids"] if "meta" in doc else doc["vertex_ids"])
+    assert ids.max() < len(body.vertices)
+    assert np.percentile(np.linalg.norm(body.vertices[ids] - found, axis=1), 50) < 0.02
+
+
+@pytest.mark.parametrize("height", [0.5, 7.0])
+def test_a_body_of_impossible_size_is_one_line_and_exit_2(faust, tmp_path, capsys, height):
+    body, _ = faust
+    scaled = body.copy()
+    scaled.apply_scale(height / np.ptp(body.vertices, axis=0).max())
+    path = tmp_path / f"body_{height:g}.ply"
+    scaled.export(path)
+    for argv in (["landmarks", str(path), "--out", str(tmp_path / "lm.json")],
+                 ["correspond", str(path), "--out", str(tmp_path / "c")]):
+        assert cli_main(argv + ["-q"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and "--units" in err and "Traceback" not in err, err
+    assert not (tmp_path / "c").exists()
+
+
+def test_help_names_the_accepted_inputs(capsys):
+    for cmd in ("correspond", "landmarks", "fit", "batch"):
+        with pytest.raises(SystemExit):
+            cli_main([cmd, "--help"])
+        text = " ".join(capsys.readouterr().out.split())
+        words = (".ply", ".obj", ".stl", ".glb", ".gltf", ".xyz") if cmd == "batch" else (
+            "PLY", "OBJ", "STL", "GLB", "glTF", "XYZ", "point cloud")
+        for word in words:
+            assert word in text, (cmd, word)
