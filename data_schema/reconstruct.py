@@ -26,6 +26,9 @@ TRIM_SPACINGS = 3.0
 #: The points must lie on the surface made of them: 90% within this share of the cloud's largest extent
 #: (FAUST's 10k points: 0.1%, with 1 mm noise 0.13%; points filling a volume at random: 3-10%).
 MAX_OFF_SURFACE = 0.01
+#: Thinnest over largest principal spread of the points below which they are flat (a body: > 0.09,
+#: bodycorr.human's bound for meshes).
+MIN_THICKNESS = 0.01
 #: Fewer points than this cannot describe a body.
 MIN_POINTS = 100
 
@@ -80,38 +83,51 @@ def reconstruct_surface(points: np.ndarray, normals: np.ndarray | None = None) -
     p = p[keep]
     if len(p) < MIN_POINTS:
         raise ValueError(f"{len(p)} finite points are too few to reconstruct a body (at least {MIN_POINTS})")
+    # pymeshlab's normal estimation crashes on coincident points and Poisson has nothing to close on a
+    # plane or a line: refuse point sets without spread in three directions first.
+    _, first = np.unique(p, axis=0, return_index=True)
+    first = np.sort(first)
+    unique = p[first]
+    if len(unique) < MIN_POINTS:
+        raise ValueError(f"{len(unique)} distinct points are too few to reconstruct a body (at least {MIN_POINTS})")
+    spread = np.linalg.svd(unique - unique.mean(axis=0), compute_uv=False)
+    if not np.all(np.isfinite(spread)) or spread[2] <= MIN_THICKNESS * spread[0]:
+        raise ValueError("the points lie on a plane or a line, not around a body")
     given = None
     if normals is not None:
         nrm = np.asarray(normals, dtype=np.float64)
         if nrm.shape == (n_in, 3):
-            nrm = nrm[keep]
+            nrm = nrm[keep][first]
             length = np.linalg.norm(nrm, axis=1)
             if np.all(np.isfinite(length)) and np.all(length > 1e-12):
                 given = nrm / length[:, None]
-    ms = pymeshlab.MeshSet()
-    if given is not None:
-        ms.add_mesh(pymeshlab.Mesh(vertex_matrix=p, v_normals_matrix=given))
-        notes.append(f"a surface was reconstructed from {len(p)} points with the file's normals "
-                     f"(screened Poisson, depth {POISSON_DEPTH})")
-    else:
-        ms.add_mesh(pymeshlab.Mesh(vertex_matrix=p))
-        ms.compute_normal_for_point_clouds(k=NORMAL_NEIGHBOURS)
-        notes.append(f"a surface was reconstructed from {len(p)} points: normals estimated from "
-                     f"{NORMAL_NEIGHBOURS} neighbours and oriented, screened Poisson (depth {POISSON_DEPTH})")
-    ms.generate_surface_reconstruction_screened_poisson(depth=POISSON_DEPTH, preclean=True,
-                                                        threads=POISSON_THREADS)
-    # Distance of each input point to the reconstruction (stored as the points' quality).
-    ms.compute_scalar_by_distance_from_another_mesh_per_vertex(measuremesh=0, refmesh=1, signeddist=False)
-    off = float(np.percentile(ms.mesh(0).vertex_scalar_array(), 90))
-    extent = float(np.ptp(p, axis=0).max())
-    if off > MAX_OFF_SURFACE * extent:
-        raise ValueError(f"the points do not sample one surface (10% of them are over {100 * off / extent:.1f}% "
-                         f"of the extent from the surface made of them, at most {100 * MAX_OFF_SURFACE:g}%)")
+    try:
+        ms = pymeshlab.MeshSet()
+        if given is not None:
+            ms.add_mesh(pymeshlab.Mesh(vertex_matrix=unique, v_normals_matrix=given))
+            notes.append(f"a surface was reconstructed from {len(unique)} points with the file's normals "
+                         f"(screened Poisson, depth {POISSON_DEPTH})")
+        else:
+            ms.add_mesh(pymeshlab.Mesh(vertex_matrix=unique))
+            ms.compute_normal_for_point_clouds(k=NORMAL_NEIGHBOURS)
+            notes.append(f"a surface was reconstructed from {len(unique)} points: normals estimated from "
+                         f"{NORMAL_NEIGHBOURS} neighbours and oriented, screened Poisson (depth {POISSON_DEPTH})")
+        ms.generate_surface_reconstruction_screened_poisson(depth=POISSON_DEPTH, preclean=True,
+                                                            threads=POISSON_THREADS)
+        # Distance of each input point to the reconstruction (stored as the points' quality).
+        ms.compute_scalar_by_distance_from_another_mesh_per_vertex(measuremesh=0, refmesh=1, signeddist=False)
+        off = float(np.percentile(ms.mesh(0).vertex_scalar_array(), 90))
+        extent = float(np.ptp(unique, axis=0).max())
+        if off > MAX_OFF_SURFACE * extent:
+            raise ValueError(f"the points do not sample one surface (10% of them are over {100 * off / extent:.1f}% "
+                             f"of the extent from the surface made of them, at most {100 * MAX_OFF_SURFACE:g}%)")
+    except pymeshlab.PyMeshLabException as e:  # e.g. points all on one line: nothing to orient or solve
+        raise ValueError(f"pymeshlab could not reconstruct it ({e})") from None
     mesh = ms.mesh(1)
     v = np.asarray(mesh.vertex_matrix(), dtype=np.float64)
     f = np.asarray(mesh.face_matrix(), dtype=np.int64)
     tree = cKDTree(p)
-    spacing = float(np.median(tree.query(p, k=2)[0][:, 1]))
+    spacing = float(np.median(cKDTree(unique).query(unique, k=2)[0][:, 1]))
     dist, nearest = tree.query(v)
     limit = TRIM_SPACINGS * spacing
     far = dist > limit

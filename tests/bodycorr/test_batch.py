@@ -125,7 +125,7 @@ def test_collect_inputs_files_folders_globs(tmp_path):
         batch.collect_inputs([str(tmp_path / "*.stl")])
     (tmp_path / "c").mkdir()
     (tmp_path / "c" / "readme.txt").write_text("x")
-    with pytest.raises(errors.MissingFileError, match="c: folder holds no PLY/OBJ/OFF/STL files"):
+    with pytest.raises(errors.MissingFileError, match="c: folder holds no PLY/OBJ/OFF/STL/GLB/GLTF/XYZ files"):
         batch.collect_inputs([tmp_path / "c"])
 
 

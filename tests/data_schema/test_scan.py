@@ -131,6 +131,10 @@ def test_point_cloud_that_is_not_a_surface(tmp_path):
         load_scan(path)
     with pytest.raises(errors.PointCloudError, match="too few"):
         scan_from_arrays(body_like().vertices[:50], np.zeros((0, 3), int))
+    with pytest.raises(errors.PointCloudError, match="1 distinct points are too few"):
+        scan_from_arrays(np.ones((300, 3)), None)  # pymeshlab's normal estimate would crash on these
+    with pytest.raises(errors.PointCloudError, match="plane or a line"):
+        scan_from_arrays(np.c_[rng.uniform(0, 1.7, (500, 2)), np.zeros(500)], None)
 
 
 def test_non_finite(tmp_path):

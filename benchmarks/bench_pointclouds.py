@@ -1,0 +1,179 @@
+"""Scans as they come: FAUST bodies given as meshes and as point clouds, through the whole pipeline.
+
+For every scan of FAUST ``remeshed_10k`` (subjects x poses chosen on the command line) three inputs:
+
+* ``mesh``: the remeshed scan itself (the whole-mesh reference);
+* ``points``: its vertices only, as a PLY point cloud (normals estimated by the loader);
+* ``noisy``: the vertices with 1 mm Gaussian noise per coordinate and 20% of them dropped at random
+  (seeded per scan), as a PLY point cloud;
+* partial meshes (``--variants forearm,hole,feet``): the right arm below the elbow removed (vertices
+  within 6 cm of the elbow -> hand segment past the elbow, and within 10 cm of the hand), a 10 cm hole in the back (vertices within 5 cm of the
+  back point behind the torso's middle), the feet cut (vertices below the higher ankle: 8 cm above the
+  heel landmark, each foot within 25 cm of its heel); errors on the remaining ground-truth vertices.
+
+Each goes through :func:`bodycorr.pipeline.correspond` (shipped template and landmark model). The
+inter-subject correspondence error follows ``../shared/data/README.md`` (same pose, other subject; the
+first 6890 vertices are FAUST's registration): for ``noisy`` only the ground-truth vertices that survived
+the drop in both scans of a pair are measured, at their noise-free positions. A scan succeeds when its
+predicted landmarks are not mirrored and the mean of its pair errors is under 5 cm.
+
+Usage::
+
+    python benchmarks/bench_pointclouds.py --subjects 0,1,2,3,4 --poses 1 --json out.json
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from itertools import permutations
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_fitting import shared_data  # noqa: E402
+
+N_GT = 6890
+NOISE_M = 0.001
+DROP = 0.2
+VARIANTS = ("mesh", "points", "noisy")
+PARTIAL = ("forearm", "hole", "feet")
+HOLE_RADIUS_M = 0.05
+FOREARM_RADIUS_M = 0.06
+HAND_REACH_M = 0.10
+ANKLE_ABOVE_HEEL_M = 0.08
+FOOT_REACH_M = 0.25
+
+
+def removed_vertices(variant: str, v: np.ndarray, lm: np.ndarray) -> np.ndarray:
+    """Mask of the vertices a partial variant removes; ``lm`` the (14, 3) ground-truth landmarks."""
+    from data_schema.landmarks import LANDMARK_NAMES, front_direction
+
+    at = {n: lm[i] for i, n in enumerate(LANDMARK_NAMES)}
+    if variant == "forearm":
+        axis = at["r_hand"] - at["r_elbow"]
+        t = (v - at["r_elbow"]) @ axis / (axis @ axis)
+        to_axis = np.linalg.norm(v - (at["r_elbow"] + np.clip(t, 0, 1)[:, None] * axis), axis=1)
+        return ((t > 0.05) & (to_axis < FOREARM_RADIUS_M)) | (np.linalg.norm(v - at["r_hand"], axis=1) < HAND_REACH_M)
+    if variant == "hole":
+        mid = 0.5 * (0.5 * (at["r_shoulder"] + at["l_shoulder"]) + at["crotch"])
+        back = -front_direction(lm)
+        close = np.linalg.norm(np.cross(v - mid, back), axis=1) < 0.15
+        centre = v[np.flatnonzero(close)[np.argmax((v[close] - mid) @ back)]]
+        return np.linalg.norm(v - centre, axis=1) < HOLE_RADIUS_M
+    if variant == "feet":
+        out = np.zeros(len(v), bool)
+        up = 0.5 * (at["r_shoulder"] + at["l_shoulder"]) - at["crotch"]
+        up /= np.linalg.norm(up)
+        for heel in (at["r_heel"], at["l_heel"]):
+            out |= ((v - heel) @ up < ANKLE_ABOVE_HEEL_M) & (np.linalg.norm(v - heel, axis=1) < FOOT_REACH_M)
+        return out
+    raise ValueError(variant)
+
+
+def make_input(variant: str, mesh_path: Path, folder: Path, seed: int, lm: np.ndarray):
+    """(file to load, file index -> FAUST vertex id or -1) for one variant."""
+    import trimesh
+
+    m = trimesh.load(mesh_path, process=False, maintain_order=True)
+    v = np.asarray(m.vertices, float)
+    ids = np.where(np.arange(len(v)) < N_GT, np.arange(len(v)), -1)
+    if variant == "mesh":
+        return mesh_path, ids
+    if variant in PARTIAL:
+        gone = removed_vertices(variant, v, lm)
+        faces = np.asarray(m.faces)[~np.any(gone[m.faces], axis=1)]
+        keep = np.flatnonzero(~gone)
+        remap = -np.ones(len(v), np.int64)
+        remap[keep] = np.arange(len(keep))
+        out = folder / f"{mesh_path.stem}_{variant}.ply"
+        trimesh.Trimesh(v[keep], remap[faces], process=False).export(out)
+        return out, ids[keep]
+    if variant == "noisy":
+        rng = np.random.default_rng(seed)
+        keep = np.sort(rng.choice(len(v), size=int(round((1 - DROP) * len(v))), replace=False))
+        v = v[keep] + rng.normal(0.0, NOISE_M, size=(len(keep), 3))
+        ids = ids[keep]
+    out = folder / f"{mesh_path.stem}_{variant}.ply"
+    trimesh.PointCloud(v).export(out)
+    return out, ids
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--subjects", default="0,1,2,3,4")
+    ap.add_argument("--poses", default="1")
+    ap.add_argument("--variants", default=",".join(VARIANTS))
+    ap.add_argument("--json", type=Path)
+    args = ap.parse_args(argv)
+
+    import trimesh
+
+    from bodycorr.assets import default_template
+    from bodycorr.evaluation import is_mirrored, pair_correspondence_error
+    from bodycorr.pipeline import correspond
+    from data_schema.landmark_io import read_vertex_id_table
+    from data_schema.scan import load_scan
+    from bodycorr.model_assets import load_model
+
+    data = shared_data() / "faust_dev"
+    template, model = default_template(), load_model(None)
+    lm_ids, _ = read_vertex_id_table(data / "landmarks.json")
+    subjects = [int(s) for s in args.subjects.split(",")]
+    poses = [int(p) for p in args.poses.split(",")]
+    out = {"scans": {}, "summary": {}}
+    with tempfile.TemporaryDirectory() as tmp:
+        for variant in args.variants.split(","):
+            fits, gts, alive, rows = {}, {}, {}, {}
+            for s in subjects:
+                for p in poses:
+                    name = f"tr_reg_{10 * s + p:03d}"
+                    path = data / "remeshed_10k" / f"{name}.ply"
+                    clean = np.asarray(trimesh.load(path, process=False, maintain_order=True).vertices, float)
+                    src, ids = make_input(variant, path, Path(tmp), seed=10 * s + p, lm=clean[lm_ids])
+                    t = time.process_time()
+                    scan = load_scan(src)
+                    res = correspond(scan, template, model)
+                    cpu = time.process_time() - t
+                    fits[(s, p)] = res.fitted_vertices
+                    gts[(s, p)] = clean[:N_GT]
+                    mask = np.zeros(N_GT, bool)
+                    mask[ids[ids >= 0]] = True
+                    alive[(s, p)] = mask
+                    rows[(s, p)] = {"scan": name, "variant": variant, "cpu_s": round(cpu, 1),
+                                    "scan_vertices": scan.n_vertices, "flags": list(res.flags),
+                                    "gt_vertices": int((ids >= 0).sum()),
+                                    "mirrored": is_mirrored(res.landmarks, clean[lm_ids]),
+                                    "repairs": list(scan.report)}
+                    print(variant, name, f"{cpu:.0f} s", rows[(s, p)]["mirrored"], res.flags, flush=True)
+            pair_means, all_e = {}, []
+            for a, b in permutations(fits, 2):
+                if a[1] != b[1]:
+                    continue
+                both = alive[a] & alive[b]
+                e = pair_correspondence_error(fits[a], fits[b], template.faces, gts[a][both], gts[b][both])
+                pair_means.setdefault(a, []).append(float(e.mean()))
+                all_e.append(e)
+            e = np.concatenate(all_e)
+            for key, row in rows.items():
+                row["pair_mean_cm"] = 100 * float(np.mean(pair_means[key]))
+                row["success"] = bool(not row["mirrored"] and row["pair_mean_cm"] < 5.0)
+                out["scans"][f"{row['scan']}:{variant}"] = row
+            out["summary"][variant] = {
+                "inter_mean_cm": 100 * float(e.mean()), "under_5cm": float(np.mean(e < 0.05)),
+                "under_10cm": float(np.mean(e < 0.10)), "ordered_pairs": len(all_e),
+                "success": float(np.mean([r["success"] for r in rows.values()])), "scans": len(rows),
+                "cpu_s_mean": float(np.mean([r["cpu_s"] for r in rows.values()]))}
+            print(variant, json.dumps(out["summary"][variant]), flush=True)
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
