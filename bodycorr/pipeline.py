@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 import fitting
-from data_schema.errors import NotHumanError
+from data_schema.errors import InputError, NotHumanError
 from data_schema.landmarks import front_direction
 from data_schema.scan import Scan, load_scan
 from data_schema.template import Template
@@ -150,6 +150,19 @@ class PipelineResult:
     def best(self) -> OptionOutcome:
         return self.options[self.chosen]
 
+    def save(self, out_dir, picture: bool = False, overwrite: bool = False) -> dict:
+        """Write the result folder of ``bodycorr correspond`` into ``out_dir`` (new, empty, or a bodycorr
+        result with ``overwrite``; never a folder bodycorr did not write); returns the report."""
+        from .outputs import write_correspondence
+
+        return write_correspondence(self, out_dir, picture=picture, overwrite=overwrite)
+
+    def to_trimesh(self):
+        """The fitted template as a ``trimesh.Trimesh`` (meters, the scan's frame, the template's faces)."""
+        import trimesh
+
+        return trimesh.Trimesh(np.asarray(self.fitted_vertices, float), np.asarray(self.template.faces), process=False)
+
     @property
     def fitted_vertices(self) -> np.ndarray:
         return self.best.shape.vertices
@@ -213,8 +226,26 @@ def _stage(timings: dict, name: str):
         timings[name + "_cpu"] = timings.get(name + "_cpu", 0.0) + time.process_time() - c0
 
 
-def correspond(scan: Scan, template: Template | None = None, model=None,
-               options: PipelineOptions | None = None, progress: bool = False, shape_space=None) -> PipelineResult:
+def as_scan(scan, units: str = "auto") -> Scan:
+    """A :class:`~data_schema.scan.Scan` from a path, a ``trimesh.Trimesh`` / ``trimesh.PointCloud`` or a
+    Scan (returned as is), validated and repaired as ``bodycorr`` commands do."""
+    if isinstance(scan, Scan):
+        return scan
+    if isinstance(scan, (str, Path)):
+        return load_scan(scan, units=units)
+    vertices = getattr(scan, "vertices", None)
+    if vertices is None:
+        raise InputError(f"cannot read a scan from a {type(scan).__name__}",
+                         hint="give a file path, a trimesh.Trimesh or a data_schema.scan.Scan")
+    from data_schema.scan import scan_from_arrays
+
+    return scan_from_arrays(np.asarray(vertices), getattr(scan, "faces", None), units=units,
+                            path=f"<{type(scan).__name__}>")
+
+
+def correspond(scan, template: Template | None = None, model=None,
+               options: PipelineOptions | None = None, progress: bool = False, shape_space=None,
+               units: str = "auto") -> PipelineResult:
     """Landmark-free correspondence of a scan and a rigged template.
 
     The stages, each one function: :func:`predict_options` (the landmark model's 8 options),
@@ -226,21 +257,25 @@ def correspond(scan: Scan, template: Template | None = None, model=None,
 
     Parameters
     ----------
-    scan : a loaded :class:`~data_schema.scan.Scan` (meters).
+    scan : a file path, a ``trimesh.Trimesh`` (or point cloud) or a loaded :class:`~data_schema.scan.Scan`
+        (see :func:`as_scan`).
     template : the rigged template (default: the shipped MakeHuman template).
     model : a fitted ``lmnet.LandmarkModel`` (default: the shipped model).
     options : :class:`PipelineOptions`.
     progress : show progress bars.
     shape_space : the template's :class:`~data_schema.shape_space.ShapeSpace` (default: the shipped
         one when the template is the default template; none for other templates).
+    units : units of a scan given as a path or mesh: ``auto`` (from its extent), m, cm, mm, in.
 
     Returns
     -------
-    PipelineResult with every option's outcome, the chosen one, a confidence and failure flags.
+    PipelineResult with every option's outcome, the chosen one, a confidence and failure flags;
+    ``.save(folder)`` writes what ``bodycorr correspond`` writes, ``.to_trimesh()`` the fitted template.
     """
     from .assets import default_template, shape_space_for
     from .model_assets import default_model
 
+    scan = as_scan(scan, units)
     check_human(scan)
     opts = options or PipelineOptions()
     template = template or default_template()
@@ -498,4 +533,5 @@ def correspond_file(scan_path, out_dir, *, template=None, model=None, units: str
     return write_correspondence(result, out_dir, picture=picture, overwrite=overwrite)
 
 
-__all__ = ["PipelineResult", "OptionOutcome", "PipelineOptions", "check_human", "correspond", "correspond_file"]
+__all__ = ["PipelineResult", "OptionOutcome", "PipelineOptions", "as_scan", "check_human", "correspond",
+           "correspond_file"]

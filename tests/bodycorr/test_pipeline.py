@@ -189,3 +189,28 @@ def test_measure_the_demo_result_against_its_known_rest_body(demo_result, defaul
     girths = [n for n in truth if n.endswith("circumference") or "_circumference_" in n]
     assert abs(got["stature"] - truth["stature"]) < 0.02, errors
     assert np.median([errors[n] for n in girths]) < 0.01, errors
+
+
+def test_python_api_takes_a_trimesh_and_saves_what_correspond_writes(demo_result, tmp_path):
+    """`bodycorr.correspond` on a trimesh mesh in millimetres: the same body as the CLI's result, a
+    folder written by `.save()` that the readers accept, the fit as a trimesh; a bad object is refused."""
+    import trimesh
+
+    import bodycorr
+    from data_schema.errors import InputError
+    from data_schema.result_folder import read_report
+
+    out, scan_path, _, _ = demo_result
+    mesh = trimesh.load(str(scan_path), process=False)
+    mesh = trimesh.Trimesh(mesh.vertices * 1000.0, mesh.faces, process=False)
+    res = bodycorr.correspond(mesh, options=PipelineOptions(max_options=2), units="mm")
+    fitted = res.to_trimesh()
+    assert isinstance(fitted, trimesh.Trimesh) and len(fitted.faces) == len(res.template.faces)
+    cli_fit = trimesh.load(str(out / "fitted.ply"), process=False)
+    # the CLI's fit is in the scan's units (m); the API works in meters: the same body within 5 mm
+    assert np.abs(np.sort(fitted.vertices[:, 1]) - np.sort(cli_fit.vertices[:, 1])).mean() < 0.005
+    report = res.save(tmp_path / "api")
+    assert read_report(tmp_path / "api")["chosen_option"] == report["chosen_option"]
+    assert (tmp_path / "api" / "fitted.ply").is_file() and not (tmp_path / "api" / "fit.png").exists()
+    with pytest.raises(InputError):
+        bodycorr.correspond(object())
