@@ -53,6 +53,7 @@ from .chirality import chirality
 from .extremes import ExtremeParams, edge_graph, refine_extremes
 from .limbs import place_crotch, place_elbows, place_knees, surface_scale
 from .features import FeatureCache, FeatureParams, ScanFeatures, add_queries, compute_features
+from .gaussians import COVARIANCES, ConditionalGaussian, Gaussian, fit_gaussian
 from .graph import LandmarkGraph, graph_from_edges, load_graph
 from .inference import elimination_width, map_max_sum, map_pgmpy, min_fill_order
 from .orientation import LIMB_PARTNER_INDEX, MIRROR_SIGNS, body_frame, limb_directions, oriented_normals
@@ -102,82 +103,8 @@ class LandmarkOption:
                 "chirality": float(self.chirality), "vertex_ids": [int(i) for i in self.vertex_ids]}
 
 
-@dataclass(frozen=True, eq=False)
-class _Gauss:
-    """A multivariate Gaussian, evaluated as a log-density on the last axis."""
-
-    mean: np.ndarray
-    cov: np.ndarray
-
-    def __post_init__(self):
-        c = np.linalg.cholesky(self.cov)
-        # Whitening: |d @ W|^2 = d^T cov^-1 d with W = (c^-1)^T (c lower-triangular, cov = c c^T);
-        # one small matrix product per call, faster than an einsum with the precision matrix.
-        object.__setattr__(self, "_white", np.linalg.inv(c).T)
-        object.__setattr__(self, "_norm", -np.sum(np.log(np.diag(c))) - 0.5 * len(self.mean) * np.log(2 * np.pi))
-
-    def logpdf(self, x: np.ndarray) -> np.ndarray:
-        z = (np.asarray(x, float) - self.mean) @ self._white
-        return self._norm - 0.5 * np.sum(z * z, axis=-1)
-
-
-@dataclass(frozen=True, eq=False)
-class _CondGauss:
-    """A Gaussian on a normal ``n`` conditioned on a direction ``d``, from their joint Gaussian:
-    ``n | d ~ N(mean_n + gain (d - mean_d), cov)``."""
-
-    mean_n: np.ndarray
-    mean_d: np.ndarray
-    gain: np.ndarray
-    cov: np.ndarray
-
-    @classmethod
-    def fit(cls, n: np.ndarray, d: np.ndarray, floor: float, covariance: str = "fixed") -> "_CondGauss":
-        z = np.c_[n, d]
-        s = _covariance(z, covariance)
-        snn, snd, sdd = s[:3, :3], s[:3, 3:], s[3:, 3:] + 1e-3 * np.eye(3)
-        gain = snd @ np.linalg.inv(sdd)
-        return cls(z[:, :3].mean(axis=0), z[:, 3:].mean(axis=0), gain, snn - gain @ snd.T + floor * np.eye(3))
-
-    def given(self, d: np.ndarray) -> _Gauss:
-        return _Gauss(self.mean_n + self.gain @ (np.asarray(d, float) - self.mean_d), self.cov)
-
-
 #: Variance floor of the oriented-normal Gaussians (unit vectors: a std of at least ~0.15).
 ORIENT_FLOOR = 0.02
-
-
-#: Covariance estimators of the model's Gaussians (``LandmarkModel.covariance``): ``fixed`` keeps
-#: the sample covariance with its off-diagonal part shrunk by ``FIXED_SHRINK``; ``ledoit_wolf``
-#: and ``oas`` shrink it towards the same target (its diagonal) by an amount scikit-learn's
-#: estimators choose from the data.
-COVARIANCES = ("fixed", "ledoit_wolf", "oas")
-FIXED_SHRINK = 0.1
-
-
-def _covariance(x: np.ndarray, method: str = "fixed") -> np.ndarray:
-    """(D, D) covariance of the rows of ``x`` (N, D) by ``method`` (:data:`COVARIANCES`; zeros for one row)."""
-    x = np.asarray(x, float)
-    if len(x) < 2:
-        return np.zeros((x.shape[1], x.shape[1]))
-    if method == "fixed":
-        cov = np.cov(x, rowvar=False)
-        return (1 - FIXED_SHRINK) * cov + FIXED_SHRINK * np.diag(np.diag(cov))
-    from sklearn.covariance import OAS, LedoitWolf
-
-    # On standardised columns, so the shrinkage target (a scaled identity of the correlations) is
-    # the covariance's own diagonal, as for ``fixed``: the coordinates, descriptor radii and normal
-    # components have variances that differ by orders of magnitude, and a scaled identity of the
-    # raw covariance would erase them.
-    sd = x.std(axis=0)
-    sd = np.where(sd > 0, sd, 1.0)
-    corr = {"ledoit_wolf": LedoitWolf, "oas": OAS}[method]().fit((x - x.mean(axis=0)) / sd).covariance_
-    return corr * np.outer(sd, sd)
-
-
-def _fit_gauss(x: np.ndarray, floor: float, covariance: str = "fixed") -> _Gauss:
-    x = np.asarray(x, float)
-    return _Gauss(x.mean(axis=0), _covariance(x, covariance) + floor * np.eye(x.shape[1]))
 
 
 @dataclass
@@ -256,8 +183,8 @@ class LandmarkModel:
             raise InputError(f"unknown covariance estimator {self.covariance!r}",
                              hint=f"one of {', '.join(COVARIANCES)}")
         self.info_: dict = {}
-        self.orient_cond_: dict[int, _CondGauss] | None = None
-        self.orient_: list[_Gauss] | None = None
+        self.orient_cond_: dict[int, ConditionalGaussian] | None = None
+        self.orient_: list[Gaussian] | None = None
 
     # ------------------------------------------------------------------ training
     def item_features(self, item, cache: FeatureCache | None = None, landmarks: bool = True,
@@ -331,11 +258,11 @@ class LandmarkModel:
         self.mean_ = aligned.mean(axis=0)
         floor_loc = (0.015) ** 2
         cv = self.covariance
-        self.loc_ = [_fit_gauss(aligned[:, l], floor_loc, cv) for l in range(N_LANDMARKS)]
-        self.desc_ = [_fit_gauss(descs[:, l], 2e-3, cv) for l in range(N_LANDMARKS)]
-        self.edge_ = [_fit_gauss(aligned[:, j] - aligned[:, i], floor_loc, cv) for i, j in self.graph.edges]
-        self.orient_ = [_fit_gauss(orient[:, l], ORIENT_FLOOR, cv) for l in range(N_LANDMARKS)]
-        self.orient_cond_ = ({l: _CondGauss.fit(orient[:, l], limbs[:, l], ORIENT_FLOOR, cv) for l in LIMB_PARTNER_INDEX}
+        self.loc_ = [fit_gaussian(aligned[:, l], floor_loc, cv) for l in range(N_LANDMARKS)]
+        self.desc_ = [fit_gaussian(descs[:, l], 2e-3, cv) for l in range(N_LANDMARKS)]
+        self.edge_ = [fit_gaussian(aligned[:, j] - aligned[:, i], floor_loc, cv) for i, j in self.graph.edges]
+        self.orient_ = [fit_gaussian(orient[:, l], ORIENT_FLOOR, cv) for l in range(N_LANDMARKS)]
+        self.orient_cond_ = ({l: ConditionalGaussian.fit(orient[:, l], limbs[:, l], ORIENT_FLOOR, cv) for l in LIMB_PARTNER_INDEX}
                              if self.orient_limbs and len(orient) > 3 else None)
         rng = np.random.default_rng(self.seed)
         pooled = np.concatenate([((c @ r + t) - c0) @ rot for c, (r, t) in zip(clouds, transforms)])
@@ -421,7 +348,7 @@ class LandmarkModel:
         options.sort(key=lambda o: -o.score)
         return options
 
-    def _option_orient(self, points: np.ndarray) -> list[_Gauss] | None:
+    def _option_orient(self, points: np.ndarray) -> list[Gaussian] | None:
         """The oriented-normal Gaussians for an option whose first-pass landmarks are ``points``:
         the trained ones, with the limb-conditioned ones (if any) given that option's limb directions."""
         if self.orient_ is None:
@@ -434,7 +361,7 @@ class LandmarkModel:
                 gauss[l] = cond.given(d[l])
         return gauss
 
-    def _orient_pass(self, ft: ScanFeatures, x: np.ndarray, chosen: np.ndarray, orient_g: list[_Gauss]):
+    def _orient_pass(self, ft: ScanFeatures, x: np.ndarray, chosen: np.ndarray, orient_g: list[Gaussian]):
         """Second pass: re-solve with the oriented-normal term (Gaussians ``orient_g``) in the frame of ``chosen``."""
         value = -np.inf
         for it in range(self.orient_rounds):
@@ -454,7 +381,7 @@ class LandmarkModel:
         return x, chosen, value
 
     def _dense_pass(self, ft: ScanFeatures, y: np.ndarray, x: np.ndarray, chosen: np.ndarray, tree: cKDTree,
-                    orient_g: list[_Gauss] | None = None):
+                    orient_g: list[Gaussian] | None = None):
         """Sub-sample refinement of one option (see the module docstring).
 
         ``y``: the sample's canonical coordinates, ``x``: the option's aligned ones (a rigid motion,
@@ -479,7 +406,7 @@ class LandmarkModel:
         return value + self.chirality_weight * chirality(ft.sample_points[chosen], ft.normals[chosen])
 
     def potentials(self, x: np.ndarray, desc: np.ndarray, orient: np.ndarray | None = None,
-                   orient_g: list[_Gauss] | None = None):
+                   orient_g: list[Gaussian] | None = None):
         """Candidates (14, K) and log-potential tables for canonical coordinates ``x`` (N, 3).
 
         ``orient``: (N, 3) oriented normals of the sample (adds the oriented-normal term, with the
@@ -496,7 +423,7 @@ class LandmarkModel:
         return (cand, *self._tables(x[cand], desc[cand], on, orient_g))
 
     def _tables(self, xc: np.ndarray, dc: np.ndarray, oc: np.ndarray | None = None,
-                orient_g: list[_Gauss] | None = None) -> tuple[list[np.ndarray], dict]:
+                orient_g: list[Gaussian] | None = None) -> tuple[list[np.ndarray], dict]:
         """Log-potential tables of the Markov network over given candidates.
 
         Parameters
@@ -519,7 +446,7 @@ class LandmarkModel:
         return unary, pairwise
 
     def _solve(self, x: np.ndarray, desc: np.ndarray, orient: np.ndarray | None = None,
-               orient_g: list[_Gauss] | None = None) -> tuple[np.ndarray, float]:
+               orient_g: list[Gaussian] | None = None) -> tuple[np.ndarray, float]:
         cand, unary, pairwise = self.potentials(x, desc, orient, orient_g)
         a, value = self._map(unary, pairwise)
         return cand[np.arange(N_LANDMARKS), a], float(value)
@@ -609,16 +536,16 @@ class LandmarkModel:
                 seed=header["seed"])
         m.info_ = header.get("info", {})
         m.mean_ = arr["mean"]
-        m.loc_ = [_Gauss(mu, c) for mu, c in zip(arr["loc_mean"], arr["loc_cov"])]
-        m.desc_ = [_Gauss(mu, c) for mu, c in zip(arr["desc_mean"], arr["desc_cov"])]
-        m.edge_ = [_Gauss(mu, c) for mu, c in zip(arr["edge_mean"], arr["edge_cov"])]
+        m.loc_ = [Gaussian(mu, c) for mu, c in zip(arr["loc_mean"], arr["loc_cov"])]
+        m.desc_ = [Gaussian(mu, c) for mu, c in zip(arr["desc_mean"], arr["desc_cov"])]
+        m.edge_ = [Gaussian(mu, c) for mu, c in zip(arr["edge_mean"], arr["edge_cov"])]
         if len(m.edge_) != len(m.graph.edges):
             raise SchemaError("landmark model: edge tables do not match its graph", path=path)
         m.ref_cloud_ = arr["ref_cloud"]
         if "orient_mean" in arr:
-            m.orient_ = [_Gauss(mu, c) for mu, c in zip(arr["orient_mean"], arr["orient_cov"])]
+            m.orient_ = [Gaussian(mu, c) for mu, c in zip(arr["orient_mean"], arr["orient_cov"])]
         if "cond_landmark" in arr and m.orient_ is not None:
-            m.orient_cond_ = {int(l): _CondGauss(*(arr[f"cond_{k}"][i] for k in ("mean_n", "mean_d", "gain", "cov")))
+            m.orient_cond_ = {int(l): ConditionalGaussian(*(arr[f"cond_{k}"][i] for k in ("mean_n", "mean_d", "gain", "cov")))
                               for i, l in enumerate(arr["cond_landmark"])}
         m._prepare()
         return m

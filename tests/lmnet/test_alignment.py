@@ -5,7 +5,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from lmnet.alignment import generalized_procrustes
-from lmnet.model import COVARIANCES, LandmarkModel, _covariance
+from lmnet.gaussians import COVARIANCES, estimate_covariance
+from lmnet.model import LandmarkModel
 
 
 def _moved_copies(base, n, noise, rng, reflect_every=0):
@@ -54,7 +55,7 @@ def test_covariance_estimators_keep_variances_and_shrink_correlations(method):
     x = rng.normal(size=(40, 4)) * np.array([0.01, 1.0, 10.0, 100.0])
     x[:, 1] += 500 * x[:, 0]                             # one strong correlation (about 0.98)
     sample = np.cov(x, rowvar=False)
-    cov = _covariance(x, method)
+    cov = estimate_covariance(x, method)
     assert np.allclose(cov, cov.T) and np.all(np.linalg.eigvalsh(cov) > 0)
     # variances kept (the 1/n vs 1/(n-1) normalisation aside), spanning four orders of magnitude
     assert np.allclose(np.diag(cov), np.diag(sample), rtol=0.05)
