@@ -7,14 +7,14 @@ Also reads vertex-id tables ``{"units", "order", "vertex_ids": {name: id}}`` suc
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
 from .atomic import write_json
-from .errors import CorruptFileError, LandmarkError, MissingFileError
+from .json_files import read_json_file
+from .errors import LandmarkError
 from .landmarks import LANDMARK_NAMES, N_LANDMARKS, as_array, as_dict
 from .schemas import validate
 from .units import normalize_units
@@ -23,31 +23,8 @@ from .units import normalize_units
 MAX_LANDMARK_FILE_BYTES = 16 * 2**20
 
 
-def _refuse_constant(name: str):
-    raise ValueError(f"{name} is not a number a landmark file may hold")
-
-
 def _read_json(path: Path) -> object:
-    try:
-        if not path.exists():
-            raise MissingFileError("file not found", path=path)
-        if not path.is_file():
-            raise MissingFileError("is not a file", path=path)
-        if path.stat().st_size > MAX_LANDMARK_FILE_BYTES:
-            raise CorruptFileError(f"is {path.stat().st_size / 2**20:.0f} MB, too large for a landmark file", path=path)
-        text = path.read_text(encoding="utf-8")
-    except OSError as e:  # no permission, a name too long...
-        raise MissingFileError(f"cannot be read ({e.strerror or e})", path=path) from None
-    except UnicodeDecodeError as e:
-        raise CorruptFileError(f"not UTF-8 text ({e.reason} at byte {e.start})", path=path) from None
-    try:
-        # NaN / Infinity are not JSON and not coordinates; huge integers and deep nesting are refused
-        # by the parser (ValueError: exceeds the limit for integer string conversion; RecursionError).
-        return json.loads(text, parse_constant=_refuse_constant)
-    except RecursionError:
-        raise CorruptFileError("is nested too deeply to be a landmark file", path=path) from None
-    except ValueError as e:
-        raise CorruptFileError(f"not valid JSON ({str(e)[:160]})", path=path) from None
+    return read_json_file(path, "landmark file", MAX_LANDMARK_FILE_BYTES)
 
 
 class LandmarkFile(NamedTuple):

@@ -45,11 +45,11 @@ A measurement that could not be taken (the plane missed the body) is ``null``, a
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from .atomic import write_json
 from .errors import CorruptFileError, MissingFileError, SchemaError
+from .json_files import read_json_file
 from .landmarks import LANDMARK_NAMES
 from .schemas import validate
 from .skeleton import BONE_NAMES, JOINT_NAMES
@@ -59,34 +59,6 @@ MEASUREMENTS_FORMAT = "bodycorr-measurements"
 VERSION = 1
 #: A definitions file is a few kilobytes; refuse anything much larger before reading it.
 MAX_DEFINITIONS_BYTES = 4 * 2**20
-
-
-def _refuse_constant(name: str):
-    raise ValueError(f"{name} is not a number a definitions file may hold")
-
-
-def read_json_file(path: str | Path, what: str, max_bytes: int = MAX_DEFINITIONS_BYTES) -> object:
-    """A small JSON file parsed, with one-line errors (missing, too large, not UTF-8, not JSON,
-    NaN / Infinity, nested too deeply)."""
-    path = Path(path)
-    try:
-        if not path.exists():
-            raise MissingFileError("file not found", path=path)
-        if not path.is_file():
-            raise MissingFileError("is not a file", path=path)
-        if path.stat().st_size > max_bytes:
-            raise CorruptFileError(f"is {path.stat().st_size / 2**20:.1f} MB, too large for a {what}", path=path)
-        text = path.read_text(encoding="utf-8")
-    except OSError as e:
-        raise MissingFileError(f"cannot be read ({e.strerror or e})", path=path) from None
-    except UnicodeDecodeError as e:
-        raise CorruptFileError(f"not UTF-8 text ({e.reason} at byte {e.start})", path=path) from None
-    try:
-        return json.loads(text, parse_constant=_refuse_constant)
-    except RecursionError:
-        raise CorruptFileError(f"is nested too deeply to be a {what}", path=path) from None
-    except ValueError as e:
-        raise CorruptFileError(f"not valid JSON ({str(e)[:160]})", path=path) from None
 
 
 def _check_point(p: dict, where: str, problems: list) -> None:
@@ -128,7 +100,7 @@ def check_definitions(doc: object, path: object | None = None) -> dict:
 
 def read_definitions(path: str | Path) -> dict:
     """A definitions file read and checked; returns ``{name: definition or None}``."""
-    doc = read_json_file(path, "measurement definitions file")
+    doc = read_json_file(path, "measurement definitions file", MAX_DEFINITIONS_BYTES)
     return check_definitions(doc, path=path)
 
 
@@ -157,7 +129,7 @@ def write_measurements(path: str | Path, doc: dict) -> Path:
 
 def read_measurements(path: str | Path) -> dict:
     """A measurements file read and checked."""
-    return check_measurements(read_json_file(path, "measurements file"), path=path)
+    return check_measurements(read_json_file(path, "measurements file", MAX_DEFINITIONS_BYTES), path=path)
 
 
 def is_measurements_file(path: str | Path) -> bool:
@@ -170,5 +142,5 @@ def is_measurements_file(path: str | Path) -> bool:
 
 
 __all__ = ["DEFINITIONS_FORMAT", "MEASUREMENTS_FORMAT", "VERSION", "check_definitions", "check_measurements",
-           "is_measurements_file", "merge_definitions", "read_definitions", "read_json_file", "read_measurements",
+           "is_measurements_file", "merge_definitions", "read_definitions", "read_measurements",
            "write_measurements"]

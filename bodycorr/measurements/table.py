@@ -35,7 +35,7 @@ def is_batch_folder(folder: str | Path) -> bool:
 
 def manifest_entries(folder: str | Path) -> list[dict]:
     """The scan entries of a batch folder's manifest (InputError if it is not one)."""
-    from data_schema.measurements import read_json_file
+    from data_schema.json_files import read_json_file
 
     folder = Path(folder)
     doc = read_json_file(folder / MANIFEST, "batch manifest", max_bytes=MAX_MANIFEST_BYTES)
