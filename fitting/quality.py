@@ -17,6 +17,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from data_schema.mesh import triangle_areas as face_areas
+
 from .surface import SurfaceQuery, face_normals
 
 #: A face is collapsed below this area (0.01 mm^2: a triangle with ~0.1 mm sides; the default
@@ -24,13 +26,6 @@ from .surface import SurfaceQuery, face_normals
 COLLAPSED_AREA_M2 = 1e-8
 #: A template vertex closer than this to a scan vertex is "snapped" onto it (0.01 mm).
 SNAP_DISTANCE_M = 1e-5
-
-
-def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Triangle areas (m,)."""
-    v = np.asarray(vertices, float)
-    f = np.asarray(faces, np.int64)
-    return 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
 
 
 def surface_distances(fit_vertices: np.ndarray, fit_faces: np.ndarray, scan_vertices: np.ndarray,

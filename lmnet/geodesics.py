@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from data_schema.mesh import triangle_areas
+
 log = logging.getLogger(__name__)
 
 
@@ -37,7 +39,7 @@ class WorkingMesh:
 def vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """One third of the area of the faces around each vertex."""
     v, f = vertices, faces
-    a = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+    a = triangle_areas(v, f)
     out = np.zeros(len(v))
     for k in range(3):
         np.add.at(out, f[:, k], a / 3.0)

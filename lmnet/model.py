@@ -90,11 +90,6 @@ class LandmarkOption:
     map_score: float = 0.0
     chirality: float = 0.0
 
-    @property
-    def mirrored_likelihood(self) -> float:
-        """A rough probability (0-1) that this option is the mirror image of the body."""
-        return float(1.0 / (1.0 + np.exp(8.0 * self.chirality)))
-
     def to_json(self, scale: float = 1.0) -> dict:
         """Dict for landmark files: points divided by ``scale`` (meters per output unit)."""
         from data_schema.landmarks import as_dict
