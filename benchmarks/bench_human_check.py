@@ -29,10 +29,12 @@ def non_human_shapes() -> dict:
         "box": trimesh.creation.box((0.5, 1.7, 0.3)),
         "sphere": trimesh.creation.icosphere(4, radius=0.8),
         "torus": trimesh.creation.torus(0.6, 0.2, major_sections=96, minor_sections=48),
+        "oval torus": trimesh.creation.torus(0.3, 0.1, major_sections=96, minor_sections=48),
         "capsule": trimesh.creation.capsule(height=1.4, radius=0.2, count=[48, 48]),
         "cylinder": trimesh.creation.cylinder(0.3, 1.7, sections=64),
         "plane": trimesh.Trimesh(*_grid(1.7, 0.6)),
     }
+    shapes["oval torus"].vertices[:, 0] *= 2.2  # two ends that stand out like a head and feet
     ico = trimesh.creation.icosphere(4, radius=0.5)
     v = ico.vertices.copy()
     spikes = rng.choice(len(v), 60, replace=False)
@@ -77,14 +79,15 @@ def main() -> None:
         m = human_measures(scan)
         group = p.parent.name if p.parent.name != "meshes" else "synth"
         rows.append((group, p.name, ok, dt, m, scan.n_vertices))
-    print("| set | bodies | accepted | thickness min | edge ratio max | solidity max | extremities min-max "
-          "| check s (mean / max) |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| set | bodies | accepted | thickness min | edge ratio max | solidity max | ring hole max "
+          "| extremities min-max | check s (mean / max) |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for g in dict.fromkeys(r[0] for r in rows):
         rs = [r for r in rows if r[0] == g]
         ms = [r[4] for r in rs]
         print(f"| {g} | {len(rs)} | {sum(r[2] for r in rs)} | {min(m.thickness_ratio for m in ms):.3f} | "
               f"{max(m.edge_ratio for m in ms):.4f} | {max(m.solidity for m in ms):.3f} | "
+              f"{max(m.ring_hole for m in ms):.3f} | "
               f"{min(m.extremities for m in ms)}-{max(m.extremities for m in ms)} | "
               f"{np.mean([r[3] for r in rs]):.3f} / {max(r[3] for r in rs):.3f} |")
     print()

@@ -9,6 +9,9 @@ and remeshed bodies, SCAPE, TOSCA and 50 ``bodycorr synth`` bodies; figures in
 * **flat** (a plane, a sheet): the thinnest principal extent is a tiny fraction of the largest;
 * **scattered triangles** (random noise): edges are long compared with the shape's extent;
 * **solid blob** (box, sphere, capsule, cylinder): the volume fills most of the convex hull;
+* **ring** (a torus, oval or round): the centre lies in a hole the shape surrounds. Seen along any of
+  its principal planes, a body's silhouette covers its area centroid or leaves it outside; a ring's
+  silhouette encloses it in a hole;
 * **extremities**: a body has a head, hands and feet, i.e. a few (2-12) prominent peaks of the
   distance from its centre over the surface. A sphere or a torus has none (its farthest points form
   a ring or a whole surface), a spiky sphere has dozens.
@@ -41,6 +44,14 @@ MAX_HUMAN_SOLIDITY = 0.75
 PEAK_PROMINENCE = 0.15
 #: Cells across the largest extent of the grid the extremities are counted on (~2 cm for a body).
 CELLS_PER_EXTENT = 90
+#: Area of the silhouette hole around the area centroid over the silhouette's filled area, in the
+#: principal plane that shows it largest: 0 on every real and synthetic body but one SCAPE posture
+#: (0.043, hands on the knees), 0.21-0.48 for tori of tube radius 0.15-0.33 of the ring's. A thicker
+#: torus is a solid blob to the solidity test.
+MAX_RING_HOLE = 0.1
+#: Silhouette pixels across its largest extent (~2 cm for a body) and the surface points splatted.
+RING_GRID = 100
+RING_SAMPLES = 60000
 #: Prominent peaks: on every real and synthetic body measured the second peak stands out by >= 0.49
 #: and the sixth by <= 0.09 (so 2-5 count), a sphere or a torus has one at most, a spiky sphere dozens.
 MIN_EXTREMITIES = 2
@@ -55,11 +66,13 @@ class HumanMeasures:
     thickness_ratio: float
     edge_ratio: float
     solidity: float
+    ring_hole: float
     extremities: int
 
     def as_dict(self) -> dict:
         return {"n_vertices": self.n_vertices, "thickness_ratio": round(float(self.thickness_ratio), 4),
                 "edge_ratio": round(float(self.edge_ratio), 5), "solidity": round(float(self.solidity), 4),
+                "ring_hole": round(float(self.ring_hole), 4),
                 "extremities": self.extremities}
 
 
@@ -71,6 +84,43 @@ def _solidity(v: np.ndarray, f: np.ndarray) -> float:
     except Exception:  # qhull fails on flat or degenerate input (caught by the thickness test first)
         return 0.0
     return volume / hull if hull > 0 else 1.0
+
+
+def ring_hole_fraction(v: np.ndarray, f: np.ndarray) -> float:
+    """Largest fraction, over the three principal planes, of the filled silhouette that is the hole
+    around the area centroid (0 when the centroid is covered or outside the silhouette).
+
+    The silhouette is the surface sampled (``RING_SAMPLES`` points, a fixed seed) and splatted on a
+    ``RING_GRID`` pixel grid, closed by one pixel so that sampling gaps do not read as holes.
+    """
+    import trimesh
+    from scipy import ndimage
+
+    area = triangle_areas(v, f)
+    if area.sum() <= 0:
+        return 0.0
+    centre = (v[f].mean(axis=1) * area[:, None]).sum(0) / area.sum()
+    points, _ = trimesh.sample.sample_surface(trimesh.Trimesh(v, f, process=False), RING_SAMPLES, seed=0)
+    x = np.asarray(points) - centre
+    _, _, axes = np.linalg.svd(x[::10], full_matrices=False)
+    largest = 0.0
+    for i, j in ((0, 1), (0, 2), (1, 2)):
+        p = x @ axes[[i, j]].T
+        low = p.min(0)
+        cell = float(np.ptp(p, axis=0).max()) / RING_GRID
+        if cell <= 0:
+            continue
+        k = np.floor((p - low) / cell).astype(np.int64) + 1
+        image = np.zeros(k.max(0) + 2, bool)
+        image[k[:, 0], k[:, 1]] = True
+        image = ndimage.binary_closing(image)
+        filled = ndimage.binary_fill_holes(image)
+        holes, _ = ndimage.label(filled & ~image)
+        c = np.floor(-low / cell).astype(np.int64) + 1
+        hole = holes[c[0], c[1]]
+        if hole:
+            largest = max(largest, float((holes == hole).sum()) / float(filled.sum()))
+    return largest
 
 
 def count_extremities(v: np.ndarray, f: np.ndarray, prominence: float = PEAK_PROMINENCE) -> int:
@@ -148,8 +198,10 @@ def human_measures(scan: Scan) -> HumanMeasures:
     e = v[f[:, [1, 2, 0]]] - v[f]
     edge = float(np.median(np.linalg.norm(e, axis=2))) / largest if largest > 0 else np.inf
     solidity = _solidity(v, f) if thickness >= MIN_THICKNESS_RATIO else 0.0
-    extremities = count_extremities(v, f) if len(v) >= MIN_VERTICES else 0
-    return HumanMeasures(len(v), thickness, edge, solidity, extremities)
+    enough = len(v) >= MIN_VERTICES
+    ring = ring_hole_fraction(v, f) if enough and thickness >= MIN_THICKNESS_RATIO else 0.0
+    extremities = count_extremities(v, f) if enough else 0
+    return HumanMeasures(len(v), thickness, edge, solidity, ring, extremities)
 
 
 def check_human(scan: Scan) -> HumanMeasures:
@@ -170,6 +222,9 @@ def check_human(scan: Scan) -> HumanMeasures:
     if m.n_vertices < MIN_VERTICES:
         raise NotHumanError(f"the mesh has only {m.n_vertices} vertices; a body scan has thousands",
                             path=scan.path, hint=hint)
+    if m.ring_hole > MAX_RING_HOLE:
+        raise NotHumanError(f"the shape is a ring around an empty centre (the hole is {100 * m.ring_hole:.0f}% of its "
+                            "silhouette), not a human body", path=scan.path, hint=hint)
     if m.extremities < MIN_EXTREMITIES:
         raise NotHumanError(f"the shape has {m.extremities} extremit{'y' if m.extremities == 1 else 'ies'} "
                             "(a body has head, hands and feet standing out from its centre)",
@@ -180,4 +235,4 @@ def check_human(scan: Scan) -> HumanMeasures:
     return m
 
 
-__all__ = ["HumanMeasures", "check_human", "count_extremities", "human_measures"]
+__all__ = ["HumanMeasures", "check_human", "count_extremities", "human_measures", "ring_hole_fraction"]

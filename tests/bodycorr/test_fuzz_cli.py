@@ -77,10 +77,13 @@ def non_human_meshes() -> dict[str, trimesh.Trimesh]:
     idx = np.arange(400).reshape(20, 20)
     a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
     n = 1500
+    oval = trimesh.creation.torus(0.3, 0.1, major_sections=64, minor_sections=32)
+    oval.vertices[:, 0] *= 2.2  # 1.76 m long; its two ends stand out like a head and feet
     return {
         "box": trimesh.creation.box((0.5, 1.7, 0.3)),
         "sphere": trimesh.creation.icosphere(3, radius=0.8),
         "torus": trimesh.creation.torus(0.6, 0.2, major_sections=64, minor_sections=32),
+        "oval_torus": oval,
         "capsule": trimesh.creation.capsule(height=1.4, radius=0.2, count=[32, 32]),
         "cylinder": trimesh.creation.cylinder(0.3, 1.7, sections=48),
         "plane": trimesh.Trimesh(np.c_[x.ravel(), y.ravel(), np.zeros(400)], np.r_[np.c_[a, b, d], np.c_[a, d, c]]),
@@ -448,7 +451,7 @@ def test_every_malformed_case_is_one_line_and_exit_2(corpus):
 def test_reasons_name_what_is_wrong(corpus):
     root, _ = corpus
     scans = bad_scans(root / "again")
-    expect = {"torus.ply": "extremit", "spiky.obj": "spikes", "box.stl": "convex hull", "noise.ply": "scattered",
+    expect = {"torus.ply": "ring", "oval_torus.obj": "ring", "spiky.obj": "spikes", "box.stl": "convex hull", "noise.ply": "scattered",
               "plane.off": "flat", "triangle.ply": "flat", "sphere.obj": "convex hull", "capsule.ply": "convex hull"}
     for name, word in expect.items():
         for cmd in ("landmarks", "correspond"):
