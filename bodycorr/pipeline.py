@@ -32,6 +32,20 @@ from .human import check_human  # the human check shared by every command (kept 
 log = logging.getLogger(__name__)
 
 
+#: The landmarks the model predicts to a few millimetres (FAUST, 50 scans: hands 3.4 / 4.0 mm, heels 3.5 /
+#: 4.3, toes 1.9 / 1.7, where the joints lie 24-43 mm off): they may pull on the fit harder than the rest.
+TIP_LANDMARKS = ("r_hand", "l_hand", "r_heel", "l_heel", "r_toe", "l_toe")
+
+
+def tip_weights(tip: float, other: float) -> np.ndarray:
+    """(14,) weights: ``tip`` for :data:`TIP_LANDMARKS`, ``other`` for the rest."""
+    from data_schema.landmarks import LANDMARK_INDEX
+
+    w = np.full(len(LANDMARK_INDEX), float(other))
+    w[[LANDMARK_INDEX[n] for n in TIP_LANDMARKS]] = tip
+    return w
+
+
 #: The posture fit that screens every landmark option (keyword arguments of ``fitting.fit_posture``): a
 #: coarse E_nn (an even subsample of 500 template vertices, 3 rounds) ranks the options as the full fit
 #: does at a third of its cost; the posture-and-shape stage then refines the survivors' postures on the
@@ -49,7 +63,11 @@ class PipelineOptions:
     prune_ratio, prune_margin : an option is pruned after posture fitting when its posture distance
         exceeds ``prune_ratio * best + prune_margin`` (meters).
     min_shape_fits, max_shape_fits : at least / at most this many options (best posture distance
-        first) are shape-fitted.
+        first) get the full posture fit.
+    refit_ratio : after the full posture fit, an option beyond the best one gets the posture-and-shape
+        fit only when its posture distance is within this factor of the best one's (the option with the
+        best full posture fit went on to win on every FAUST scan where the runner-up lay farther than
+        1.06 x; see ``benchmarks/RESULTS.md``).
     shape_space : fit the template's shape space together with the skeleton (the posture-and-shape
         stage) when the template has one.
     dense_fits : the options (by least surface distance after the posture-and-shape stage) that get
@@ -63,6 +81,9 @@ class PipelineOptions:
         opposite left/right order from the hips, or shoulders: the landmark model put those labels on
         the wrong sides), refit with the offending labels exchanged and keep the refit unless its
         posture distance exceeds ``repair_tolerance`` times the crossed one.
+    tip_weight : weight of each tip landmark (:data:`TIP_LANDMARKS`) in the posture-and-shape stage's
+        E_lnd, where the other landmarks keep ``fitting.posture_shape.LANDMARK_WEIGHT``.
+    tip_gamma : weight of the tip landmarks in the dense stage (0: no landmark term there).
     posture, posture_shape, shape : extra keyword arguments for ``fitting.fit_posture`` (over
         :data:`SCREENING_POSTURE`) / ``fitting.fit_posture_shape`` / ``fitting.fit_shape``.
     """
@@ -72,6 +93,7 @@ class PipelineOptions:
     prune_margin: float = 0.003
     min_shape_fits: int = 2
     max_shape_fits: int = 2
+    refit_ratio: float = 1.1
     shape_space: bool = True
     dense_fits: int = 1
     flag_distance: float = 0.01
@@ -81,6 +103,8 @@ class PipelineOptions:
     mirror_margin: float = 0.05
     repair_crossed_limbs: bool = True
     repair_tolerance: float = 1.25
+    tip_weight: float = 3.0
+    tip_gamma: float = 10.0
     posture: dict = field(default_factory=dict)
     posture_shape: dict = field(default_factory=dict)
     shape: dict = field(default_factory=dict)
@@ -251,7 +275,8 @@ def correspond(scan, template: Template | None = None, model=None,
     The stages, each one function: :func:`predict_options` (the landmark model's 8 options),
     :func:`screen_postures` (a coarse posture fit of every option, crossed limbs repaired),
     :func:`prune` (keep the options that can win), :func:`refine_posture` (the full posture fit of
-    the survivors), :func:`fit_posture_shape_stage` (skeleton and
+    the survivors), :func:`prune_refined` (drop those it leaves clearly behind),
+    :func:`fit_posture_shape_stage` (skeleton and
     shape space of each survivor), :func:`fit_dense_stage` (the closest survivor's detailed shape),
     then the fit closest to the scan is chosen and :func:`assess` flags likely failures.
 
@@ -292,6 +317,8 @@ def correspond(scan, template: Template | None = None, model=None,
         with _stage(timings, "posture"):
             for i in survivors:
                 outcomes[i] = refine_posture(outcomes[i], template, scan, opts)
+        outcomes = prune_refined(outcomes, survivors, opts)
+        survivors = [i for i in survivors if not outcomes[i].pruned]
         with _stage(timings, "posture_shape"):
             for i in _progress(survivors, progress, desc="posture+shape", unit="option", leave=False):
                 outcomes[i] = fit_posture_shape_stage(outcomes[i], template, space, scan, opts)
@@ -369,6 +396,19 @@ def prune(outcomes: list[OptionOutcome], opts: PipelineOptions) -> list[OptionOu
     return out
 
 
+def prune_refined(outcomes: list[OptionOutcome], survivors: list[int], opts: PipelineOptions) -> list[OptionOutcome]:
+    """Mark as pruned the fully posture-fitted options whose posture distance exceeds
+    ``refit_ratio`` times the best one's: they do not get the posture-and-shape fit."""
+    best = min(outcomes[i].posture_distance for i in survivors)
+    out = list(outcomes)
+    for i in survivors:
+        if outcomes[i].posture_distance > opts.refit_ratio * best:
+            out[i] = replace(outcomes[i], pruned=True, note=(
+                f"pruned after the full posture fit: distance {1000 * outcomes[i].posture_distance:.1f} mm, "
+                f"best {1000 * best:.1f} mm (kept: within {opts.refit_ratio:g} x best)"))
+    return out
+
+
 def symmetric_surface_distance(vertices: np.ndarray, faces: np.ndarray, scan: Scan) -> float:
     """Mean of the two point-to-surface distances (fit -> scan, scan -> fit), meters."""
     a, b = fitting.surface_distances(vertices, faces, scan.vertices, scan.faces)
@@ -383,7 +423,9 @@ def fit_posture_shape_stage(o: OptionOutcome, template: Template, space, scan: S
     ps = None
     start = o.posture.vertices
     if space is not None and opts.shape_space:
-        ps = fitting.fit_posture_shape(template, space, scan, o.predicted, posture=o.posture, **opts.posture_shape)
+        kw = {"landmark_weight": tip_weights(opts.tip_weight, fitting.posture_shape.LANDMARK_WEIGHT),
+              **opts.posture_shape}
+        ps = fitting.fit_posture_shape(template, space, scan, o.predicted, posture=o.posture, **kw)
         start = ps.vertices
     d = symmetric_surface_distance(start, template.faces, scan)
     return replace(o, posture_shape=ps, screen_distance=d, seconds=o.seconds + time.perf_counter() - ts)
@@ -393,7 +435,10 @@ def fit_dense_stage(o: OptionOutcome, template: Template, scan: Scan, opts: Pipe
     """The dense fit of one option from its posture-and-shape fit, with its quality measures."""
     ts = time.perf_counter()
     start = o.start_vertices
-    shape = fitting.fit_shape(start, template.faces, scan, **opts.shape)
+    kw = dict(opts.shape)
+    if opts.tip_gamma > 0 and "landmarks" not in kw:
+        kw.update(landmark_ids=template.landmark_ids, landmarks=o.predicted, gamma=tip_weights(opts.tip_gamma, 0.0))
+    shape = fitting.fit_shape(start, template.faces, scan, **kw)
     quality = fitting.fit_quality(shape.vertices, template.faces, scan.vertices, scan.faces, start)
     surface = 0.5 * (quality["surface_distance_fit_to_scan_m"] + quality["surface_distance_scan_to_fit_m"])
     d = fitting.shape_distance(shape.vertices, scan.vertices)

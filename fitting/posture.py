@@ -35,7 +35,8 @@ from data_schema.skeleton import BONE_JOINTS, BONE_PARENTS, JOINT_INDEX as J, N_
 
 from . import skeleton as sk
 from ._nlopt import minimize
-from .energies import normal_gate, skinned_points_energy
+from .energies import E_lnd, normal_gate, skinned_points_energy
+from .surface import scan_arrays
 
 log = logging.getLogger(__name__)
 
@@ -219,17 +220,6 @@ def initial_skeleton(template, landmarks, limits: PostureLimits = DEFAULT_LIMITS
     return InitialSkeleton(joints=JP, params=x, regressor=C)
 
 
-def _scan_arrays(scan):
-    if isinstance(scan, tuple):
-        v, f = scan[0], scan[1]
-        v = np.asarray(v, float)
-        return v, np.asarray(f, np.int64), vertex_normals(v, f)
-    v = np.asarray(scan.vertices, float)
-    f = np.asarray(scan.faces, np.int64)
-    n = getattr(scan, "normals", None)
-    return v, f, (vertex_normals(v, f) if n is None else np.asarray(n, float))
-
-
 class _PostureProblem:
     """Energy of a parameter vector against fixed targets, with analytic gradient."""
 
@@ -313,7 +303,7 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = DEFAULT_LIMIT
     """
     t_start = time.perf_counter()
     lm = _as_landmarks(landmarks)
-    sv, sf, sn = _scan_arrays(scan)
+    sv, sf, sn = scan_arrays(scan)
     timings, energies, nevals, status = {}, {}, {}, {}
     init = initial if initial is not None else initial_skeleton(template, lm, limits)
     timings["initial"] = time.perf_counter() - t_start
@@ -346,7 +336,7 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = DEFAULT_LIMIT
     t0 = time.perf_counter()
     sol = solve(lambda xx: prob.energy(xx, [lm_term]), x, landmark_maxeval)
     x = sol.x
-    e_lnd = _E_lnd(prob, x, lm_term)
+    e_lnd = E_lnd(x, template, lm)[0]
     energies["landmarks"] = [e_lnd]
     nevals["landmarks"], status["landmarks"] = sol.nevals, sol.status
     timings["landmarks"] = time.perf_counter() - t0
@@ -405,12 +395,6 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = DEFAULT_LIMIT
                       energies=energies, active_constraints=tuple(active),
                       height=float(x[sk.SCALE_INDEX] * template.height), head_angle=ang, timings=timings,
                       nevals=nevals, status=status)
-
-
-def _E_lnd(prob, x, lm_term):
-    G = sk.forward_kinematics(x, prob.JT)
-    r = lm_term[0].points(G) - lm_term[1]
-    return float(np.mean(np.einsum("ij,ij->i", r, r)))
 
 
 def skin_template(template, params: np.ndarray) -> np.ndarray:

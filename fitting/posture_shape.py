@@ -34,9 +34,9 @@ from . import skeleton as sk
 from ._nlopt import minimize
 from .energies import NORMAL_GATE_DEGREES, normal_gate, skinned_points_energy
 from .posture import (_E_SCALE, DEFAULT_LIMITS, PostureFit, PostureLimits, _as_landmarks, _PostureProblem,
-                      _scan_arrays, head_angle,
+                      head_angle,
                       solver_limits)
-from .surface import SurfaceQuery
+from .surface import SurfaceQuery, scan_arrays
 
 #: Standard deviations allowed for each shape coefficient.
 COEFFICIENT_BOUND = 3.0
@@ -128,7 +128,7 @@ class ShapedSkeleton:
 def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | None = None,
                       limits: PostureLimits = DEFAULT_LIMITS, *, n_components: int | None = None,
                       bound: float = COEFFICIENT_BOUND, prior: float = SHAPE_PRIOR,
-                      landmark_weight: float = LANDMARK_WEIGHT, cover_weight: float = COVER_WEIGHT,
+                      landmark_weight=LANDMARK_WEIGHT, cover_weight: float = COVER_WEIGHT,
                       rounds: int = ROUNDS, maxeval: int = MAXEVAL, max_points: int = MAX_POINTS,
                       normal_angle: float = NORMAL_GATE_DEGREES, regularizer: float = POSTURE_REGULARIZER,
                       algorithm: str = "AUGLAG:LD_LBFGS") -> PostureShapeFit:
@@ -151,7 +151,8 @@ def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | No
     n_components : shape components used (default all of the space).
     bound : each coefficient within ``[-bound, bound]`` standard deviations.
     prior : weight of ``|beta|^2`` (cm^2 per squared standard deviation).
-    landmark_weight, cover_weight : weights of E_lnd and of the scan -> template term.
+    landmark_weight, cover_weight : weights of E_lnd (a number, or one weight per landmark: a
+        landmark known to be precise may pull harder) and of the scan -> template term.
     rounds, maxeval : rounds of closest-point targets and NLopt evaluations per round.
     max_points : template (and scan) points per surface term.
     """
@@ -164,12 +165,13 @@ def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | No
     if posture is None:
         raise ValueError("fit_posture_shape starts from a posture fit: pass posture=fit_posture(...)")
     lm = _as_landmarks(landmarks)
-    sv, sf, sn = _scan_arrays(scan)
+    sv, sf, sn = scan_arrays(scan)
     k = space.n_components if n_components is None else int(min(n_components, space.n_components))
     model = ShapedSkeleton(template, space, k)
     faces = np.asarray(template.faces, np.int64)
     n = len(template.vertices)
     lid = np.asarray(template.landmark_ids)
+    lm_w = np.broadcast_to(np.asarray(landmark_weight, float), (len(lid),))
     query = SurfaceQuery(sv, sf, sn)
     sub = np.arange(0, n, max(1, int(np.ceil(n / max_points))))
     scan_sub = np.arange(0, len(sv), max(1, int(np.ceil(len(sv) / max_points))))
@@ -199,7 +201,7 @@ def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | No
         tgt = np.concatenate([hit.points[keep], sv[scan_sub][keep_b], lm])
         c = np.concatenate([np.full(int(keep.sum()), _E_SCALE / keep.sum()),
                             np.full(int(keep_b.sum()), _E_SCALE * cover_weight / max(int(keep_b.sum()), 1)),
-                            np.full(len(lid), _E_SCALE * landmark_weight / len(lid))])
+                            _E_SCALE * lm_w / len(lid)])
         # the skeleton, shape fixed
         pts = sk.SkinnedPoints(V[ids], model.weights[ids])
 

@@ -45,7 +45,7 @@ from data_schema.scan import vertex_normals
 from ._nlopt import minimize
 from .energies import NORMAL_GATE_DEGREES, deformed_points, relax_beta
 from .quality import face_areas
-from .surface import SurfaceQuery
+from .surface import SurfaceQuery, scan_arrays
 
 log = logging.getLogger(__name__)
 
@@ -300,17 +300,6 @@ class ShapeSystem:
         return sol.x.reshape(-1, 3), sol.status
 
 
-def _scan_arrays(scan):
-    if isinstance(scan, tuple):
-        v = np.asarray(scan[0], float)
-        f = np.asarray(scan[1], np.int64)
-        return v, f, vertex_normals(v, f)
-    v = np.asarray(scan.vertices, float)
-    f = np.asarray(scan.faces, np.int64)
-    n = getattr(scan, "normals", None)
-    return v, f, (vertex_normals(v, f) if n is None else np.asarray(n, float))
-
-
 #: The targets of the dense stage.
 TARGETS = ("surface", "point", "plane")
 #: Nearest vertices whose faces are searched for a data term's closest point: 2 instead of the exact
@@ -377,7 +366,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
               beta: float = BETA_START, beta_min: float = BETA_MIN, stall: float = STALL,
               max_rounds: int = MAX_ROUNDS,
               normal_angle: float = NORMAL_GATE_DEGREES, landmark_ids: np.ndarray | None = None,
-              landmarks: np.ndarray | None = None, gamma: float = 1.0, length_unit: float = 0.01,
+              landmarks: np.ndarray | None = None, gamma=1.0, length_unit: float = 0.01,
               alpha_scan: float = 1.0, method: str = "direct", lbfgs_maxeval: int = 200,
               target: str = "surface", area_weighted: bool = False,
               kappa: float = KAPPA, scale_invariant: bool = True, cg_rtol: float = CG_RTOL,
@@ -396,7 +385,8 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
     max_rounds : bound on the rounds (closest points re-queried before each).
     normal_angle : the normal gate in degrees.
     landmark_ids, landmarks, gamma : optional landmark term: template vertex ids (14,) and their
-        target points (14, 3) on the scan, weight ``gamma``.
+        target points (14, 3) on the scan, weight ``gamma`` (a number, or one weight per landmark;
+        0 leaves a landmark out).
     length_unit : meters per unit of length in the energy (0.01: centimeters).
     alpha_scan : weight of the scan -> template data term (beyond the paper): each scan vertex pulls
         the template towards it, weighted so that both directions count alike at 1.0. It makes the
@@ -422,7 +412,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
     t_start = time.perf_counter()
     pv = np.asarray(posed_vertices, float)
     f = np.asarray(faces, np.int64)
-    sv, sf, sn = _scan_arrays(scan)
+    sv, sf, sn = scan_arrays(scan)
     w_area = 1.0
     if area_weighted:
         va = np.bincount(f.ravel(), weights=np.repeat(face_areas(pv, f) / 3.0, 3), minlength=len(pv))
@@ -446,9 +436,13 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
     smooth = pattern.smoothness()
     consistency = kappa * pattern.consistency(vh, edge_w) if kappa > 0 else np.zeros_like(smooth)
     lm_idx = lm_t = None
-    if landmarks is not None and landmark_ids is not None and gamma > 0:
-        lm_idx = np.asarray(landmark_ids, np.int64)
-        lm_t = (np.asarray(landmarks, float) - center) / u
+    lm_gamma = None
+    if landmarks is not None and landmark_ids is not None and np.any(np.asarray(gamma, float) > 0):
+        lm_gamma = np.broadcast_to(np.asarray(gamma, float), (len(landmark_ids),))
+        used = lm_gamma > 0
+        lm_idx = np.asarray(landmark_ids, np.int64)[used]
+        lm_t = ((np.asarray(landmarks, float) - center) / u)[used]
+        lm_gamma = lm_gamma[used]
     X = np.zeros((n, 4, 3))
     X[:, :3, :] = np.eye(3)                      # A_i = identity
     X = X.reshape(4 * n, 3)
@@ -465,7 +459,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
         terms, g = data_terms(cur, vertex_normals(cur, f), f, query, svu, sn, target, alpha, alpha_scan,
                               cos_gate, w_area)
         if lm_idx is not None:
-            terms.append((lm_idx, None, np.full(len(lm_idx), gamma), lm_t))
+            terms.append((lm_idx, None, lm_gamma, lm_t))
         if reg_beta != beta:  # the parts are built once; beta only rescales the smoothness
             reg, reg_beta = beta * smooth + consistency, beta
         system = ShapeSystem(vh, lap, beta, terms, regularizer=reg, pattern=pattern)

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from data_schema.scan import vertex_normals
+
 #: Nearest vertices whose incident faces are the candidates of one query.
 CANDIDATE_VERTICES = 3
 
@@ -130,4 +132,17 @@ class SurfaceQuery:
         return SurfaceHits(points=pts, faces=face, bary=bary, normals=nrm, distances=np.sqrt(d2))
 
 
-__all__ = ["SurfaceQuery", "SurfaceHits", "face_normals", "incident_faces", "CANDIDATE_VERTICES"]
+def scan_arrays(scan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(vertices (n, 3) float, faces (m, 3) int64, vertex normals (n, 3))`` of a
+    :class:`data_schema.scan.Scan` (its own normals when it has them) or a ``(vertices, faces)`` pair."""
+    if isinstance(scan, tuple):
+        v = np.asarray(scan[0], float)
+        f = np.asarray(scan[1], np.int64)
+        return v, f, vertex_normals(v, f)
+    v = np.asarray(scan.vertices, float)
+    f = np.asarray(scan.faces, np.int64)
+    n = getattr(scan, "normals", None)
+    return v, f, (vertex_normals(v, f) if n is None else np.asarray(n, float))
+
+
+__all__ = ["SurfaceQuery", "SurfaceHits", "face_normals", "incident_faces", "CANDIDATE_VERTICES", "scan_arrays"]

@@ -3,13 +3,14 @@ the option choice and its flags, and the correspond / demo / transfer commands."
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
 import trimesh
 
 from bodycorr.cli import main
-from bodycorr.pipeline import OptionOutcome, PipelineOptions, assess, check_human
+from bodycorr.pipeline import OptionOutcome, PipelineOptions, assess, check_human, prune, prune_refined
 from data_schema import load_scan, read_landmarks, scan_from_arrays
 from data_schema.errors import NotHumanError
 from data_schema.landmarks import MIRROR_PERMUTATION
@@ -214,3 +215,21 @@ def test_python_api_takes_a_trimesh_and_saves_what_correspond_writes(demo_result
     assert (tmp_path / "api" / "fitted.ply").is_file() and not (tmp_path / "api" / "fit.png").exists()
     with pytest.raises(InputError):
         bodycorr.correspond(object())
+
+
+def test_prune_and_prune_refined_keep_the_options_that_can_win():
+    opts = PipelineOptions()
+    outs = [replace(_outcome(i, 1, 0.01), posture_distance=d)
+            for i, d in enumerate([0.0150, 0.0140, 0.0300, 0.0183])]
+    pruned = prune(outs, opts)
+    # the two best by posture distance survive (the third-best, 18.3 mm, is within 1.3 x 14 + 3 mm
+    # but beyond max_shape_fits)
+    assert [o.pruned for o in pruned] == [False, False, True, True]
+    survivors = [o.index for o in pruned if not o.pruned]
+    # after the full posture fit: the runner-up within refit_ratio of the best is kept ...
+    close = prune_refined(pruned, survivors, opts)
+    assert [o.pruned for o in close] == [False, False, True, True]
+    # ... one farther away is not posture-and-shape fitted
+    far = [replace(o, posture_distance=0.0160) if o.index == 0 else o for o in pruned]
+    far = prune_refined(far, survivors, opts)
+    assert far[0].pruned and not far[1].pruned and "full posture fit" in far[0].note
