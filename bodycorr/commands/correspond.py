@@ -10,15 +10,17 @@ ORDER = 10
 HELP = "landmark-free correspondence of one scan: landmarks, 8 options, posture + shape fit, best kept"
 DESCRIPTION = """\
 Predict the 14 landmarks of SCAN (8 symmetric options), screen every option with a coarse posture fit,
-keep the 2 closest, fit their posture and shape-space body, fit the detailed shape of the closer one, and
-keep it (least surface distance). Writes to OUT: fitted.ply, posture.ply, correspondence.npz,
+keep the 2 closest, fit their full posture, then the shape-space body of the best one (and of the
+runner-up when it is within 10% of it), fit the detailed shape of the closest, and keep it (least
+surface distance). The landmarks the model finds to a few millimetres (fingertips, heels, toe tips)
+hold the fit in place. Writes to OUT: fitted.ply, posture.ply, correspondence.npz,
 report.json (every option, the choice, a confidence, failure flags, fit quality, CPU time per stage),
 landmarks.json and fit.png.
 
 Speed against accuracy (defaults measured best on FAUST; benchmarks/RESULTS.md, "Ten seconds a scan"):
---max-options K fits only the K best-ranked landmark options; --option max_shape_fits=1 fits one
-posture-and-shape body instead of two (about 2 s less, but no check of the mirrored rival, so the
-confidence is lower); --option 'shape={"max_rounds": 6}' stops the dense fit after 6 rounds instead of
+--max-options K fits only the K best-ranked landmark options; --option refit_ratio=1 fits one
+posture-and-shape body always, refit_ratio=10 always two (the second checks a close mirrored rival);
+--option 'shape={"max_rounds": 6}' stops the dense fit after 6 rounds instead of
 10 (about 40% less dense time, +0.03 cm correspondence error on FAUST).
 
 Exit code 0 when the result looks right, 1 when it is flagged as likely wrong (see report.json), 2 on
