@@ -5,7 +5,8 @@ For every scan (ground-truth landmarks, the default template): one posture fit, 
 * ``previous``: the dense stage as it was (the paper's nearest-vertex targets both ways, beta 10
   halved on a 2% stall down to 0.05, up to 40 rounds, no consistency term, no shape space);
 * ``faithful``: the posture-and-shape stage (shipped shape space), then the dense stage with its
-  defaults (closest surface points both ways, scale-invariant E_consistency);
+  defaults (closest surface points both ways, scale-invariant E_consistency), the landmarks weighted as
+  ``bodycorr fit`` weighs given landmarks;
 
 and for both: the correspondence error (protocol of ``../shared/data/README.md``: FAUST inter-subject
 same-pose pairs and intra-subject pairs; SCAPE / TOSCA within one person), surface distance both
@@ -34,6 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import fitting  # noqa: E402
+from bodycorr.commands.fit import GIVEN_LANDMARK_GAMMA, GIVEN_LANDMARK_WEIGHT  # noqa: E402
 from bench_fitting import pair_errors, shared_data, surface_maps  # noqa: E402
 from data_schema.landmark_io import read_vertex_id_table  # noqa: E402
 from data_schema.scan import load_scan  # noqa: E402
@@ -97,8 +99,9 @@ def main(argv=None):
             c0 = time.process_time()
             start = post.vertices
             if name == "faithful":
-                start = fitting.fit_posture_shape(template, space, scan, lm, posture=post).vertices
-            kw = PREVIOUS if name == "previous" else {}
+                start = fitting.fit_posture_shape(template, space, scan, lm, posture=post,
+                                                  landmark_weight=GIVEN_LANDMARK_WEIGHT).vertices
+            kw = PREVIOUS if name == "previous" else {"gamma": GIVEN_LANDMARK_GAMMA}
             shape = fitting.fit_shape(start, template.faces, scan, landmark_ids=template.landmark_ids,
                                       landmarks=lm, **kw)
             cpu = time.process_time() - c0

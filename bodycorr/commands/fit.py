@@ -70,6 +70,14 @@ def _stage_options(pairs) -> dict:
                                        "shape": ("landmark_ids", "landmarks", "method", "progress")})
 
 
+#: Weights of the given landmarks in the posture-and-shape stage's E_lnd and in the dense stage (the
+#: library's defaults, 0.1 and 1, suit predicted landmarks). From the true landmarks of 10 FAUST scans
+#: (poses 3 and 7): 0.1 / 1 gave 1.618 cm inter-subject, 0.3 / 10 1.555, 0.3 / 30 1.551, 1.0 / 10 1.591
+#: (benchmarks/RESULTS.md, "Session 6").
+GIVEN_LANDMARK_WEIGHT = 0.3
+GIVEN_LANDMARK_GAMMA = 30.0
+
+
 def run(args) -> int:
     import numpy as np
 
@@ -112,12 +120,13 @@ def run(args) -> int:
                                   **stages.get("posture", {}))
     from ..assets import shape_space_for
     space = shape_space_for(template)
-    both = None if space is None else fitting.fit_posture_shape(template, space, scan, landmarks, posture=posture,
-                                                                 limits=limits, **stages.get("posture_shape", {}))
+    both = None if space is None else fitting.fit_posture_shape(
+        template, space, scan, landmarks, posture=posture, limits=limits,
+        **{"landmark_weight": GIVEN_LANDMARK_WEIGHT, **stages.get("posture_shape", {})})
     start = posture.vertices if both is None else both.vertices
     shape = fitting.fit_shape(start, template.faces, scan, landmark_ids=template.landmark_ids,
                               landmarks=landmarks, method=args.method, progress=progress,
-                              **{**stages.get("shape", {}),
+                              **{"gamma": GIVEN_LANDMARK_GAMMA, **stages.get("shape", {}),
                                  **({} if args.max_rounds is None else {"max_rounds": args.max_rounds})})
     quality = fitting.fit_quality(shape.vertices, template.faces, scan.vertices, scan.faces, start)
     t_fit = time.perf_counter() - t0
