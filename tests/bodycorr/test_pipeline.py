@@ -146,14 +146,15 @@ def test_the_demo_result_opens_in_the_viewer(demo_result):
 
 
 def test_stages_posture_shape_for_survivors_dense_for_the_best(default_template):
-    """Every surviving option gets the posture-and-shape stage; only the one closest to the scan after it
-    gets the dense fit, and the result is a faithful map (no collapsed faces, nothing snapped)."""
+    """Every surviving option gets the posture-and-shape stage (here: however far the runner-up's full
+    posture fit lies behind, refit_ratio=10); only the one closest to the scan after it gets the dense
+    fit, and the result is a faithful map (no collapsed faces, nothing snapped)."""
     from bodycorr.assets import demo_scan_paths
     from bodycorr.pipeline import correspond
 
     scan_path, _ = demo_scan_paths()
     scan = load_scan(scan_path)
-    opts = PipelineOptions(max_options=3, max_shape_fits=2, min_shape_fits=2, dense_fits=1,
+    opts = PipelineOptions(max_options=3, max_shape_fits=2, min_shape_fits=2, dense_fits=1, refit_ratio=10.0,
                            posture={"nn_rounds": 3})
     res = correspond(scan, default_template, options=opts)
     staged = [o for o in res.options if o.posture_shape is not None]
