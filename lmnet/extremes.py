@@ -120,12 +120,15 @@ def edge_graph(vertices: np.ndarray, faces: np.ndarray) -> csr_matrix:
     """
     v = np.asarray(vertices, float)
     f = np.asarray(faces, np.int64)
-    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    e = np.unique(np.sort(e, axis=1), axis=0)
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    # unique edges through one int64 key per edge: np.unique(axis=0) sorts rows as structured
+    # records, 10x slower (0.6 s on a 100k-vertex scan)
+    n = len(v)
+    key = np.unique(e[:, 0] * n + e[:, 1])
+    e = np.stack([key // n, key % n], axis=1)
     w = np.linalg.norm(v[e[:, 0]] - v[e[:, 1]], axis=1)
     # zero-length edges (duplicate vertices) would be read as "no edge" by csgraph: keep them tiny
     w = np.maximum(w, 1e-12)
-    n = len(v)
     g = coo_matrix((np.r_[w, w], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(n, n))
     return g.tocsr()
 
