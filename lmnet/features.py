@@ -7,11 +7,10 @@ sample point the area of its geodesic discs at several radii. Optionally the sam
 extra query points (the known landmarks of a training mesh): their canonical coordinates by
 Nystrom extension and their descriptors from one more heat solve each.
 
-For sub-sample refinement the features also keep every working-mesh vertex (or, with
-``FeatureParams.dense_vertices``, the input mesh's own vertices, their distance rows interpolated
-from the working mesh's): its canonical coordinates (Nystrom extension from the same distance rows,
-so at no extra solve), its outward normal, and the sample point nearest to it geodesically (its
-Voronoi cell, whose descriptor it borrows).
+For sub-sample refinement the features also keep every working-mesh vertex: its canonical
+coordinates (Nystrom extension from the same distance rows, so at no extra solve), its outward
+normal, and the sample point nearest to it geodesically (its Voronoi cell, whose descriptor it
+borrows).
 
 Descriptor: for radius ``r = c * sqrt(A)`` (A the surface area), the disc area divided by
 ``pi r^2``; dimensionless, so bodies of different sizes compare.
@@ -30,8 +29,7 @@ from scipy.spatial import cKDTree
 from data_schema.atomic import atomic_path
 
 from .canonical import CanonicalForm, classical_mds
-from .geodesics import (GeodesicSolver, even_subset, farthest_point_sample, interpolation_weights,
-                        sample_distance_matrix, working_mesh)
+from .geodesics import GeodesicSolver, farthest_point_sample, sample_distance_matrix, working_mesh
 
 log = logging.getLogger(__name__)
 
@@ -46,16 +44,9 @@ class FeatureParams:
     n_samples: int = 800
     radii: tuple[float, ...] = DEFAULT_RADII
     max_vertices: int = 15000
-    #: Size of the vertex set of the sub-sample refinement (``vertex_*`` fields of
-    #: :class:`ScanFeatures`): 0 for the working mesh's own vertices; otherwise the scan's vertices
-    #: (about this many of them, spread evenly, if it has more), their distances to the sample read
-    #: off the working mesh. Lets the geodesics run on a coarse working mesh while the refinement
-    #: keeps the scan's resolution.
-    dense_vertices: int = 0
 
     def key(self) -> str:
-        key = f"n{self.n_samples}_r{'-'.join(f'{r:g}' for r in self.radii)}_v{self.max_vertices}"
-        return key + (f"_d{self.dense_vertices}" if self.dense_vertices else "")
+        return f"n{self.n_samples}_r{'-'.join(f'{r:g}' for r in self.radii)}_v{self.max_vertices}"
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,10 +65,10 @@ class ScanFeatures:
         (Q, R) and snapped positions (Q, 3) of the query points (empty if none were given).
     query_normals : (Q, 3) outward unit normals of the input mesh at the query points.
     sample_working : (N,) the sample's vertex ids in the working mesh (for :func:`add_queries`).
-    vertex_ids : (V,) the vertices of the sub-sample refinement as indices into the input mesh: the
-        working mesh's, or (``FeatureParams.dense_vertices``) the input mesh's own.
+    vertex_ids : (V,) the working-mesh vertices as indices into the input mesh.
     vertex_points : (V, 3) their positions, meters (input frame).
-    vertex_coords : (V, 3) their canonical coordinates (same frame as ``canonical.coords``).
+    vertex_coords : (V, 3) canonical coordinates of every working-mesh vertex (same frame as
+        ``canonical.coords``).
     vertex_normals : (V, 3) outward unit normals there.
     vertex_cell : (V,) index of the geodesically nearest sample point.
     """
@@ -160,48 +151,27 @@ def compute_features(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarra
     desc = disc_descriptors(rows, wm.vertex_area, radii_m)
     sv = wm.to_scan[sample]
     normals = np.asarray(normals, float)
-    if params.dense_vertices and len(wm.vertices) < len(v):
-        # the refinement's vertices are the scan's own, their distance rows read off the working mesh
-        dense = even_subset(v, f, params.dense_vertices)
-        fields = _vertex_fields(canon, rows, interpolation_weights(v[dense], wm.vertices))
-    else:
-        dense = wm.to_scan.copy()
-        fields = _vertex_fields(canon, rows)
     ft = ScanFeatures(sample_points=v[sv], sample_vertex=sv, canonical=canon, descriptors=desc,
                       normals=normals[sv], scale=scale, query_coords=np.zeros((0, 3)),
                       query_descriptors=np.zeros((0, len(params.radii))), query_points=np.zeros((0, 3)),
-                      query_normals=np.zeros((0, 3)), sample_working=sample, vertex_ids=dense, vertex_points=v[dense],
-                      vertex_normals=normals[dense], **fields)
+                      query_normals=np.zeros((0, 3)), sample_working=sample, vertex_ids=wm.to_scan.copy(), vertex_points=v[wm.to_scan],
+                      vertex_normals=normals[wm.to_scan], **_vertex_fields(canon, rows))
     if query_points is not None and len(query_points):
         ft = _with_queries(ft, wm, solver, query_points, params, normals)
     return ft
 
 
-def _vertex_fields(canon: CanonicalForm, rows: np.ndarray, interp: tuple[np.ndarray, np.ndarray] | None = None,
-                   chunk: int = 1024) -> dict[str, np.ndarray]:
-    """Canonical coordinates (Nystrom extension) and geodesically nearest sample of the refinement's vertices.
+def _vertex_fields(canon: CanonicalForm, rows: np.ndarray, chunk: int = 1024) -> dict[str, np.ndarray]:
+    """Canonical coordinates (Nystrom extension) and nearest sample of every working vertex.
 
-    Parameters
-    ----------
-    canon : the sample's canonical form.
-    rows : (N, V) distances from the sample to every working vertex.
-    interp : None (the vertices are the working mesh's), or ``(index, weight)`` (P, k) each
-        (:func:`lmnet.geodesics.interpolation_weights`): each vertex's distances are the weighted
-        rows of its nearest working vertices.
-
-    Done in column blocks: the whole-matrix version spends most of its time allocating (N, V)
-    temporaries (0.5 s vs 0.08 s on a 10k-vertex scan), and interpolated rows of every scan vertex
-    would not fit in memory on large scans.
+    ``rows``: (N, V) distances from the sample to every vertex. Done in column blocks: the
+    whole-matrix version spends most of its time allocating (N, V) temporaries (0.5 s vs 0.08 s
+    on a 10k-vertex scan).
     """
-    n = rows.shape[1] if interp is None else len(interp[0])
-    coords = np.empty((n, 3))
-    cell = np.empty(n, dtype=np.int64)
-    for s in range(0, n, chunk):
-        if interp is None:
-            block = rows[:, s:s + chunk]
-        else:
-            idx, w = interp[0][s:s + chunk], interp[1][s:s + chunk]
-            block = np.einsum("npk,pk->np", rows[:, idx], w)
+    coords = np.empty((rows.shape[1], 3))
+    cell = np.empty(rows.shape[1], dtype=np.int64)
+    for s in range(0, rows.shape[1], chunk):
+        block = rows[:, s:s + chunk]
         coords[s:s + chunk] = canon.extend(block)
         cell[s:s + chunk] = np.argmin(block, axis=0)
     return {"vertex_coords": coords, "vertex_cell": cell}

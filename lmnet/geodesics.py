@@ -101,60 +101,6 @@ def _largest_component(v: np.ndarray, f: np.ndarray):
     return v[keep], f, keep
 
 
-def even_subset(vertices: np.ndarray, faces: np.ndarray, n: int) -> np.ndarray:
-    """Indices of about ``n`` of the vertices spread evenly over the surface (all if there are fewer).
-
-    One vertex per occupied cell of a cubic grid whose cell size is chosen from the surface area
-    so that about ``n`` cells are occupied (two corrections of the size). O(number of vertices):
-    a farthest-point sample of that many points would cost O(n * N), a decimation seconds.
-
-    Parameters
-    ----------
-    vertices : (N, 3) float
-    faces : (m, 3) int
-
-    Returns
-    -------
-    (k,) sorted vertex indices, k within about 10% of ``n``.
-    """
-    v = np.asarray(vertices, float)
-    if len(v) <= n:
-        return np.arange(len(v))
-    area = float(triangle_areas(v, np.asarray(faces, np.int64)).sum())
-    size = np.sqrt(area / n)
-    lo = v.min(axis=0)
-    keep = np.arange(len(v))
-    for _ in range(3):
-        cell = np.floor((v - lo) / size).astype(np.int64)
-        dims = cell.max(axis=0) + 1
-        key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
-        _, keep = np.unique(key, return_index=True)
-        if abs(len(keep) - n) <= 0.05 * n:
-            break
-        size *= np.sqrt(len(keep) / n)
-    return np.sort(keep)
-
-
-def interpolation_weights(points: np.ndarray, mesh_vertices: np.ndarray, k: int = 3):
-    """Inverse-distance weights of each point's ``k`` nearest mesh vertices.
-
-    Reads a per-vertex quantity of a working mesh at other points (the scan's own vertices): a
-    smooth function such as a geodesic distance, linear between neighbouring vertices, is
-    interpolated to within a fraction of an edge length. (A barycentric read-off at the closest
-    surface point would be exact for linear functions but needs a closest-point search per point.)
-
-    Returns
-    -------
-    index : (P, k) mesh-vertex indices; weight : (P, k) weights summing to 1 per point.
-    """
-    from scipy.spatial import cKDTree
-
-    d, idx = cKDTree(np.asarray(mesh_vertices, float)).query(np.asarray(points, float), k=k)
-    w = 1.0 / np.maximum(d, 1e-9)
-    w /= w.sum(axis=1, keepdims=True)
-    return idx, w
-
-
 def farthest_point_sample(points: np.ndarray, n: int, start: int | None = None) -> np.ndarray:
     """Indices of ``n`` points chosen by Euclidean farthest-point sampling.
 

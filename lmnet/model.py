@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import json
 import logging
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -67,12 +67,6 @@ MODEL_VERSION = 3
 READABLE_VERSIONS = (1, 2, 3)
 #: Largest clique table the MAP solver may build (entries); K is lowered for wide graphs.
 MAX_TABLE = 2_000_000
-#: Working-mesh size of prediction (vertices): a larger scan's geodesics and features are computed
-#: on a quadric decimation of it to this size (:func:`lmnet.geodesics.working_mesh`); the tips,
-#: elbows, knees and crotch are still placed on the scan itself. The heat-method solves, the
-#: descriptors and the sample cost grow with the working mesh, the landmarks hardly do
-#: (``benchmarks/RESULTS.md``, "Landmark stage").
-PREDICT_VERTICES = 5000
 
 
 @dataclass(frozen=True, eq=False)
@@ -153,10 +147,6 @@ class LandmarkModel:
     train_features : feature parameters for the training meshes (default: ``features``). A smaller
         sample makes training cheaper: the landmarks' canonical coordinates and descriptors hardly
         depend on the sample size, while prediction keeps the denser candidate sample.
-    working_vertices : at prediction (and evaluation), scans larger than this many vertices have
-        their features computed on a decimated copy of this size (:data:`PREDICT_VERTICES`;
-        ``features.max_vertices`` if that is smaller; 0: ``features.max_vertices`` alone). Geometry
-        only, nothing learnt, so model files saved before it existed use it too.
     """
 
     graph: object = "paper"
@@ -181,7 +171,6 @@ class LandmarkModel:
     inference: str = "numpy"
     seed: int = 0
     train_features: FeatureParams | None = None
-    working_vertices: int = PREDICT_VERTICES
 
     def __post_init__(self):
         self.graph = load_graph(self.graph)
@@ -195,11 +184,8 @@ class LandmarkModel:
     # ------------------------------------------------------------------ training
     def item_features(self, item, cache: FeatureCache | None = None, landmarks: bool = True,
                       params: FeatureParams | None = None) -> ScanFeatures:
-        """Features of a database item (with its landmarks as query points), cached if a cache is given.
-
-        ``params``: the feature parameters (default: those of prediction, :meth:`prediction_features`).
-        """
-        params = params or self.prediction_features()
+        """Features of a database item (with its landmarks as query points), cached if a cache is given."""
+        params = params or self.features
 
         def compute_base():
             scan = item.load_scan()
@@ -294,21 +280,10 @@ class LandmarkModel:
             raise InputError("the landmark model is not trained", hint="call fit() or LandmarkModel.load()")
 
     # ------------------------------------------------------------------ prediction
-    def prediction_features(self) -> FeatureParams:
-        """The feature parameters of prediction: ``features`` with the working mesh capped at
-        ``working_vertices`` (when that is set and smaller), the sub-sample refinement on up to
-        ``features.max_vertices`` of the scan's own vertices."""
-        if 0 < self.working_vertices < self.features.max_vertices:
-            # the refinement keeps the resolution the model was made for
-            return replace(self.features, max_vertices=int(self.working_vertices),
-                           dense_vertices=self.features.max_vertices)
-        return self.features
-
     def predict(self, scan, progress=None) -> list[LandmarkOption]:
         """The 8 options for a :class:`~data_schema.scan.Scan`, best first."""
         self._check_fitted()
-        ft = compute_features(scan.vertices, scan.faces, scan.normals, self.prediction_features(),
-                              progress=progress)
+        ft = compute_features(scan.vertices, scan.faces, scan.normals, self.features, progress=progress)
         return self.predict_features(ft, mesh=(scan.vertices, scan.faces))
 
     def predict_features(self, ft: ScanFeatures, mesh: tuple[np.ndarray, np.ndarray] | None = None
@@ -493,7 +468,7 @@ class LandmarkModel:
                 "dense_candidates": self.dense_candidates, "refine": self.refine, "refine_options": self.refine_options,
                 "extremes": self.extremes, "elbows": self.elbows, "knees": self.knees, "crotch": self.crotch,
                 "mirror_augment": self.mirror_augment, "covariance": self.covariance, "seed": self.seed,
-                "working_vertices": self.working_vertices, "info": self.info_,
+                "info": self.info_,
                 "landmark_order": list(LANDMARK_NAMES)}
 
     def save(self, path: str | Path) -> Path:
@@ -553,7 +528,7 @@ class LandmarkModel:
                 extremes=header.get("extremes", True), elbows=header.get("elbows", True),
                 knees=header.get("knees", False), crotch=header.get("crotch", True),
                 mirror_augment=header["mirror_augment"], covariance=header.get("covariance", "fixed"),
-                seed=header["seed"], working_vertices=header.get("working_vertices", PREDICT_VERTICES))
+                seed=header["seed"])
         m.info_ = header.get("info", {})
         m.mean_ = arr["mean"]
         m.loc_ = [Gaussian(mu, c) for mu, c in zip(arr["loc_mean"], arr["loc_cov"])]
