@@ -148,12 +148,16 @@ def place_crotch(vertices: np.ndarray, graph: csr_matrix, points: np.ndarray, ve
     i = LANDMARK_INDEX["crotch"]
     if frame is None:
         return pts, vids
-    sources = [vids[LANDMARK_INDEX["r_heel"]], vids[LANDMARK_INDEX["l_heel"]], vids[i]]
-    dist = dijkstra(graph, directed=False, indices=sources)
-    near = np.flatnonzero(dist[2] <= radius)
-    both = np.maximum(dist[0, near], dist[1, near])
-    if not np.isfinite(both.min(initial=np.inf)):
+    heels = [vids[LANDMARK_INDEX["r_heel"]], vids[LANDMARK_INDEX["l_heel"]]]
+    from_crotch = dijkstra(graph, directed=False, indices=vids[i])
+    near = np.flatnonzero(from_crotch <= radius)
+    # A heel is at most (its distance to the crotch + radius) from any vertex near the crotch, so
+    # the heels' searches can stop there: the same distances at a third less work on large scans.
+    reach = float(from_crotch[heels].max())
+    if not np.isfinite(reach):
         return pts, vids      # a leg on another component (a hole across the thigh): nothing to meet
+    dist = dijkstra(graph, directed=False, indices=heels, limit=reach + radius + 1e-9)
+    both = np.maximum(dist[0, near], dist[1, near])
     saddle = near[both <= both.min() + tolerance]
     best = saddle[np.argmax(v[saddle] @ frame[2])]
     pts[i], vids[i] = v[best], best
