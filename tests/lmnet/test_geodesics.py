@@ -54,3 +54,35 @@ def test_heat_geodesics_on_a_decimated_copy_stay_close(sphere):
     exact = great_circle(v[wm.to_scan], v[wm.to_scan[sources]])
     assert np.abs(heat - exact).max() < 0.045          # 3.1 cm measured, over distances up to 1.57 m
     assert np.abs(heat - exact).mean() < 0.015         # 9.6 mm measured
+
+
+def test_farthest_point_sample_picks_the_farthest_point_each_time(sphere):
+    from lmnet.geodesics import farthest_point_sample
+
+    v, _ = sphere
+    rng = np.random.default_rng(3)
+    pts = v * rng.uniform(0.8, 1.2, size=(len(v), 1))     # an uneven shell: no ties
+    idx = farthest_point_sample(pts, 60)
+    assert len(set(idx.tolist())) == 60
+    assert idx[0] == np.argmax(np.linalg.norm(pts - pts.mean(axis=0), axis=1))
+    for k in (1, 10, 59):
+        d = np.linalg.norm(pts[:, None] - pts[idx[:k]][None], axis=2).min(axis=1)
+        assert idx[k] == np.argmax(d)
+    # the sample follows the points, not their order or placement
+    perm = rng.permutation(len(pts))
+    rot = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    moved = farthest_point_sample(pts[perm] @ rot.T + 1.0, 60)
+    np.testing.assert_array_equal(perm[moved], idx)
+
+
+def test_edge_graph_holds_each_mesh_edge_once_with_its_length(sphere):
+    from lmnet.extremes import edge_graph
+
+    v, f = sphere
+    m = trimesh.Trimesh(v, f, process=False)
+    g = edge_graph(v, f).tocoo()
+    upper = g.row < g.col
+    got = dict(zip(zip(g.row[upper].tolist(), g.col[upper].tolist()), g.data[upper]))
+    want = np.sort(m.edges_unique, axis=1)
+    assert len(got) == len(want) and (g.data > 0).all()
+    np.testing.assert_allclose([got[(a, b)] for a, b in want.tolist()], m.edges_unique_length, rtol=1e-12)
