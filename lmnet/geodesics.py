@@ -111,14 +111,20 @@ def farthest_point_sample(points: np.ndarray, n: int, start: int | None = None) 
     p = np.asarray(points, dtype=float)
     n = min(int(n), len(p))
     if start is None:
-        start = int(np.argmax(np.linalg.norm(p - p.mean(axis=0), axis=1)))
+        c = p - p.mean(axis=0)
+        start = int(np.argmax(np.einsum("ij,ij->i", c, c)))
     idx = np.empty(n, dtype=np.int64)
     idx[0] = start
-    d = np.linalg.norm(p - p[start], axis=1)
+    # squared distances into preallocated buffers: the same order as the distances, half the time
+    diff = p - p[start]
+    d = np.einsum("ij,ij->i", diff, diff)
+    tmp = np.empty(len(p))
     for k in range(1, n):
         i = int(np.argmax(d))
         idx[k] = i
-        np.minimum(d, np.linalg.norm(p - p[i], axis=1), out=d)
+        np.subtract(p, p[i], out=diff)
+        np.einsum("ij,ij->i", diff, diff, out=tmp)
+        np.minimum(d, tmp, out=d)
     return idx
 
 
