@@ -1,4 +1,5 @@
-"""Rigid alignment: orthogonal Procrustes (with or without reflection), generalised Procrustes, trimmed ICP."""
+"""Rigid alignment: orthogonal Procrustes (with or without reflection, optionally with a uniform scale),
+generalised Procrustes, trimmed ICP."""
 from __future__ import annotations
 
 import numpy as np
@@ -6,10 +7,12 @@ from scipy.spatial import cKDTree
 
 
 def procrustes(src: np.ndarray, dst: np.ndarray, allow_reflection: bool = False,
-               weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+               weights: np.ndarray | None = None, scale: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Rotation ``R`` (3, 3) and translation ``t`` minimising ``sum w |src @ R + t - dst|^2``.
 
-    With ``allow_reflection`` the best orthogonal matrix (det +-1) is returned.
+    With ``allow_reflection`` the best orthogonal matrix (det +-1) is returned. With ``scale`` the
+    best similarity: ``R`` is then ``s`` times an orthogonal matrix (``s > 0``, the uniform scale
+    ``trace(S) / sum w |src - c_src|^2`` of Umeyama's solution, S the singular values kept).
     """
     src = np.asarray(src, float)
     dst = np.asarray(dst, float)
@@ -18,11 +21,15 @@ def procrustes(src: np.ndarray, dst: np.ndarray, allow_reflection: bool = False,
     cs = w @ src
     cd = w @ dst
     h = (src - cs).T @ ((dst - cd) * w[:, None])
-    u, _, vt = np.linalg.svd(h)
+    u, sv, vt = np.linalg.svd(h)
     r = u @ vt
     if not allow_reflection and np.linalg.det(r) < 0:
         u[:, -1] *= -1
+        sv = sv * np.array([1.0, 1.0, -1.0])
         r = u @ vt
+    if scale:
+        spread = float(w @ np.sum((src - cs) ** 2, axis=1))
+        r = r * (float(sv.sum()) / spread if spread > 0 else 1.0)
     return r, cd - cs @ r
 
 
@@ -54,14 +61,19 @@ def icp(points: np.ndarray, tree: cKDTree, reference: np.ndarray, iterations: in
 
 
 def generalized_procrustes(shapes: np.ndarray, allow_reflection: bool = True, iterations: int = 8,
-                           tol: float = 1e-7) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]], np.ndarray]:
-    """Rigid generalised Procrustes: align every shape to their common mean, iterated.
+                           tol: float = 1e-7, scale: bool = False
+                           ) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]], np.ndarray]:
+    """Generalised Procrustes: align every shape to their common mean, iterated (rigid, or with a
+    uniform scale per shape).
 
     Parameters
     ----------
     shapes : (M, L, 3) M corresponding point sets.
     allow_reflection : also allow improper rotations (det -1).
     iterations : at most this many rounds; tol : stop when the mean moves less than this.
+    scale : also a uniform scale per shape (``R_m`` is then a scaled rotation). The mean is kept at
+        the shapes' average centroid size after each round, so the aligned shapes keep their units
+        (without that the mean of scaled shapes shrinks round after round).
 
     Returns
     -------
@@ -73,11 +85,20 @@ def generalized_procrustes(shapes: np.ndarray, allow_reflection: bool = True, it
     ref = shapes[0]
     aligned = shapes.copy()
     transforms = [(np.eye(3), np.zeros(3))] * len(shapes)
+    size = float(np.mean([_centroid_size(s) for s in shapes])) if scale else 0.0
     for _ in range(iterations):
-        transforms = [procrustes(s, ref, allow_reflection=allow_reflection) for s in shapes]
+        transforms = [procrustes(s, ref, allow_reflection=allow_reflection, scale=scale) for s in shapes]
         aligned = np.stack([s @ r + t for s, (r, t) in zip(shapes, transforms)])
         new = aligned.mean(axis=0)
+        if scale:
+            c = new.mean(axis=0)
+            new = c + (new - c) * (size / max(_centroid_size(new), 1e-300))
         if np.abs(new - ref).max() < tol:
             break
         ref = new
     return aligned, transforms, ref
+
+
+def _centroid_size(points: np.ndarray) -> float:
+    """Root of the summed squared distances of the points to their centroid."""
+    return float(np.sqrt(np.sum((points - points.mean(axis=0)) ** 2)))

@@ -6,6 +6,8 @@ import logging
 import sys
 from pathlib import Path
 
+from ._outputs import check_target
+
 NAME = "measure"
 HELP = "body measurements (girths, lengths) of a correspond / fit / batch result, from any posture"
 ORDER = 45
@@ -44,21 +46,6 @@ def add_arguments(p):
                    help="replace --out / --png if bodycorr wrote them (other files are never replaced)")
 
 
-def _check_target(path, option: str, overwrite: bool, is_ours) -> Path:
-    """Refuse an output file that exists unless it is bodycorr's and ``--overwrite`` is given."""
-    from data_schema.errors import InputError
-    from data_schema.result_folder import check_output_file
-
-    path = check_output_file(path, option=option)
-    if path.exists() or path.is_symlink():
-        if path.is_symlink() or not is_ours(path):
-            raise InputError(f"{option} exists and is not a file bodycorr wrote; refusing to replace it", path=path,
-                             hint=f"choose another {option}")
-        if not overwrite:
-            raise InputError(f"{option} exists", path=path, hint="pass --overwrite to replace it")
-    return path
-
-
 def _is_our_png(path: Path) -> bool:
     from ..measurements.picture import is_picture_file
 
@@ -82,8 +69,8 @@ def run(args) -> int:
         raise InputError("--png draws one result; give one scan's result folder (e.g. BATCH/<id>/)")
     out = None
     if args.out:
-        out = _check_target(args.out, "--out", args.overwrite, is_table_file if batch else is_measurements_file)
-    png = _check_target(args.png, "--png", args.overwrite, _is_our_png) if args.png else None
+        out = check_target(args.out, "--out", args.overwrite, is_table_file if batch else is_measurements_file)
+    png = check_target(args.png, "--png", args.overwrite, _is_our_png) if args.png else None
     definitions = read_definitions(args.definitions) if args.definitions else None  # checked before any work
 
     if batch:

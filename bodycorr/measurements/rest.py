@@ -98,7 +98,9 @@ def rest_body(fitted_vertices: np.ndarray, template, params=None, coefficients=N
                     weights=np.asarray(template.weights, float), info=info, fitted=P)
 
 
-def _template_for(report: dict, template, folder: Path):
+def template_for_report(report: dict, template, folder: Path):
+    """The template a result was fitted with: ``template`` (a Template or a path) if given, else the
+    one its report names (the default template, or a ``*.template.npz`` path that exists)."""
     from ..assets import default_template
 
     if template is not None:
@@ -122,11 +124,9 @@ def _template_for(report: dict, template, folder: Path):
                      hint="give it with --template PATH")
 
 
-def rest_body_from_folder(folder: str | Path, template=None) -> RestBody:
-    """The rest body of a ``correspond`` / ``fit`` result folder (see the module docstring).
-
-    Raises :class:`InputError` for a folder that is not such a result.
-    """
+def read_fit(folder: str | Path, template=None):
+    """A ``correspond`` / ``fit`` result folder's fit: ``(fitted vertices (n, 3) in meters, the
+    template, the report)``. Raises :class:`InputError` for a folder that is not such a result."""
     from data_schema.result import read_result
     from data_schema.result_folder import MARKER, marker_kind
     from data_schema.units import UNIT_SCALE, normalize_units
@@ -142,7 +142,23 @@ def rest_body_from_folder(folder: str | Path, template=None) -> RestBody:
         raise InputError(f"is a bodycorr {kind} folder, not one scan's result", path=folder)
     corr, report = read_result(folder)
     scale = UNIT_SCALE[normalize_units(corr.units)]
-    tmpl = _template_for(report, template, folder)
+    tmpl = template_for_report(report, template, folder)
+    return np.asarray(corr.fitted_vertices, float) * scale, tmpl, report
+
+
+def rest_body_from_folder(folder: str | Path, template=None) -> RestBody:
+    """The rest body of a ``correspond`` / ``fit`` result folder (see the module docstring).
+
+    Raises :class:`InputError` for a folder that is not such a result.
+    """
+    folder = Path(folder)
+    fitted, tmpl, report = read_fit(folder, template)
+    return rest_body_from_fit(fitted, tmpl, report, folder)
+
+
+def rest_body_from_fit(fitted: np.ndarray, tmpl, report: dict, folder: str | Path = "") -> RestBody:
+    """The rest body of a fit read by :func:`read_fit` (its report's posture parameters and
+    shape-space coefficients rebuild the rest body; see the module docstring)."""
     ps = report.get("posture_shape")
     coefficients = ps.get("coefficients") if isinstance(ps, dict) else None
     params = report.get("params")
@@ -150,7 +166,7 @@ def rest_body_from_folder(folder: str | Path, template=None) -> RestBody:
         params = None if params is None else np.asarray(params, float)
     except (TypeError, ValueError):
         params = None
-    body = rest_body(corr.fitted_vertices * scale, tmpl, params=params, coefficients=coefficients)
+    body = rest_body(fitted, tmpl, params=params, coefficients=coefficients)
     body.info.update({"result": str(folder), "template": tmpl.name, "scan": report.get("scan")})
     return body
 
@@ -169,4 +185,5 @@ def rest_body_from_pipeline(result) -> RestBody:
     return body
 
 
-__all__ = ["RIGID_BONES", "RestBody", "rest_body", "rest_body_from_folder", "rest_body_from_pipeline"]
+__all__ = ["RIGID_BONES", "RestBody", "read_fit", "rest_body", "rest_body_from_fit", "rest_body_from_folder",
+           "rest_body_from_pipeline", "template_for_report"]
