@@ -32,24 +32,28 @@ def _upright(model: BodyModel) -> tuple[np.ndarray, np.ndarray]:
 def draw_modes(model: BodyModel, path: str | Path, n_modes: int = 3, title: str | None = None) -> Path:
     """Render the mean and each of the first ``n_modes`` modes at -3 / +3 standard deviations (front
     views, one row: mean, then -3 / +3 of mode 1, 2, ...) into a PNG; vertices coloured by how far they
-    moved from the mean (red: the most in that picture)."""
+    moved from the mean (red: the most in the picture)."""
     from ..render import MeshLayer, Panel, render_panels
 
     up, front = _upright(model)
     k = min(int(n_modes), model.n_components)
     panels = [Panel((MeshLayer(model.mean, model.faces, color=MEAN_COLOR),), title="mean", up=up, front=front)]
+    bodies, titles = [], []
     for c in range(k):
+        ratio = model.explained_variance_ratio[c]
+        share = f", {100 * ratio:.0f}%" if np.isfinite(ratio) else ""
         for sign in (-1.0, 1.0):
             beta = np.zeros(c + 1)
             beta[c] = sign * PICTURE_SD
-            v = model.body(beta)
-            moved = np.linalg.norm(v - model.mean, axis=1)
-            t = (moved / max(moved.max(), 1e-12))[:, None]
-            color = (1 - t) * MEAN_COLOR + t * MOVED_COLOR
-            ratio = model.explained_variance_ratio[c]
-            share = f", {100 * ratio:.0f}%" if np.isfinite(ratio) else ""
-            panels.append(Panel((MeshLayer(v, model.faces, color=color),),
-                                title=f"mode {c + 1}{share}: {sign * PICTURE_SD:+.0f} sd", up=up, front=front))
+            bodies.append(model.body(beta))
+            titles.append(f"mode {c + 1}{share}: {sign * PICTURE_SD:+.0f} sd")
+    # one colour scale for the whole picture, so that the modes compare
+    moved = [np.linalg.norm(v - model.mean, axis=1) for v in bodies]
+    top = max([float(m.max()) for m in moved] + [1e-12])
+    for v, m, t in zip(bodies, moved, titles):
+        w = (m / top)[:, None]
+        panels.append(Panel((MeshLayer(v, model.faces, color=(1 - w) * MEAN_COLOR + w * MOVED_COLOR),),
+                            title=t, up=up, front=front))
     head = title or (f"body model ({model.meta.get('posture', 'rest')} posture, {model.meta.get('n_training', '?')} "
                      f"bodies, {model.n_components} modes)")
     return render_panels(panels, path, panel_size=(2.6, 5.0), dpi=100, title=head, metadata={"Software": SOFTWARE})
