@@ -37,6 +37,8 @@ body, samples); aligning a body to the model before projecting it is the applica
 from __future__ import annotations
 
 import json
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -192,7 +194,7 @@ def load_body_model(path: str | Path) -> BodyModel:
             header = json.loads(text)
             arrays = {k: z[k] for k in ("mean", "components", "explained_variance", "faces")}
             tc = z["training_coefficients"] if "training_coefficients" in z.files else None
-    except (KeyError, ValueError, OSError, EOFError, json.JSONDecodeError) as e:
+    except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as e:
         raise SchemaError(f"not a bodycorr body model file ({type(e).__name__})", path=path) from None
     if not isinstance(header, dict) or header.get("format") != BODY_MODEL_FORMAT:
         raise SchemaError("not a bodycorr body model file (wrong format name)", path=path,

@@ -71,3 +71,21 @@ def test_unknown_covariance_estimator_is_refused():
 
     with pytest.raises(InputError, match="covariance"):
         LandmarkModel(covariance="empirical")
+
+
+def test_generalized_procrustes_with_scale_undoes_sizes_and_keeps_the_units():
+    rng = np.random.default_rng(6)
+    base = rng.normal(size=(30, 3))
+    shapes, _ = _moved_copies(base, 10, 0.0, rng)
+    sizes = rng.uniform(0.5, 2.0, size=10)
+    scaled = shapes * sizes[:, None, None]
+    rigid, _, _ = generalized_procrustes(scaled, allow_reflection=False)
+    similar, transforms, ref = generalized_procrustes(scaled, allow_reflection=False, scale=True, iterations=30)
+    assert np.linalg.norm(similar - similar.mean(0), axis=2).max() < 1e-6
+    assert np.linalg.norm(rigid - rigid.mean(0), axis=2).max() > 0.1      # sizes differ without the scale
+    # the mean keeps the shapes' average size (not shrunk), and each R is a scaled rotation
+    def size(x):
+        return np.sqrt(np.sum((x - x.mean(0)) ** 2))
+    assert np.isclose(size(ref), np.mean([size(s) for s in scaled]), rtol=1e-6)
+    s0 = np.cbrt(np.linalg.det(transforms[0][0]))
+    assert s0 > 0 and np.allclose(transforms[0][0] @ transforms[0][0].T / s0 ** 2, np.eye(3))
