@@ -75,7 +75,8 @@ def _print(m: dict) -> None:
     s = m["specificity"]
     lk = m["posture_leakage"]
     print(f"--- {m['label']}: {m['n_bodies']} bodies, {m['n_subjects']} subjects ({m['seconds']} s)")
-    print("  compactness k=1..6:", " ".join(f"{100 * x:.1f}%" for x in c[:6]), f"k=10: {100 * c[min(9, len(c) - 1)]:.1f}%")
+    print("  compactness k=1..6:", " ".join(f"{100 * x:.1f}%" for x in c[:6]),
+          f"k=10: {100 * c[min(9, len(c) - 1)]:.1f}%")
     print("  generalisation (mm):", " ".join(f"k={k}:{1000 * e:.1f}" for k, e in zip(g["k"], g["mean_m"])))
     print("  specificity (mm):", " ".join(f"k={k}:{1000 * e:.1f}" for k, e in zip(s["k"], s["mean_m"])))
     print("  posture leakage, modes 1-5 (within / between sd):", " ".join(f"{r:.3f}" for r in lk["ratio"]),
@@ -99,9 +100,10 @@ def faust_part(args, rng) -> dict:
         from bodycorr.body_model.picture import draw_modes
 
         for posture in ("rest", "posed"):
+            how = "rest-posed" if posture == "rest" else "as fitted (posed)"
             draw_modes(models[posture], Path(args.docs) / f"body_model_modes_{posture}.png", n_modes=3,
-                       title=f"FAUST, 50 fits ({len(set(groups))} subjects x 10 postures), "
-                             f"{'rest-posed' if posture == 'rest' else 'as fitted (posed)'}: mean, modes 1-3 at -3/+3 sd")
+                       title=f"FAUST, 50 fits ({len(set(groups))} subjects x 10 postures), {how}: "
+                             "mean, modes 1-3 at -3/+3 sd")
     return res
 
 
@@ -176,8 +178,10 @@ def synth_part(args, rng) -> dict:
     for posture, verts in (("rest", np.array(rp)), ("posed", posed)):
         m, model = measures(tb(verts, pids, posture), subj, GEN_KS, rng, f"synth 40x5 {posture}")
         # the generating parameters of each body's subject from its coefficients
-        r2 = parameters_explained(model.training_coefficients, params[subj], [k for k in R2_KS if k <= model.n_components])
-        m["r2"] = {"k": list(R2_KS), "per_parameter": {n: [float(x) for x in r2[:, i]] for i, n in enumerate(PARAM_NAMES)}}
+        r2 = parameters_explained(model.training_coefficients, params[subj],
+                                  [k for k in R2_KS if k <= model.n_components])
+        m["r2"] = {"k": list(R2_KS),
+                   "per_parameter": {n: [float(x) for x in r2[:, i]] for i, n in enumerate(PARAM_NAMES)}}
         res[posture] = m
         _print(m)
         print("  R2 (k=5 / 10):", ", ".join(f"{n} {r2[4, i]:.2f}/{r2[6, i]:.2f}" for i, n in enumerate(PARAM_NAMES)))
@@ -251,7 +255,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    print(f"machine: {platform.machine()}, {platform.processor() or platform.platform()}, python {platform.python_version()}")
+    print(f"machine: {platform.machine()}, {platform.processor() or platform.platform()}, "
+          f"python {platform.python_version()}")
     for part in args.parts.split(","):
         rng = np.random.default_rng([args.seed, 11])
         t = time.time()

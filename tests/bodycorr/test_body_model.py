@@ -54,7 +54,8 @@ def test_procrustes_and_pca_recover_the_generating_directions():
     unmoved, _ = align_bodies(shapes)
     r, t = procrustes(unmoved.reshape(-1, 3), aligned.reshape(-1, 3))
     assert np.abs(unmoved @ r + t - aligned).max() < 1e-5
-    assert np.linalg.norm(aligned - mean, axis=2).mean() < 0.3 < 1.0 < np.linalg.norm(bodies - bodies.mean(0), axis=2).mean()
+    before = np.linalg.norm(bodies - bodies.mean(0), axis=2).mean()
+    assert np.linalg.norm(aligned - mean, axis=2).mean() < 0.3 < 1.0 < before
     model = learn_model(aligned, np.zeros((0, 3), np.int64), variance=0.999)
     assert model.n_components == 2                                   # two parameters, two modes
     # (not exactly 1: the best rotation between two differently stretched random point sets is not
