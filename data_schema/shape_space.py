@@ -20,6 +20,8 @@ array                    dtype, shape        meaning
 from __future__ import annotations
 
 import json
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -105,7 +107,8 @@ def load_shape_space(path: str | Path) -> ShapeSpace:
         with np.load(path, allow_pickle=False) as z:
             header = json.loads(str(z["header"]))
             arrays = {k: z[k] for k in ("mean_vertices", "mean_joints", "vertex_components", "joint_components")}
-    except (KeyError, ValueError, OSError, EOFError, json.JSONDecodeError) as e:
+    except (KeyError, ValueError, OSError, EOFError, json.JSONDecodeError, zipfile.BadZipFile, zlib.error) as e:
+        # a truncated or foreign NPZ fails in any of these
         raise SchemaError(f"not a bodycorr shape space file ({type(e).__name__})", path=path) from None
     if not isinstance(header, dict) or header.get("format") != SHAPE_SPACE_FORMAT:
         raise SchemaError("not a bodycorr shape space file (wrong format name)", path=path)

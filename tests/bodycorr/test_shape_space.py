@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import fitting
+from data_schema.errors import SchemaError
 from data_schema.scan import scan_from_arrays
 from data_schema.shape_space import load_shape_space, save_shape_space
 from fitting import skeleton as sk
@@ -32,6 +33,13 @@ def test_shape_space_matches_the_default_template_and_round_trips(space, default
     again = load_shape_space(p)
     assert np.allclose(again.vertex_components, space.vertex_components, atol=1e-6)
     assert again.template == space.template
+    # a truncated or foreign file is refused with the loader's one-line error, not a zip traceback
+    data = p.read_bytes()
+    for name, content in (("cut", data[: len(data) // 2]), ("foreign", b"PK\x03\x04" + bytes(200))):
+        bad = tmp_path / f"{name}.shapespace.npz"
+        bad.write_bytes(content)
+        with pytest.raises(SchemaError, match="not a bodycorr shape space file"):
+            load_shape_space(bad)
 
 
 def test_posture_shape_fit_moves_towards_known_coefficients(space, default_template):
