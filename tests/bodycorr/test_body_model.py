@@ -20,7 +20,7 @@ from data_schema.body_model import load_body_model
 from fitting import skeleton as sk
 
 from test_fuzz_cli import run_cli
-from test_measure import POSTURES, posture_params
+from test_measure import POSTURES, posture_params, write_skinned_result
 
 
 def _ellipsoid(n=300, seed=0):
@@ -118,28 +118,8 @@ SUBJECTS = 3
 
 
 def write_body_result(out: Path, template, rest_vertices, rest_joints, params, *, name=None, flagged=False) -> Path:
-    """A result folder (as ``bodycorr fit`` writes it, in centimetres) holding a shaped rest body
-    skinned with ``params``; the report's ``params`` a few degrees off, no shape-space coefficients."""
-    from data_schema.result import Correspondence, write_result
-    from data_schema.result_folder import writing
-
-    posed = sk.skin(rest_vertices, template.weights, sk.forward_kinematics(params, rest_joints))
-    n = len(posed)
-    face_of = np.zeros(n, np.int64)
-    face_of[template.faces[:, 0]] = np.arange(len(template.faces))
-    corr = Correspondence(
-        fitted_vertices=posed * 100, template_faces=template.faces, template_to_scan_point=posed * 100,
-        template_to_scan_face=face_of, template_to_scan_distance=np.zeros(n), scan_to_template_face=face_of,
-        scan_to_template_bary=np.tile([1.0, 0.0, 0.0], (n, 1)), scan_to_template_distance=np.zeros(n),
-        scan_source_ids=np.arange(n), units="cm", meta={"template": template.name})
-    start = np.array(params)
-    start[sk.QUAT_INDEX[1:]] += np.random.default_rng(7).normal(scale=0.03, size=(sk.N_BONES - 1, 4))
-    report = {"template": name or template.name, "params": start, "posture_shape": None}
-    if flagged:
-        report.update(flagged=True, flags=["large surface distance"])
-    with writing(out, "fit") as tmp:
-        write_result(tmp, corr, report)
-    return out
+    """A result folder (as ``bodycorr fit`` writes it) holding a shaped rest body skinned with ``params``."""
+    return write_skinned_result(out, template, params, name=name, rest=(rest_vertices, rest_joints), flagged=flagged)
 
 
 @pytest.fixture(scope="module")

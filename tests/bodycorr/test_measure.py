@@ -45,13 +45,16 @@ def posture_params(turns: dict, root_deg: float = 30.0) -> np.ndarray:
     return x
 
 
-def write_skinned_result(out: Path, template, params: np.ndarray, kind: str = "fit", name: str | None = None) -> Path:
-    """A result folder holding the template skinned with ``params``, in centimetres; the report's
-    ``params`` are a few degrees off (as a posture fit's are, before the later stages)."""
+def write_skinned_result(out: Path, template, params: np.ndarray, kind: str = "fit", name: str | None = None, *,
+                         rest: tuple[np.ndarray, np.ndarray] | None = None, flagged: bool = False) -> Path:
+    """A result folder holding the template (or the rest body ``rest = (vertices, joints)`` in its
+    topology) skinned with ``params``, in centimetres; the report's ``params`` are a few degrees off (as a
+    posture fit's are, before the later stages), no shape-space coefficients; ``flagged`` marks it so."""
     from data_schema.result import Correspondence, write_result
     from data_schema.result_folder import writing
 
-    posed = sk.skin(template.vertices, template.weights, sk.forward_kinematics(params, template.joints))
+    rest_vertices, rest_joints = rest if rest is not None else (template.vertices, template.joints)
+    posed = sk.skin(rest_vertices, template.weights, sk.forward_kinematics(params, rest_joints))
     n = len(posed)
     face_of = np.zeros(n, np.int64)
     face_of[template.faces[:, 0]] = np.arange(len(template.faces))
@@ -62,8 +65,11 @@ def write_skinned_result(out: Path, template, params: np.ndarray, kind: str = "f
         scan_source_ids=np.arange(n), units="cm", meta={"template": template.name})
     start = np.array(params)
     start[sk.QUAT_INDEX[1:]] += np.random.default_rng(7).normal(scale=0.03, size=(sk.N_BONES - 1, 4))
+    report = {"template": name or template.name, "params": start, "posture_shape": None}
+    if flagged:
+        report.update(flagged=True, flags=["large surface distance"])
     with writing(out, kind) as tmp:
-        write_result(tmp, corr, {"template": name or template.name, "params": start, "posture_shape": None})
+        write_result(tmp, corr, report)
     return out
 
 
