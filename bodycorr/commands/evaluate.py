@@ -32,16 +32,39 @@ def add_arguments(p) -> None:
     p.add_argument("--gt-stride", type=int, default=1, metavar="K",
                    help="use every K-th ground-truth vertex for pair errors (default 1: all)")
     add_common_arguments(p)
+    from ._options import add_option_argument
+
+    add_option_argument(p, "a field of bodycorr.pipeline.PipelineOptions for every scan (e.g. tip_gamma=3, "
+                           'shape={"max_rounds": 6})')
+
+
+def pipeline_settings(args):
+    """The :class:`bodycorr.pipeline.PipelineOptions` of ``--max-options`` and the ``--option`` pairs
+    (only its fields: the other keywords of ``correspond`` are the evaluation's own arguments)."""
+    import dataclasses
+
+    from bodycorr.pipeline import PipelineOptions
+    from data_schema.errors import InputError
+
+    from ._options import job_options, parse_options
+
+    extra = parse_options(getattr(args, "option", []))
+    fields = {f.name for f in dataclasses.fields(PipelineOptions)}
+    other = sorted(set(extra) - fields)
+    if other:
+        raise InputError(f"--option {other[0]}: not a setting of the pipeline (evaluate takes the fields of "
+                         "PipelineOptions)", hint="one of: " + ", ".join(sorted(fields)))
+    return job_options(args, extra)["options"]
 
 
 def run(args) -> int:
     from bodycorr.evaluation import evaluate_database
     from data_schema.database import open_database
 
+    options = pipeline_settings(args)  # checked before any work
     db = open_database(args.db).spread(args.limit)
-    from .correspond import pipeline_options
     metrics = evaluate_database(db, Path(args.out), template=args.template, model=args.model, units=args.units,
-                                options=pipeline_options(args), workers=args.workers, gt_stride=args.gt_stride,
+                                options=options, workers=args.workers, gt_stride=args.gt_stride,
                                 progress=args.progress, picture=not args.no_picture)
     s = metrics["summary"]
     if not args.quiet:

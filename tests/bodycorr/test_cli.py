@@ -64,7 +64,18 @@ def test_option_on_correspond_reaches_the_pipeline():
     assert settings["picture"] is False
 
 
+def test_option_on_evaluate_reaches_every_scan_of_the_pipeline():
+    from bodycorr.commands.evaluate import pipeline_settings
+
+    args = build_parser().parse_args(["evaluate", "shared:scape", "--out", "o", "--max-options", "4",
+                                      "--option", "tip_gamma=3", "--option", 'shape={"max_rounds": 6}'])
+    opts = pipeline_settings(args)
+    assert opts.tip_gamma == 3 and opts.max_options == 4 and opts.shape == {"max_rounds": 6}
+
+
 @pytest.mark.parametrize("command, option, message", [
+    ("evaluate", "tip_gamma=abc", "expected float"),
+    ("evaluate", "units=m", "not a setting of the pipeline"),
     ("correspond", "prune_ratio=abc", "expected float"),
     ("correspond", 'shape={"no_such": 1}', "'no_such' is not a setting of fit_shape"),
     ("correspond", "shape=3", "expected dict"),
