@@ -28,11 +28,13 @@ def test_remeshed_template_keeps_the_body_and_its_rig(templates):
     # the weights agree with the original's where both have a vertex (nearest original vertex)
     _, near = cKDTree(t.vertices).query(e.vertices)
     assert np.mean(e.dominant_bone == t.dominant_bone[near]) > 0.95
-    # vertices evenly spread: a random surface point is nearer to a vertex than on the original
-    pts = trimesh.sample.sample_surface_even(trimesh.Trimesh(t.vertices, t.faces, process=False), 5000)[0]
+    # vertices evenly spread: a surface point is nearer to a vertex than on the original (fewer vertices,
+    # but where the surface is); the ratio is 0.73-0.75 over 12 sample seeds here and 0.76 in one CI
+    # run's environment, ~1 for a remesh as uneven as the original
+    pts = trimesh.sample.sample_surface_even(trimesh.Trimesh(t.vertices, t.faces, process=False), 5000, seed=0)[0]
     d_orig = cKDTree(t.vertices).query(pts)[0].mean()
     d_even = cKDTree(e.vertices).query(pts)[0].mean()
-    assert d_even < 0.75 * d_orig, (d_even, d_orig)
+    assert d_even < 0.8 * d_orig, (d_even, d_orig)
     assert e.meta["remeshed_from"]["template"] == t.name
 
 
