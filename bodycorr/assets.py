@@ -14,9 +14,14 @@ from data_schema.template import Template, load_template
 DEFAULT_TEMPLATE_FILE = "default.template.npz"
 
 
+def asset_path(name: str) -> Path:
+    """Path of a file shipped in ``bodycorr/assets`` inside the installed package."""
+    return Path(str(resources.files("bodycorr") / "assets" / name))
+
+
 def default_template_path() -> Path:
     """Path of the default template file inside the installed package."""
-    return Path(str(resources.files("bodycorr") / "assets" / DEFAULT_TEMPLATE_FILE))
+    return asset_path(DEFAULT_TEMPLATE_FILE)
 
 
 @functools.lru_cache(maxsize=1)
@@ -34,7 +39,7 @@ def default_shape_space():
     ``tools/build_shape_space.py``); read once."""
     from data_schema.shape_space import load_shape_space
 
-    return load_shape_space(Path(str(resources.files("bodycorr") / "assets" / DEFAULT_SHAPE_SPACE_FILE)))
+    return load_shape_space(asset_path(DEFAULT_SHAPE_SPACE_FILE))
 
 
 def shape_space_for(template: Template):
@@ -52,7 +57,6 @@ DEMO_MAP_FILE = "demo_scan.map.npz"
 def demo_scan_paths() -> tuple[Path, Path | None]:
     """The bundled demo scan (a synthetic CC0 body made by ``bodycorr.synth.make_demo_scan``) and its
     known dense map to the default template (``face``, ``bary`` per scan vertex), if shipped."""
-    base = Path(str(resources.files("bodycorr") / "assets"))
-    scan = base / DEMO_SCAN_FILE
-    truth = base / DEMO_MAP_FILE
+    scan = asset_path(DEMO_SCAN_FILE)
+    truth = asset_path(DEMO_MAP_FILE)
     return scan, (truth if truth.is_file() else None)

@@ -19,7 +19,6 @@ they hold for every template, including those written by ``bodycorr template``.
 from __future__ import annotations
 
 import functools
-from importlib import resources
 from pathlib import Path
 
 DEFAULT_DEFINITIONS_FILE = "measurements.json"
@@ -27,7 +26,9 @@ DEFAULT_DEFINITIONS_FILE = "measurements.json"
 
 def default_definitions_path() -> Path:
     """The shipped definitions file."""
-    return Path(str(resources.files("bodycorr") / "assets" / DEFAULT_DEFINITIONS_FILE))
+    from bodycorr.assets import asset_path
+
+    return asset_path(DEFAULT_DEFINITIONS_FILE)
 
 
 @functools.lru_cache(maxsize=1)

@@ -42,7 +42,6 @@ import functools
 import json
 import logging
 from dataclasses import asdict, dataclass, replace
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -125,9 +124,9 @@ class ShapeModel:
     """
 
     def __init__(self, path: str | Path | None = None, template=None):
-        from bodycorr.assets import default_template
+        from bodycorr.assets import asset_path, default_template
 
-        path = Path(path) if path else Path(str(resources.files("bodycorr") / "assets" / MACRO_TARGETS_FILE))
+        path = Path(path) if path else asset_path(MACRO_TARGETS_FILE)
         if not path.is_file():
             raise MissingFileError("macro-target asset not found", path=path,
                                    hint="rebuild it with 'python tools/build_synth_assets.py'")
