@@ -246,12 +246,12 @@ class ShapeSystem:
     round. The 3 output coordinates share ``K``, so one factorisation solves all of them.
     """
 
-    def __init__(self, vh, edges_lap, beta, terms, edges=None, kappa: float = 0.0, regularizer=None,
+    def __init__(self, vh, edges_lap, beta, terms, kappa: float = 0.0, regularizer=None,
                  pattern: BlockPattern | None = None):
         """``terms``: list of ``(ids (k,) or (k, c), bary None or (k, c), weights (k,), targets (k, 3))``
         data terms ``w |sum_a b_a A_(i_a) v~_(i_a) - target|^2`` (ids may repeat; the ids of one
-        point must be one vertex or the corners of one face). ``edges``, ``kappa``: add ``kappa *
-        E_consistency`` over these edges. ``regularizer``: the blocks of ``beta * E_smooth + kappa *
+        point must be one vertex or the corners of one face). ``kappa``: add ``kappa *
+        E_consistency`` over the mesh graph's edges. ``regularizer``: the blocks of ``beta * E_smooth + kappa *
         E_consistency`` if already summed (:class:`BlockPattern`); ``pattern``: the template's
         :class:`BlockPattern` (default: from the Laplacian)."""
         n = len(vh)
@@ -259,7 +259,7 @@ class ShapeSystem:
         pattern = pattern if pattern is not None else BlockPattern.from_laplacian(edges_lap)
         if regularizer is None:
             regularizer = beta * pattern.smoothness()
-            if kappa > 0 and edges is not None:
+            if kappa > 0:
                 regularizer = regularizer + kappa * pattern.consistency(vh)
         at, blocks = [], []
         rhs = np.zeros((n, 4, 3))

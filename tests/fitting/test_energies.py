@@ -116,7 +116,7 @@ def test_consistency_term_is_assembled_as_documented():
     assert np.allclose(g, _fd(lambda Z: en.E_consistency(Z, vh, edges)[0], X), rtol=1e-5, atol=1e-7)
     kappa = 0.7
     system = ShapeSystem(vh, _laplacian(n, edges), 0.0, [(np.arange(1), None, np.zeros(1), np.zeros((1, 3)))],
-                         edges, kappa)
+                         kappa)
     assert system.energy(X) == pytest.approx(kappa * e, rel=1e-10)
     # a single affine map for all vertices is perfectly consistent
     A = np.tile(rng.normal(0, 1, (4, 3)), (n, 1))
