@@ -154,8 +154,8 @@ def compute_features(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarra
     ft = ScanFeatures(sample_points=v[sv], sample_vertex=sv, canonical=canon, descriptors=desc,
                       normals=normals[sv], scale=scale, query_coords=np.zeros((0, 3)),
                       query_descriptors=np.zeros((0, len(params.radii))), query_points=np.zeros((0, 3)),
-                      query_normals=np.zeros((0, 3)), sample_working=sample, vertex_ids=wm.to_scan.copy(), vertex_points=v[wm.to_scan],
-                      vertex_normals=normals[wm.to_scan], **_vertex_fields(canon, rows))
+                      query_normals=np.zeros((0, 3)), sample_working=sample, vertex_ids=wm.to_scan.copy(),
+                      vertex_points=v[wm.to_scan], vertex_normals=normals[wm.to_scan], **_vertex_fields(canon, rows))
     if query_points is not None and len(query_points):
         ft = _with_queries(ft, wm, solver, query_points, params, normals)
     return ft

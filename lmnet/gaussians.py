@@ -41,7 +41,7 @@ class ConditionalGaussian:
     cov: np.ndarray
 
     @classmethod
-    def fit(cls, n: np.ndarray, d: np.ndarray, floor: float, covariance: str = "fixed") -> "ConditionalGaussian":
+    def fit(cls, n: np.ndarray, d: np.ndarray, floor: float, covariance: str = "fixed") -> ConditionalGaussian:
         z = np.c_[n, d]
         s = estimate_covariance(z, covariance)
         snn, snd, sdd = s[:3, :3], s[:3, 3:], s[3:, 3:] + 1e-3 * np.eye(3)

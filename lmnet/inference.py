@@ -7,9 +7,10 @@ Two exact solvers over the same elimination order (min-fill), which defines the 
 
 * :func:`map_pgmpy`: the reference, a ``pgmpy.models.DiscreteMarkovNetwork`` triangulated with the
   min-fill order, its junction tree max-calibrated with pgmpy's belief-update messages (on a
-  collect/distribute schedule: ``max_calibrate()`` itself stops early, see the function), then a consistent decode by backtracking
-  over the junction tree (root clique argmax; every other clique maximised with its separator
-  variables fixed). pgmpy's own ``map_query`` builds the full joint and cannot be used at K >= 5.
+  collect/distribute schedule: ``max_calibrate()`` itself stops early, see the function), then a
+  consistent decode by backtracking over the junction tree (root clique argmax; every other clique
+  maximised with its separator variables fixed). pgmpy's own ``map_query`` builds the full joint and
+  cannot be used at K >= 5.
 * :func:`map_max_sum`: the fast path, max-sum variable elimination in numpy (log space) with
   back-pointers. This is the same computation as max-product junction-tree passing with the
   same cliques; written by hand because pgmpy works in product space with pandas-heavy bookkeeping

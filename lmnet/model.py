@@ -19,11 +19,11 @@ each mean location as candidates, solves the exact MAP, re-aligns by Procrustes 
 landmarks and solves again while that improves the MAP value. A second pass then adds the
 oriented-normal term, in the body frame of each option's own landmarks, which puts the head,
 crotch and shoulders on the correct side (front or back) of the body, and re-solves
-(``orient_rounds`` times, re-deriving the frame each time). Finally each option is refined below the sample spacing: every
-landmark's candidates become the K working-mesh vertices nearest (in the canonical form) to its
-sample point, scored with the same potentials (vertex canonical coordinates from the Nystrom
-extension, the descriptor of the vertex's nearest sample, the vertex normal), and the MAP is
-solved once more. Last, when the mesh is at hand (always in :meth:`predict`), the tip landmarks
+(``orient_rounds`` times, re-deriving the frame each time). Finally each option is refined below
+the sample spacing: every landmark's candidates become the K working-mesh vertices nearest (in the
+canonical form) to its sample point, scored with the same potentials (vertex canonical coordinates
+from the Nystrom extension, the descriptor of the vertex's nearest sample, the vertex normal), and
+the MAP is solved once more. Last, when the mesh is at hand (always in :meth:`predict`), the tip landmarks
 (head top, middle-finger tips, toe tips, backs of the heels) are moved to the surface extreme
 their definition names, within a geodesic neighbourhood of the prediction
 (:mod:`lmnet.extremes`), the elbows and knees are moved along the limb to their expected geodesic
@@ -54,7 +54,7 @@ from .extremes import ExtremeParams, edge_graph, refine_extremes
 from .limbs import place_crotch, place_elbows, place_knees, surface_scale
 from .features import FeatureCache, FeatureParams, ScanFeatures, add_queries, compute_features
 from .gaussians import COVARIANCES, ConditionalGaussian, Gaussian, fit_gaussian
-from .graph import LandmarkGraph, graph_from_edges, load_graph
+from .graph import graph_from_edges, load_graph
 from .inference import elimination_width, map_max_sum, map_pgmpy, min_fill_order
 from .orientation import LIMB_PARTNER_INDEX, MIRROR_SIGNS, body_frame, limb_directions, oriented_normals
 
@@ -207,7 +207,7 @@ class LandmarkModel:
 
         return cache.get(item.mesh, params, compute_with_queries, query_points=q)
 
-    def fit(self, database, cache: FeatureCache | None = None, progress: bool = False) -> "LandmarkModel":
+    def fit(self, database, cache: FeatureCache | None = None, progress: bool = False) -> LandmarkModel:
         """Learn from a :class:`~data_schema.database.LandmarkDatabase` (or any iterable of items)."""
         from tqdm import tqdm
 
@@ -221,7 +221,7 @@ class LandmarkModel:
                       "train_n_samples": params.n_samples}
         return self.fit_features(feats)
 
-    def fit_features(self, feats: list[ScanFeatures]) -> "LandmarkModel":
+    def fit_features(self, feats: list[ScanFeatures]) -> LandmarkModel:
         """Learn from precomputed features whose query points are the 14 landmarks."""
         lms = np.stack([f.query_coords for f in feats])            # (M, 14, 3)
         descs = np.stack([f.query_descriptors for f in feats])     # (M, 14, R)
@@ -257,7 +257,8 @@ class LandmarkModel:
         self.desc_ = [fit_gaussian(descs[:, l], 2e-3, cv) for l in range(N_LANDMARKS)]
         self.edge_ = [fit_gaussian(aligned[:, j] - aligned[:, i], floor_loc, cv) for i, j in self.graph.edges]
         self.orient_ = [fit_gaussian(orient[:, l], ORIENT_FLOOR, cv) for l in range(N_LANDMARKS)]
-        self.orient_cond_ = ({l: ConditionalGaussian.fit(orient[:, l], limbs[:, l], ORIENT_FLOOR, cv) for l in LIMB_PARTNER_INDEX}
+        self.orient_cond_ = ({l: ConditionalGaussian.fit(orient[:, l], limbs[:, l], ORIENT_FLOOR, cv)
+                              for l in LIMB_PARTNER_INDEX}
                              if self.orient_limbs and len(orient) > 3 else None)
         rng = np.random.default_rng(self.seed)
         pooled = np.concatenate([((c @ r + t) - c0) @ rot for c, (r, t) in zip(clouds, transforms)])
@@ -496,7 +497,7 @@ class LandmarkModel:
         return path
 
     @classmethod
-    def load(cls, path: str | Path) -> "LandmarkModel":
+    def load(cls, path: str | Path) -> LandmarkModel:
         """Read a model written by :meth:`save`; raises InputError subclasses for bad files."""
         path = Path(path)
         if not path.is_file():
@@ -524,7 +525,8 @@ class LandmarkModel:
                 desc_weight=header["desc_weight"], edge_weight=header["edge_weight"],
                 orient_weight=header.get("orient_weight", 0.0), orient_rounds=header.get("orient_rounds", 1),
                 orient_limbs=header.get("orient_limbs", False),
-                dense_candidates=header.get("dense_candidates", 60), refine=header["refine"], refine_options=header.get("refine_options", 4),
+                dense_candidates=header.get("dense_candidates", 60), refine=header["refine"],
+                refine_options=header.get("refine_options", 4),
                 extremes=header.get("extremes", True), elbows=header.get("elbows", True),
                 knees=header.get("knees", False), crotch=header.get("crotch", True),
                 mirror_augment=header["mirror_augment"], covariance=header.get("covariance", "fixed"),
@@ -540,7 +542,8 @@ class LandmarkModel:
         if "orient_mean" in arr:
             m.orient_ = [Gaussian(mu, c) for mu, c in zip(arr["orient_mean"], arr["orient_cov"])]
         if "cond_landmark" in arr and m.orient_ is not None:
-            m.orient_cond_ = {int(l): ConditionalGaussian(*(arr[f"cond_{k}"][i] for k in ("mean_n", "mean_d", "gain", "cov")))
+            cond_fields = ("mean_n", "mean_d", "gain", "cov")
+            m.orient_cond_ = {int(l): ConditionalGaussian(*(arr[f"cond_{k}"][i] for k in cond_fields))
                               for i, l in enumerate(arr["cond_landmark"])}
         m._prepare()
         return m

@@ -1,5 +1,4 @@
 """Handedness from the surface: true labellings score positive, mirrored ones negative."""
-import numpy as np
 from scipy.spatial import cKDTree
 
 from data_schema.database import shared_database

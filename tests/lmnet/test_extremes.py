@@ -148,7 +148,8 @@ def test_crotch_goes_to_the_saddle_between_the_legs():
     dist = dijkstra(graph, directed=False, indices=[vid[c]], limit=0.08)[0]
     frame = body_frame(truth)
     ring = np.flatnonzero((dist > 0.03) & (dist < 0.07))
-    starts = [ring[np.argmax(v[ring] @ frame[2])], ring[np.argmin(v[ring] @ frame[2])], ring[np.argmax(v[ring] @ frame[0])]]
+    starts = [ring[np.argmax(v[ring] @ frame[2])], ring[np.argmin(v[ring] @ frame[2])],
+              ring[np.argmax(v[ring] @ frame[0])]]
     got = set()
     for k in starts:
         start = vid.copy()

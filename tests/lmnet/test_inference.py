@@ -25,7 +25,7 @@ def test_max_sum_equals_brute_force(name):
     rng = np.random.default_rng(1)
     edges = SMALL_GRAPHS[name]
     n = 1 + max(max(e) for e in edges)
-    for trial in range(5):
+    for _ in range(5):
         ks = rng.integers(2, 5, size=n)
         unary, pairwise = _instance(rng, edges, ks)
         a, v = map_max_sum(unary, pairwise)

@@ -77,7 +77,6 @@ def test_save_load_round_trip(trained, faust, feature_cache, tmp_path):
 
 
 def test_pgmpy_inference_gives_the_same_options(trained, faust, feature_cache):
-    from dataclasses import replace as dc_replace
     ft = trained.item_features(faust["tr_reg_045"], feature_cache)
     ref = trained.predict_features(ft)
     other = LandmarkModel(graph=trained.graph, features=trained.features, n_candidates=trained.n_candidates,
