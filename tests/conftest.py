@@ -6,12 +6,15 @@ skipped with one reason: those that take the ``shared_data`` fixture, and those 
 they read the missing folder (through ``shared_database``, ``shared:`` names, or a path inside it),
 see :func:`pytest_runtest_makereport`.
 ``default_template``: the template shipped with bodycorr.
+``faust_ids``, ``faust_template``: FAUST's 14 landmark vertex ids and a template rigged from a FAUST
+registration (for the fitting tests and ``bodycorr fit``'s).
 """
 from __future__ import annotations
 
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
@@ -84,3 +87,22 @@ def default_template():
     from bodycorr.assets import default_template as load
 
     return load()
+
+
+@pytest.fixture(scope="session")
+def faust_ids(shared_data):
+    from data_schema.landmark_io import read_vertex_id_table
+
+    ids, _ = read_vertex_id_table(shared_data / "faust_dev/landmarks.json")
+    return ids
+
+
+@pytest.fixture(scope="session")
+def faust_template(shared_data, faust_ids):
+    """Subject 0, pose 0 of FAUST, rigged automatically by fitting.rig."""
+    import trimesh
+
+    from fitting import template_from_mesh
+
+    m = trimesh.load(shared_data / "faust_dev/registrations/tr_reg_000.ply", process=False)
+    return template_from_mesh(np.asarray(m.vertices), np.asarray(m.faces), faust_ids, name="faust000")

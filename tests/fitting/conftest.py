@@ -1,27 +1,7 @@
-"""Fixtures of the fitting tests: a template rigged from a FAUST registration, and FAUST scans."""
+"""Fixtures of the fitting tests: a FAUST scan and its posture fit (the FAUST template is in tests/conftest.py)."""
 from __future__ import annotations
 
-import numpy as np
 import pytest
-
-
-@pytest.fixture(scope="session")
-def faust_ids(shared_data):
-    from data_schema.landmark_io import read_vertex_id_table
-
-    ids, _ = read_vertex_id_table(shared_data / "faust_dev/landmarks.json")
-    return ids
-
-
-@pytest.fixture(scope="session")
-def faust_template(shared_data, faust_ids):
-    """Subject 0, pose 0 of FAUST, rigged automatically by fitting.rig."""
-    import trimesh
-
-    from fitting import template_from_mesh
-
-    m = trimesh.load(shared_data / "faust_dev/registrations/tr_reg_000.ply", process=False)
-    return template_from_mesh(np.asarray(m.vertices), np.asarray(m.faces), faust_ids, name="faust000")
 
 
 @pytest.fixture(scope="session")
