@@ -52,6 +52,10 @@ MAX_RING_HOLE = 0.1
 #: Silhouette pixels across its largest extent (~2 cm for a body) and the surface points splatted.
 RING_GRID = 100
 RING_SAMPLES = 60000
+#: The ring test's principal axes come from every this-many-th surface sample (enough for three axes).
+RING_AXES_STRIDE = 10
+#: At most about this many vertices give the scan's principal extents (a dense scan is subsampled).
+EXTENT_AXES_POINTS = 20000
 #: Prominent peaks: on every real and synthetic body measured the second peak stands out by >= 0.49
 #: and the sixth by <= 0.09 (so 2-5 count), a sphere or a torus has one at most, a spiky sphere dozens.
 MIN_EXTREMITIES = 2
@@ -102,7 +106,7 @@ def ring_hole_fraction(v: np.ndarray, f: np.ndarray) -> float:
     centre = (v[f].mean(axis=1) * area[:, None]).sum(0) / area.sum()
     points, _ = trimesh.sample.sample_surface(trimesh.Trimesh(v, f, process=False), RING_SAMPLES, seed=0)
     x = np.asarray(points) - centre
-    _, _, axes = np.linalg.svd(x[::10], full_matrices=False)
+    _, _, axes = np.linalg.svd(x[::RING_AXES_STRIDE], full_matrices=False)
     largest = 0.0
     for i, j in ((0, 1), (0, 2), (1, 2)):
         p = x @ axes[[i, j]].T
@@ -191,7 +195,7 @@ def human_measures(scan: Scan) -> HumanMeasures:
     v, f = np.asarray(scan.vertices, float), np.asarray(scan.faces, np.int64)
     centred = v - v.mean(0)
     # Principal extents (posture-independent enough: a flat sheet is flat in every frame).
-    _, _, axes = np.linalg.svd(centred[:: max(1, len(v) // 20000)], full_matrices=False)
+    _, _, axes = np.linalg.svd(centred[:: max(1, len(v) // EXTENT_AXES_POINTS)], full_matrices=False)
     ext = np.ptp(centred @ axes.T, axis=0)
     largest = float(ext.max()) if ext.size else 0.0
     thickness = float(ext.min() / largest) if largest > 0 else 0.0

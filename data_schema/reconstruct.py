@@ -26,6 +26,8 @@ TRIM_SPACINGS = 3.0
 #: The points must lie on the surface made of them: 90% within this share of the cloud's largest extent
 #: (FAUST's 10k points: 0.1%, with 1 mm noise 0.13%; points filling a volume at random: 3-10%).
 MAX_OFF_SURFACE = 0.01
+#: ... that is, this percentile of the points' distances to the surface (the rest may be outliers).
+ON_SURFACE_PERCENTILE = 90
 #: Thinnest over largest principal spread of the points below which they are flat (a body: > 0.09,
 #: bodycorr.human's bound for meshes).
 MIN_THICKNESS = 0.01
@@ -116,11 +118,12 @@ def reconstruct_surface(points: np.ndarray, normals: np.ndarray | None = None) -
                                                             threads=POISSON_THREADS)
         # Distance of each input point to the reconstruction (stored as the points' quality).
         ms.compute_scalar_by_distance_from_another_mesh_per_vertex(measuremesh=0, refmesh=1, signeddist=False)
-        off = float(np.percentile(ms.mesh(0).vertex_scalar_array(), 90))
+        off = float(np.percentile(ms.mesh(0).vertex_scalar_array(), ON_SURFACE_PERCENTILE))
         extent = float(np.ptp(unique, axis=0).max())
         if off > MAX_OFF_SURFACE * extent:
-            raise ValueError(f"the points do not sample one surface (10% of them are over {100 * off / extent:.1f}% "
-                             f"of the extent from the surface made of them, at most {100 * MAX_OFF_SURFACE:g}%)")
+            raise ValueError(f"the points do not sample one surface ({100 - ON_SURFACE_PERCENTILE}% of them are over "
+                             f"{100 * off / extent:.1f}% of the extent from the surface made of them, at most "
+                             f"{100 * MAX_OFF_SURFACE:g}%)")
     except pymeshlab.PyMeshLabException as e:  # e.g. points all on one line: nothing to orient or solve
         raise ValueError(f"pymeshlab could not reconstruct it ({e})") from None
     mesh = ms.mesh(1)

@@ -153,7 +153,8 @@ def _read_mesh(path: Path):
             data.decode("utf-8")
         except UnicodeDecodeError:
             text = data.decode("latin-1")
-            if sum(c < " " and c not in "\t\r\n\f" for c in text[:65536]) > 0.01 * min(len(text), 65536):
+            probe = text[:TEXT_PROBE_CHARS]
+            if sum(c < " " and c not in "\t\r\n\f" for c in probe) > MAX_CONTROL_SHARE * len(probe):
                 raise CorruptFileError(f"holds binary data, not {path.suffix[1:].upper()} text", path=path,
                                        hint="check that the file is complete and a valid mesh") from None
             source, kind = io.BytesIO(text.encode("utf-8")), path.suffix[1:].lower()
@@ -195,6 +196,20 @@ SEAM_WELD = 1e-6
 MAX_LOOSE_VERTEX_SHARE = 0.05
 #: Total length of open (one-face) edges over the largest extent above which the scan is flagged.
 MAX_OPEN_BOUNDARY = 4.0
+#: A face whose sides' cross product is shorter than (this share of the extent) squared has no area
+#: but round-off, and is removed.
+DEGENERATE_FACE_SHARE = 1e-12
+#: Below this total (doubled) face area over the extent squared the mesh has no surface but
+#: round-off (a body's area is about 0.6 times its extent squared).
+MIN_SURFACE_SHARE = 2e-5
+#: A second component above this share of the body's area is reported (it may be a second body).
+SECOND_BODY_SHARE = 0.25
+#: Lines of a PLY header read for its element counts (a real header has a dozen or two).
+MAX_PLY_HEADER_LINES = 200
+#: Characters of a non-UTF-8 OBJ or OFF looked at, and the share of control characters among them
+#: above which the file is binary data rather than text in another encoding.
+TEXT_PROBE_CHARS = 65536
+MAX_CONTROL_SHARE = 0.01
 
 
 def _declared_counts(path: Path) -> tuple[int | None, int | None]:
@@ -206,7 +221,7 @@ def _declared_counts(path: Path) -> tuple[int | None, int | None]:
     try:
         if suffix == ".ply":
             with open(path, "rb") as fh:
-                for _ in range(200):
+                for _ in range(MAX_PLY_HEADER_LINES):
                     line = fh.readline()
                     if not line or line.startswith(b"end_header"):
                         break
@@ -357,10 +372,9 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
     # Degenerate faces (repeated index or zero area) and duplicates.
     rep = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
     vf = np.where(finite[:, None], v, 0.0)
-    cross = np.cross(vf[f[:, 1]] - vf[f[:, 0]], vf[f[:, 2]] - vf[f[:, 0]])
-    area2 = np.linalg.norm(cross, axis=1)
+    area2 = 2.0 * triangle_areas(vf, f)  # the sides' cross product's length
     scale_ref = float(np.max(np.ptp(vf[np.unique(f)], axis=0))) if len(f) else 0.0
-    degenerate = rep | (area2 <= (1e-12 * scale_ref) ** 2)
+    degenerate = rep | (area2 <= (DEGENERATE_FACE_SHARE * scale_ref) ** 2)
     if degenerate.any():
         report.append(f"{int(degenerate.sum())} degenerate (zero-area) faces were removed")
         f = f[~degenerate]
@@ -370,9 +384,8 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
         if len(first) < len(f):
             report.append(f"{len(f) - len(first)} duplicate faces were removed")
             f = f[np.sort(first)]
-    # No surface left but round-off (e.g. every vertex on one line, stored as float32): a body's area
-    # is about 0.6 times its extent squared, this is below 1e-5 times it.
-    if len(f) == 0 or area2[~degenerate].sum() <= 2e-5 * scale_ref ** 2:
+    # No surface left but round-off (e.g. every vertex on one line, stored as float32).
+    if len(f) == 0 or area2[~degenerate].sum() <= MIN_SURFACE_SHARE * scale_ref ** 2:
         raise EmptyMeshError("has no faces of non-zero area", path=name,
                              hint="the mesh is degenerate; re-export the scan")
     # Vertices no face uses: an OBJ lists its vertices first, so one cut short during its faces
@@ -401,7 +414,7 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
         share = 1.0 - comp_area[keep] / comp_area.sum()
         second = np.sort(debris)[-2] / comp_area[keep]
         report.append(f"{len(used_labels) - 1} debris components ({100 * share:.2g}% of the area) were removed")
-        if second > 0.25:
+        if second > SECOND_BODY_SHARE:
             report.append(f"warning: a second large component ({100 * second:.0f}% of the body's area) was removed; "
                           "the file may hold more than one body")
         f = f[face_label == keep]

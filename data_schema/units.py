@@ -18,6 +18,8 @@ _ALIASES = {
 #: (sitting height ~0.52 of the stature plus the folded legs); anything smaller would be fitted at
 #: the height bound, so a 0.5 m "body" is refused here with a hint to --units instead.
 HUMAN_EXTENT_M = (0.75, 2.5)
+#: Where two units both give a human extent, the one nearest this (m, a typical standing height) wins.
+TYPICAL_EXTENT_M = 1.7
 
 
 def normalize_units(units: str) -> str:
@@ -32,14 +34,15 @@ def detect_units(vertices: np.ndarray, path: object | None = None) -> str:
     """Units in which a human body of this extent is 0.75-2.5 m (:data:`HUMAN_EXTENT_M`) in its largest dimension.
 
     The candidates m, in, cm, mm have scale ratios 39.4, 2.54 and 10, so the ranges overlap a little;
-    where two fit, the one that puts the extent nearest 1.7 m (a typical standing height) wins.
+    where two fit, the one that puts the extent nearest :data:`TYPICAL_EXTENT_M` (a typical standing
+    height) wins.
     """
     extent = float(np.max(np.ptp(np.asarray(vertices, dtype=float), axis=0)))
     fits = []
     for unit, scale in UNIT_SCALE.items():
         e = extent * scale
         if HUMAN_EXTENT_M[0] <= e <= HUMAN_EXTENT_M[1]:
-            fits.append((abs(np.log(e / 1.7)), unit))
+            fits.append((abs(np.log(e / TYPICAL_EXTENT_M)), unit))
     if not fits:
         lo, hi = HUMAN_EXTENT_M
         raise UnitsError(

@@ -13,16 +13,14 @@ part that merely comes close in space, e.g. a hand resting on the thigh) and mov
 the vertex furthest along the landmark's direction, taken from the option's own landmarks:
 
 * head: along the neck's axis (the shoulders' midpoint -> head), the head's own "up" even when the
-  trunk bends (on held-out synthetic bodies the body's crotch -> head axis left the head at
-  22.7 mm, the neck's axis 15.5 mm);
+  trunk bends (the body's crotch -> head axis then leaves the top of the head);
 * hand: along the forearm (elbow -> hand);
 * toe: along the foot (heel -> toe);
 * heel: backwards along the foot (toe -> heel), made perpendicular to the shank (knee -> heel)
   and tilted ``HEEL_TILT_DEG`` towards the sole. Plain toe -> heel points up the Achilles tendon
   whenever the heel landmark sits higher than the toe tip (always), and with a pointed foot up the
-  calf: on held-out synthetic bodies it moved the heels 15-90 mm upwards (best of 8 25 / 31 mm
-  instead of 15 / 18); perpendicular to the shank it still climbs the tendon's flat back (35 / 28),
-  tilted 15 degrees down it finds the back of the heel (11 / 10; 30 degrees: 12 / 16).
+  calf; perpendicular to the shank it still climbs the tendon's flat back; tilted down it finds
+  the back of the heel (the comparison on held-out synthetic bodies is in ``benchmarks/RESULTS.md``).
 
 The directions are taken from the option before any landmark is moved, so the result does not
 depend on the order the landmarks are refined in. Pure geometry, no learnt parameter: the radii

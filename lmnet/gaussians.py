@@ -30,6 +30,11 @@ class Gaussian:
         return self._norm - 0.5 * np.sum(z * z, axis=-1)
 
 
+#: Added to the limb direction's covariance before it is inverted for the gain (unit vectors):
+#: a limb that hardly turns across the training bodies does not give a wild gain.
+DIRECTION_RIDGE = 1e-3
+
+
 @dataclass(frozen=True, eq=False)
 class ConditionalGaussian:
     """A Gaussian on a normal ``n`` conditioned on a direction ``d``, from their joint Gaussian:
@@ -44,7 +49,7 @@ class ConditionalGaussian:
     def fit(cls, n: np.ndarray, d: np.ndarray, floor: float, covariance: str = "fixed") -> ConditionalGaussian:
         z = np.c_[n, d]
         s = estimate_covariance(z, covariance)
-        snn, snd, sdd = s[:3, :3], s[:3, 3:], s[3:, 3:] + 1e-3 * np.eye(3)
+        snn, snd, sdd = s[:3, :3], s[:3, 3:], s[3:, 3:] + DIRECTION_RIDGE * np.eye(3)
         gain = snd @ np.linalg.inv(sdd)
         return cls(z[:, :3].mean(axis=0), z[:, 3:].mean(axis=0), gain, snn - gain @ snd.T + floor * np.eye(3))
 

@@ -16,6 +16,10 @@ from data_schema.mesh import triangle_areas
 
 log = logging.getLogger(__name__)
 
+#: Faces asked of the decimation, as a fraction of twice the vertex budget (a closed mesh has about
+#: two faces per vertex): a margin so that the result stays under ``max_vertices``.
+DECIMATION_MARGIN = 0.95
+
 
 @dataclass(frozen=True, eq=False)
 class WorkingMesh:
@@ -61,7 +65,7 @@ def working_mesh(vertices: np.ndarray, faces: np.ndarray, max_vertices: int = 15
 
         ms = pymeshlab.MeshSet()
         ms.add_mesh(pymeshlab.Mesh(v, f))
-        ms.meshing_decimation_quadric_edge_collapse(targetfacenum=int(2 * max_vertices * 0.95),
+        ms.meshing_decimation_quadric_edge_collapse(targetfacenum=int(2 * max_vertices * DECIMATION_MARGIN),
                                                     preservenormal=True, preservetopology=True,
                                                     planarquadric=True)
         ms.meshing_remove_unreferenced_vertices()

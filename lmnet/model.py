@@ -100,6 +100,16 @@ class LandmarkOption:
 
 #: Variance floor of the oriented-normal Gaussians (unit vectors: a std of at least ~0.15).
 ORIENT_FLOOR = 0.02
+#: Variance floor of the location and edge Gaussians (canonical units, where the body's sqrt(area)
+#: is 1: a std of at least 0.015), so that a landmark few training bodies vary is not pinned.
+LOCATION_FLOOR = 0.015 ** 2
+#: Variance floor of the descriptor Gaussians (descriptors are area ratios near 1).
+DESCRIPTOR_FLOOR = 2e-3
+#: Points of the reference cloud new canonical forms are aligned to (a subsample of the pooled
+#: training samples: ICP's nearest-neighbour queries stay cheap).
+REFERENCE_CLOUD_POINTS = 4000
+#: A re-solve counts as better only above this gain in MAP value (log-potentials): ties stop.
+MAP_GAIN_TOL = 1e-9
 
 
 @dataclass
@@ -115,33 +125,32 @@ class LandmarkModel:
     chirality_weight : weight of the handedness term in the ranking score.
     loc_weight, desc_weight, edge_weight : weights of the location, descriptor and edge terms.
     orient_limbs : condition the shoulders' and knees' oriented-normal Gaussians on the upper arm's
-        and the shank's direction (``LIMB_PARTNERS``). Chosen on the development data (held-out
-        synthetic bodies, SCAPE): best of 8 29.2 / 50.4 mm vs 29.0 / 50.8, automatic 41.8 / 74.8
-        vs 41.7 / 80.6; shoulders on SCAPE 58.8 / 58.0 vs 62.8 / 62.2.
-    orient_weight : weight of the oriented-normal term (second pass; 0 switches it off). 1.5 was
-        chosen on development data only (30 held-out synthetic bodies, seed 7, and SCAPE), never on
-        FAUST: best of 8 29.0 / 50.8 mm there vs 29.9 / 50.9 at 1.0 and 29.4 / 50.6 at 2.0, and
-        SCAPE's automatic choice 80.6 mm vs 100.0 (fewer wholly wrong options ranked first).
+        and the shank's direction (``LIMB_PARTNERS``): which way a shoulder's surface faces depends
+        on where the arm points. On by default (chosen on held-out synthetic bodies and SCAPE,
+        ``benchmarks/RESULTS.md``).
+    orient_weight : weight of the oriented-normal term (second pass; 0 switches it off). The default
+        was chosen on development data only (held-out synthetic bodies and SCAPE, never FAUST;
+        ``benchmarks/RESULTS.md``).
     dense_candidates : candidates per landmark of the sub-sample refinement (0 switches it off).
     orient_rounds : solves of the oriented-normal pass per option (the frame re-derived each time).
     refine : maximum Procrustes re-alignment rounds per option.
     refine_options : how many of the 8 options (the best after the first pass) are refined.
     mirror_augment : also train on the mirror image of every training body.
     extremes : move the tip landmarks to the surface extremes their definitions name
-        (:mod:`lmnet.extremes`) when the mesh is given. Geometry only, nothing learnt, so model
-        files saved before it existed use it too. FAUST remeshed_10k (automatic): hands 23.1 /
-        36.4 -> 3.4 / 4.0 mm, toes 15.0 / 17.8 -> 1.9 / 1.7, heels 26.0 / 18.2 -> 3.5 / 4.3,
-        head 25.9 -> 23.0 (chosen on held-out synthetic bodies and SCAPE; ``benchmarks/RESULTS.md``).
+        (:mod:`lmnet.extremes`) when the mesh is given: the network places a tip within its sample
+        spacing, the definition names the extreme point. Geometry only, nothing learnt, so model
+        files that do not name it use it too (chosen on held-out synthetic bodies and SCAPE;
+        ``benchmarks/RESULTS.md``).
     elbows : with ``extremes``, also move the elbows along the arm to their expected geodesic
         distance from the refined fingertip (:mod:`lmnet.limbs`); geometry and one constant of
-        the synthetic population, so older model files use it too.
+        the synthetic population, so model files that do not name it use it too.
     covariance : estimator of every Gaussian's covariance at training (:data:`COVARIANCES`).
     knees : with ``extremes``, also move the knees along the leg to their expected geodesic
         distance from the refined heel (:func:`lmnet.limbs.place_knees`). Its constant is the
-        template's knee on the flexion axis, so model files that do not say (trained on the
-        template's earlier, raised knee) leave it off.
+        template's knee on the flexion axis, so model files that do not name it (trained on a
+        template whose knee landmark sat higher) leave it off.
     crotch : with ``extremes``, also move the crotch to the front end of the saddle between the
-        legs (:func:`lmnet.limbs.place_crotch`); geometry only, so older model files use it too.
+        legs (:func:`lmnet.limbs.place_crotch`); geometry only, so model files that do not name it use it too.
     inference : ``numpy`` (max-sum, fast) or ``pgmpy`` (reference junction tree).
     seed : for the reference-cloud subsample.
     train_features : feature parameters for the training meshes (default: ``features``). A smaller
@@ -251,18 +260,17 @@ class LandmarkModel:
             rot[:, -1] *= -1
         aligned = (aligned - c0) @ rot
         self.mean_ = aligned.mean(axis=0)
-        floor_loc = (0.015) ** 2
         cv = self.covariance
-        self.loc_ = [fit_gaussian(aligned[:, l], floor_loc, cv) for l in range(N_LANDMARKS)]
-        self.desc_ = [fit_gaussian(descs[:, l], 2e-3, cv) for l in range(N_LANDMARKS)]
-        self.edge_ = [fit_gaussian(aligned[:, j] - aligned[:, i], floor_loc, cv) for i, j in self.graph.edges]
+        self.loc_ = [fit_gaussian(aligned[:, l], LOCATION_FLOOR, cv) for l in range(N_LANDMARKS)]
+        self.desc_ = [fit_gaussian(descs[:, l], DESCRIPTOR_FLOOR, cv) for l in range(N_LANDMARKS)]
+        self.edge_ = [fit_gaussian(aligned[:, j] - aligned[:, i], LOCATION_FLOOR, cv) for i, j in self.graph.edges]
         self.orient_ = [fit_gaussian(orient[:, l], ORIENT_FLOOR, cv) for l in range(N_LANDMARKS)]
         self.orient_cond_ = ({l: ConditionalGaussian.fit(orient[:, l], limbs[:, l], ORIENT_FLOOR, cv)
                               for l in LIMB_PARTNER_INDEX}
                              if self.orient_limbs and len(orient) > 3 else None)
         rng = np.random.default_rng(self.seed)
         pooled = np.concatenate([((c @ r + t) - c0) @ rot for c, (r, t) in zip(clouds, transforms)])
-        take = rng.choice(len(pooled), size=min(4000, len(pooled)), replace=False)
+        take = rng.choice(len(pooled), size=min(REFERENCE_CLOUD_POINTS, len(pooled)), replace=False)
         self.ref_cloud_ = pooled[take]
         self._prepare()
         resid = np.linalg.norm(aligned - self.mean_, axis=2).mean()
@@ -320,7 +328,7 @@ class LandmarkModel:
                 r2, t2 = procrustes(x[chosen], self.mean_)
                 x2 = x @ r2 + t2
                 c2, v2 = self._solve(x2, ft.descriptors)
-                if v2 <= value + 1e-9:
+                if v2 <= value + MAP_GAIN_TOL:
                     break
                 x, chosen, value = x2, c2, v2
             orient_g = self._option_orient(ft.sample_points[chosen])
@@ -369,7 +377,7 @@ class LandmarkModel:
                 r2, t2 = procrustes(x[chosen], self.mean_)
                 x2 = x @ r2 + t2
             c2, v2 = self._solve(x2, ft.descriptors, oriented_normals(ft.normals, frame), orient_g)
-            if it and v2 <= value + 1e-9:
+            if it and v2 <= value + MAP_GAIN_TOL:
                 break
             x, chosen, value = x2, c2, v2
         if not np.isfinite(value):

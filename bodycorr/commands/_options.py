@@ -21,6 +21,9 @@ OPTION_HELP = ("any other setting, KEY=VALUE; VALUE is parsed as JSON if it can 
 STAGES = {"posture": ("fit_posture", ("limits", "initial")),
           "posture_shape": ("fit_posture_shape", ("posture", "limits")),
           "shape": ("fit_shape", ())}
+#: Landmark options the model gives a scan, one per flip of its canonical axes (``lmnet.FLIPS``; not
+#: imported here, so that building the parser stays light): ``max_options`` is 1 to this.
+N_OPTIONS = 8
 #: Keywords of correspond_file that the command line sets itself.
 _SET_BY_THE_COMMAND = ("template", "model", "scan_path", "out_dir", "progress")
 
@@ -119,8 +122,8 @@ def job_options(args, extra: dict, fixed: tuple[str, ...] = ()) -> dict:
         opts = dataclasses.replace(opts, **mine)
     except TypeError as e:
         raise InputError(f"--option: {e}") from None
-    if not 1 <= int(opts.max_options) <= 8:
-        raise InputError(f"max_options must be 1-8, got {opts.max_options}")
+    if not 1 <= int(opts.max_options) <= N_OPTIONS:
+        raise InputError(f"max_options must be 1-{N_OPTIONS}, got {opts.max_options}")
     for k in (*_SET_BY_THE_COMMAND, *fixed):
         if k in rest:
             named = k in ("template", "model", *fixed)

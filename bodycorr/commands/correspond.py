@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._options import add_option_argument
+from ._options import N_OPTIONS, add_option_argument
 
 NAME = "correspond"
 ORDER = 10
@@ -36,16 +36,16 @@ def add_common_arguments(p) -> None:
     p.add_argument("--template", metavar="PATH", help="a *.template.npz (default: the bundled MakeHuman template)")
     p.add_argument("--model", metavar="MODEL", help="a landmark model file (default: the bundled model)")
     p.add_argument("--units", default="auto", help="units of the scan: auto (default, from its extent), m, cm, mm, in")
-    p.add_argument("--max-options", type=int, default=8, metavar="K",
-                   help="fit at most the K best-ranked of the 8 landmark options (default 8)")
+    p.add_argument("--max-options", type=int, default=N_OPTIONS, metavar="K",
+                   help=f"fit at most the K best-ranked of the {N_OPTIONS} landmark options (default {N_OPTIONS})")
     p.add_argument("--no-picture", action="store_true", help="do not render fit.png")
 
 
 def pipeline_options(args):
     from bodycorr.pipeline import PipelineOptions
-    if not 1 <= args.max_options <= 8:
+    if not 1 <= args.max_options <= N_OPTIONS:
         from data_schema.errors import InputError
-        raise InputError(f"--max-options must be 1-8, got {args.max_options}")
+        raise InputError(f"--max-options must be 1-{N_OPTIONS}, got {args.max_options}")
     return PipelineOptions(max_options=args.max_options)
 
 

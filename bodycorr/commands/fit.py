@@ -70,10 +70,10 @@ def _stage_options(pairs) -> dict:
                                        "shape": ("landmark_ids", "landmarks", "method", "progress")})
 
 
-#: Weights of the given landmarks in the posture-and-shape stage's E_lnd and in the dense stage (the
-#: library's defaults, 0.1 and 1, suit predicted landmarks). From the true landmarks of 10 FAUST scans
-#: (poses 3 and 7): 0.1 / 1 gave 1.618 cm inter-subject, 0.3 / 10 1.555, 0.3 / 30 1.551, 1.0 / 10 1.591
-#: (benchmarks/RESULTS.md, "Session 6").
+#: Weights of the given landmarks in the posture-and-shape stage's E_lnd and in the dense stage:
+#: landmarks the user gives are trusted more than predicted ones (the library's defaults, 0.1 and 1,
+#: suit predicted landmarks). Chosen on the true landmarks of 10 FAUST scans (benchmarks/RESULTS.md,
+#: "Session 6").
 GIVEN_LANDMARK_WEIGHT = 0.3
 GIVEN_LANDMARK_GAMMA = 30.0
 

@@ -105,3 +105,16 @@ def test_fit_option_sets_a_stage_keyword(tmp_path, capsys):
     # the keys correspond reports use for the same things
     assert report["timings"] == report["timings_s"] and report["flagged"] == bool(report["flags"])
     assert report["posture_distance_m"] == pytest.approx(report["posture_distance"] * {"m": 1.0}[report["units"]])
+
+
+def test_max_options_range_is_the_models_number_of_options(tmp_path, capsys):
+    from bodycorr.commands._options import N_OPTIONS
+    from lmnet import FLIPS
+
+    assert N_OPTIONS == len(FLIPS)
+    for k in (0, N_OPTIONS + 1):
+        out = tmp_path / f"out{k}"
+        assert main(["correspond", str(DEMO_SCAN), "--out", str(out), "--max-options", str(k)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and f"1-{N_OPTIONS}" in err[0], err
+        assert not out.exists()
