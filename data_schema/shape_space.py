@@ -20,15 +20,14 @@ array                    dtype, shape        meaning
 from __future__ import annotations
 
 import json
-import zipfile
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from .atomic import atomic_path
-from .errors import MissingFileError, SchemaError
+from .errors import SchemaError
+from .npz_files import reading_npz
 from .skeleton import N_JOINTS
 
 SHAPE_SPACE_FORMAT = "bodycorr-shape-space"
@@ -100,16 +99,10 @@ def save_shape_space(space: ShapeSpace, path: str | Path) -> Path:
 def load_shape_space(path: str | Path) -> ShapeSpace:
     """Read a shape space written by :func:`save_shape_space`."""
     path = Path(path)
-    if not path.is_file():
-        raise MissingFileError("shape space file not found", path=path,
-                               hint="give a *.shapespace.npz written by bodycorr (tools/build_shape_space.py)")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            header = json.loads(str(z["header"]))
-            arrays = {k: z[k] for k in ("mean_vertices", "mean_joints", "vertex_components", "joint_components")}
-    except (KeyError, ValueError, OSError, EOFError, json.JSONDecodeError, zipfile.BadZipFile, zlib.error) as e:
-        # a truncated or foreign NPZ fails in any of these
-        raise SchemaError(f"not a bodycorr shape space file ({type(e).__name__})", path=path) from None
+    with reading_npz(path, "shape space",
+                     hint="give a *.shapespace.npz written by bodycorr (tools/build_shape_space.py)") as z:
+        header = json.loads(str(z["header"]))
+        arrays = {k: z[k] for k in ("mean_vertices", "mean_joints", "vertex_components", "joint_components")}
     if not isinstance(header, dict) or header.get("format") != SHAPE_SPACE_FORMAT:
         raise SchemaError("not a bodycorr shape space file (wrong format name)", path=path)
     if header.get("version") != SHAPE_SPACE_VERSION:

@@ -21,8 +21,6 @@ array                     dtype, shape     meaning
 from __future__ import annotations
 
 import json
-import zipfile
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,8 +28,9 @@ import numpy as np
 
 from . import skeleton as sk
 from .atomic import atomic_path
-from .errors import MissingFileError, SchemaError
+from .errors import SchemaError
 from .landmarks import N_LANDMARKS
+from .npz_files import reading_npz
 from .schemas import validate
 
 TEMPLATE_FORMAT = "bodycorr-template"
@@ -144,18 +143,12 @@ def save_template(template: Template, path: str | Path) -> Path:
 def load_template(path: str | Path) -> Template:
     """Read a template written by :func:`save_template`; checks its schema and arrays."""
     path = Path(path)
-    if not path.is_file():
-        raise MissingFileError("template file not found", path=path,
-                               hint="give a *.template.npz written by bodycorr, or omit --template for the default")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            header = json.loads(str(z["header"]))
-            arrays = {k: z[k] for k in ("vertices", "faces", "landmark_ids", "joints", "weights")}
-            if "source_vertex_ids" in z.files:
-                arrays["source_vertex_ids"] = z["source_vertex_ids"]
-    except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error, RecursionError) as e:
-        # A truncated or foreign NPZ fails in any of these (BadZipFile, a zlib error, a short read).
-        raise SchemaError(f"not a bodycorr template file ({type(e).__name__}: {e})", path=path) from None
+    with reading_npz(path, "template",
+                     hint="give a *.template.npz written by bodycorr, or omit --template for the default") as z:
+        header = json.loads(str(z["header"]))
+        arrays = {k: z[k] for k in ("vertices", "faces", "landmark_ids", "joints", "weights")}
+        if "source_vertex_ids" in z.files:
+            arrays["source_vertex_ids"] = z["source_vertex_ids"]
     validate(header, "template_header", path=path)
     if header["version"] != TEMPLATE_VERSION:
         raise SchemaError(f"template version {header['version']} is not supported (expected {TEMPLATE_VERSION})",

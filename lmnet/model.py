@@ -44,7 +44,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from data_schema.atomic import atomic_path
-from data_schema.errors import CorruptFileError, InputError, MissingFileError, SchemaError
+from data_schema.errors import CorruptFileError, InputError, SchemaError
+from data_schema.npz_files import reading_npz
 from data_schema.landmarks import LANDMARK_NAMES, MIRROR_PERMUTATION, N_LANDMARKS
 
 from .alignment import generalized_procrustes, icp, procrustes
@@ -508,15 +509,10 @@ class LandmarkModel:
     def load(cls, path: str | Path) -> LandmarkModel:
         """Read a model written by :meth:`save`; raises InputError subclasses for bad files."""
         path = Path(path)
-        if not path.is_file():
-            raise MissingFileError("landmark model file not found", path=path,
-                                   hint="train one with 'bodycorr train DB --out MODEL'")
-        try:
-            with np.load(path, allow_pickle=False) as a:
-                header = json.loads(bytes(a["header"]).decode())
-                arr = {k: np.asarray(a[k], dtype=float) for k in a.files if k != "header"}
-        except (OSError, ValueError, KeyError, UnicodeDecodeError) as e:
-            raise CorruptFileError(f"not a landmark model ({type(e).__name__}: {e})", path=path) from None
+        with reading_npz(path, "landmark model", hint="train one with 'bodycorr train DB --out MODEL'",
+                         error=CorruptFileError) as a:
+            header = json.loads(bytes(a["header"]).decode())
+            arr = {k: np.asarray(a[k], dtype=float) for k in a.files if k != "header"}
         if header.get("format") != MODEL_FORMAT:
             raise SchemaError(f"not a landmark model (format {header.get('format')!r})", path=path)
         if header.get("version") not in READABLE_VERSIONS:

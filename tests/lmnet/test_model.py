@@ -108,3 +108,13 @@ def test_bad_model_files(tmp_path, trained):
         LandmarkModel.load(tmp_path / "v99.npz")
     with pytest.raises(InputError, match="not trained"):
         LandmarkModel().predict_features(None)
+
+
+def test_a_truncated_model_file_is_one_input_error(tmp_path):
+    from bodycorr.model_assets import default_model_path
+
+    data = default_model_path().read_bytes()
+    cut = tmp_path / "cut.lmnet.npz"
+    cut.write_bytes(data[: len(data) // 2])
+    with pytest.raises(InputError, match="not a bodycorr landmark model file"):
+        LandmarkModel.load(cut)
