@@ -1,4 +1,5 @@
-"""Reading an NPZ file bodycorr wrote (template, shape space, landmark model), with one-line errors.
+"""The NPZ files bodycorr writes (template, shape space, correspondence; the landmark model is read
+here too): a JSON header beside the arrays, written atomically, read with one-line errors.
 
 numpy fails on a truncated or foreign NPZ in many ways (not a zip, a short read, bad compression, a
 member missing, pickled data refused, a header that is not JSON); :func:`reading_npz` turns each
@@ -6,6 +7,7 @@ into one :class:`~data_schema.errors.InputError` naming the file, so no reader l
 """
 from __future__ import annotations
 
+import json
 import zipfile
 import zlib
 from collections.abc import Iterator
@@ -14,10 +16,20 @@ from pathlib import Path
 
 import numpy as np
 
+from .atomic import atomic_path
 from .errors import InputError, MissingFileError, SchemaError
 
 #: What reading a broken NPZ (or the JSON header inside it) raises.
 NPZ_READ_ERRORS = (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error, RecursionError)
+
+
+def write_npz(path: str | Path, header: dict, **arrays: np.ndarray) -> Path:
+    """Write ``header`` (as a JSON text member ``header``) and ``arrays`` to one compressed NPZ file,
+    atomically. Through a file object: numpy would add ``.npz`` to a name that lacks it."""
+    path = Path(path)
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        np.savez_compressed(fh, header=np.array(json.dumps(header)), **arrays)
+    return path
 
 
 @contextmanager
@@ -39,4 +51,4 @@ def reading_npz(path: str | Path, what: str, hint: str | None = None,
         raise error(f"not a bodycorr {what} file ({type(e).__name__}: {str(e)[:120]})", path=path) from None
 
 
-__all__ = ["reading_npz", "NPZ_READ_ERRORS"]
+__all__ = ["write_npz", "reading_npz", "NPZ_READ_ERRORS"]

@@ -43,15 +43,14 @@ array                           dtype, shape     meaning
 from __future__ import annotations
 
 import json
-import zipfile
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_path, write_json
+from .atomic import write_json
 from .errors import MissingFileError, SchemaError
+from .npz_files import reading_npz, write_npz
 from .units import normalize_units
 
 RESULT_FORMAT = "bodycorr-correspondence"
@@ -139,10 +138,7 @@ def write_result(out_dir: str | Path, corr: Correspondence, report: dict) -> tup
     out.mkdir(parents=True, exist_ok=True)
     header = {"format": RESULT_FORMAT, "version": RESULT_VERSION, "units": corr.units,
               **{k: v for k, v in corr.meta.items() if k != "path"}}
-    npz = out / "correspondence.npz"
-    with atomic_path(npz) as tmp:
-        np.savez_compressed(tmp, header=np.array(json.dumps(header)),
-                            **{name: getattr(corr, name) for name in _ARRAYS})
+    npz = write_npz(out / "correspondence.npz", header, **{name: getattr(corr, name) for name in _ARRAYS})
     rep = {"format": REPORT_FORMAT, "version": RESULT_VERSION, "units": corr.units, **report}
     rj = out / "report.json"
     write_json(rj, jsonable(rep))
@@ -174,13 +170,9 @@ def read_result(out_dir: str | Path) -> tuple[Correspondence, dict]:
     for p in (npz, rj):
         if not p.is_file():
             raise MissingFileError("file not found", path=p, hint="run 'bodycorr fit' to produce it")
-    try:
-        with np.load(npz, allow_pickle=False) as z:
-            header = json.loads(str(z["header"]))
-            arrays = {name: z[name] for name in _ARRAYS}
-    except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error, RecursionError) as e:
-        # A truncated or foreign NPZ fails in any of these (BadZipFile, a zlib error, a short read).
-        raise SchemaError(f"not a bodycorr correspondence file ({type(e).__name__}: {e})", path=npz) from None
+    with reading_npz(npz, "correspondence") as z:
+        header = json.loads(str(z["header"]))
+        arrays = {name: z[name] for name in _ARRAYS}
     if not isinstance(header, dict) or header.get("format") != RESULT_FORMAT:
         raise SchemaError(f"header format is not {RESULT_FORMAT!r}", path=npz)
     if header.get("version") != RESULT_VERSION:

@@ -374,7 +374,8 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
     vf = np.where(finite[:, None], v, 0.0)
     area2 = 2.0 * triangle_areas(vf, f)  # the sides' cross product's length
     scale_ref = float(np.max(np.ptp(vf[np.unique(f)], axis=0))) if len(f) else 0.0
-    degenerate = rep | (area2 <= (DEGENERATE_FACE_SHARE * scale_ref) ** 2)
+    # squares as products: a Python float's ** raises OverflowError where * gives inf (huge coordinates)
+    degenerate = rep | (area2 <= (DEGENERATE_FACE_SHARE * scale_ref) * (DEGENERATE_FACE_SHARE * scale_ref))
     if degenerate.any():
         report.append(f"{int(degenerate.sum())} degenerate (zero-area) faces were removed")
         f = f[~degenerate]
@@ -385,7 +386,7 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
             report.append(f"{len(f) - len(first)} duplicate faces were removed")
             f = f[np.sort(first)]
     # No surface left but round-off (e.g. every vertex on one line, stored as float32).
-    if len(f) == 0 or area2[~degenerate].sum() <= MIN_SURFACE_SHARE * scale_ref ** 2:
+    if len(f) == 0 or area2[~degenerate].sum() <= MIN_SURFACE_SHARE * scale_ref * scale_ref:
         raise EmptyMeshError("has no faces of non-zero area", path=name,
                              hint="the mesh is degenerate; re-export the scan")
     # Vertices no face uses: an OBJ lists its vertices first, so one cut short during its faces

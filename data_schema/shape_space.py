@@ -25,9 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_path
 from .errors import SchemaError
-from .npz_files import reading_npz
+from .npz_files import reading_npz, write_npz
 from .skeleton import N_JOINTS
 
 SHAPE_SPACE_FORMAT = "bodycorr-shape-space"
@@ -87,13 +86,9 @@ class ShapeSpace:
 
 def save_shape_space(space: ShapeSpace, path: str | Path) -> Path:
     """Write a shape space to one compressed NPZ file (atomically)."""
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        np.savez_compressed(tmp, header=np.array(json.dumps(space.header())),
-                            mean_vertices=space.mean_vertices, mean_joints=space.mean_joints,
-                            vertex_components=space.vertex_components.astype(np.float32),
-                            joint_components=space.joint_components.astype(np.float32))
-    return path
+    return write_npz(path, space.header(), mean_vertices=space.mean_vertices, mean_joints=space.mean_joints,
+                     vertex_components=space.vertex_components.astype(np.float32),
+                     joint_components=space.joint_components.astype(np.float32))
 
 
 def load_shape_space(path: str | Path) -> ShapeSpace:

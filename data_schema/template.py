@@ -27,10 +27,9 @@ from pathlib import Path
 import numpy as np
 
 from . import skeleton as sk
-from .atomic import atomic_path
 from .errors import SchemaError
 from .landmarks import N_LANDMARKS
-from .npz_files import reading_npz
+from .npz_files import reading_npz, write_npz
 from .schemas import validate
 
 TEMPLATE_FORMAT = "bodycorr-template"
@@ -128,16 +127,10 @@ class Template:
 
 def save_template(template: Template, path: str | Path) -> Path:
     """Write a template to one compressed NPZ file (atomically)."""
-    path = Path(path)
     optional = {} if template.source_vertex_ids is None else {"source_vertex_ids": template.source_vertex_ids}
-    with atomic_path(path) as tmp:
-        np.savez_compressed(
-            tmp,
-            header=np.array(json.dumps(template.header())),
-            vertices=template.vertices, faces=template.faces, landmark_ids=template.landmark_ids,
-            joints=template.joints, weights=template.weights, **optional,
-        )
-    return path
+    return write_npz(path, template.header(), vertices=template.vertices, faces=template.faces,
+                     landmark_ids=template.landmark_ids, joints=template.joints, weights=template.weights,
+                     **optional)
 
 
 def load_template(path: str | Path) -> Template:

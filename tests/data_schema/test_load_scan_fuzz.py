@@ -10,7 +10,7 @@ import struct
 import numpy as np
 import pytest
 import trimesh
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
@@ -52,6 +52,9 @@ def _body(scale=1.0):
 @FUZZ
 @given(v=hnp.arrays(np.float64, st.tuples(st.integers(0, 40), st.integers(0, 4)), elements=coords),
        f=hnp.arrays(np.int64, st.tuples(st.integers(0, 40), st.integers(0, 5)), elements=st.integers(-5, 60)))
+# found by the fuzzer: the extent's tolerance squared overflowed a Python float (OverflowError)
+@example(v=np.array([[0.0, 1.3407807929942597e166, 1.3407807929942597e166]] + [[1.3407807929942597e166] * 3]),
+         f=np.array([[0, 1, 1]]))
 def test_random_arrays_only_raise_input_errors(v, f):
     check(lambda: scan_from_arrays(v, f, path="fuzz-arrays"), "fuzz-arrays")
 
