@@ -37,10 +37,42 @@ from .geometry import MeshProjector
 
 log = logging.getLogger(__name__)
 
+#: Vertex counts of the remeshed scans (drawn log-uniformly).
 VERTEX_RANGE = (8_000, 60_000)
+#: Share of the scans remeshed isotropically (the others: screened Poisson), and the Poisson depths
+#: with their probabilities.
+ISOTROPIC_SHARE = 0.8
+POISSON_DEPTHS = (8, 9)
+POISSON_DEPTH_P = (0.6, 0.4)
+#: Standard deviation (m) of the noise along the normals, drawn uniformly in this range.
 NOISE_SD_RANGE = (0.0005, 0.0012)
 HOLE_PROBABILITY = {"armpit_l": 0.3, "armpit_r": 0.3, "crotch": 0.3, "soles": 0.25, "head_top": 0.25}
+#: Radius (m) of a hole around its random centre, drawn uniformly (the soles lose the whole region).
+HOLE_RADIUS_RANGE = (0.015, 0.04)
+#: A hole that would remove fewer vertices than this is not made.
+MIN_HOLE_VERTICES = 3
+#: Faces within this distance (m) of a landmark are never removed.
 LANDMARK_KEEP_RADIUS = 0.02
+#: Hole regions on the rest template (m): the armpit's centre from the shoulder joint (towards the
+#: trunk, down) and its radius; the crotch's radius around its landmark; the soles: faces whose
+#: normal points down (its y below this) lower than this under the higher ankle; the top of the head:
+#: within a radius of the head landmark and less than a depth below it.
+ARMPIT_OFFSET = (0.03, 0.07)
+ARMPIT_RADIUS = 0.05
+CROTCH_RADIUS = 0.06
+SOLE_NORMAL_Y = -0.6
+SOLE_BELOW_ANKLE = 0.03
+HEAD_TOP_RADIUS = 0.08
+HEAD_TOP_DEPTH = 0.035
+#: Probabilities of 0, 1, 2, ... debris blobs; their radius (m), distance from the body (m), the margin
+#: (m) around the body's box their centres are drawn in (above the head: a smaller one), and the draws
+#: tried before giving up.
+DEBRIS_COUNT_P = (0.3, 0.25, 0.2, 0.15, 0.1)
+DEBRIS_RADIUS_RANGE = (0.005, 0.015)
+DEBRIS_DISTANCE_RANGE = (0.03, 0.25)
+DEBRIS_BOX_MARGIN = 0.15
+DEBRIS_ABOVE_HEAD = 0.05
+DEBRIS_TRIES = 50
 #: MeshLab's isotropic remeshing gives about ``c * area / L^2`` vertices for target edge L
 #: (measured: two passes from the template / split + one pass).
 _ISO_DENSITY = (1.35, 1.0)
@@ -71,13 +103,14 @@ def template_regions(template) -> dict[str, np.ndarray]:
     for s, name in (("l", "armpit_l"), ("r", "armpit_r")):
         sh = J[I[f"{s}_shoulder"]]
         # the armpit: below the shoulder joint, towards the trunk
-        centre = sh + np.array([-0.03 * np.sign(sh[0]), -0.07, 0.0])
-        out[name] = np.flatnonzero(np.linalg.norm(v - centre, axis=1) < 0.05)
-    out["crotch"] = np.flatnonzero(np.linalg.norm(v - lm[LANDMARK_INDEX["crotch"]], axis=1) < 0.06)
+        centre = sh + np.array([-ARMPIT_OFFSET[0] * np.sign(sh[0]), -ARMPIT_OFFSET[1], 0.0])
+        out[name] = np.flatnonzero(np.linalg.norm(v - centre, axis=1) < ARMPIT_RADIUS)
+    out["crotch"] = np.flatnonzero(np.linalg.norm(v - lm[LANDMARK_INDEX["crotch"]], axis=1) < CROTCH_RADIUS)
     ankle_y = max(J[I["l_ankle"], 1], J[I["r_ankle"], 1])
-    out["soles"] = np.flatnonzero((n[:, 1] < -0.6) & (v[:, 1] < ankle_y - 0.03))
+    out["soles"] = np.flatnonzero((n[:, 1] < SOLE_NORMAL_Y) & (v[:, 1] < ankle_y - SOLE_BELOW_ANKLE))
     top = lm[LANDMARK_INDEX["head"]]
-    out["head_top"] = np.flatnonzero((np.linalg.norm(v - top, axis=1) < 0.08) & (v[:, 1] > top[1] - 0.035))
+    out["head_top"] = np.flatnonzero((np.linalg.norm(v - top, axis=1) < HEAD_TOP_RADIUS)
+                                     & (v[:, 1] > top[1] - HEAD_TOP_DEPTH))
     return out
 
 
@@ -122,7 +155,7 @@ def remesh(vertices: np.ndarray, faces: np.ndarray, rng: np.random.Generator,
     import pymeshlab
 
     if method is None:
-        method = "isotropic" if rng.random() < 0.8 else "poisson"
+        method = "isotropic" if rng.random() < ISOTROPIC_SHARE else "poisson"
     target = int(np.exp(rng.uniform(np.log(vertex_range[0]), np.log(vertex_range[1]))))
     if method == "isotropic":
         area = triangle_areas(vertices, faces).sum()
@@ -140,7 +173,7 @@ def remesh(vertices: np.ndarray, faces: np.ndarray, rng: np.random.Generator,
             steps = "midpoint split + isotropic remeshing x1"
         meta = {"method": "isotropic", "steps": steps, "target_vertices": target, "target_edge_m": round(L, 6)}
     elif method == "poisson":
-        depth = int(rng.choice([8, 9], p=[0.6, 0.4]))
+        depth = int(rng.choice(list(POISSON_DEPTHS), p=list(POISSON_DEPTH_P)))
         ms = _mesh_set(vertices, faces, vertex_normals(vertices, faces))
         ms.generate_surface_reconstruction_screened_poisson(depth=depth, threads=1, preclean=True)
         n_out = ms.current_mesh().vertex_number()
@@ -222,10 +255,10 @@ def degrade(posed_vertices: np.ndarray, template, rng: np.random.Generator, *, r
                 radius = None
             else:
                 centre = posed_vertices[ids[rng.integers(len(ids))]]
-                radius = float(rng.uniform(0.015, 0.04))
+                radius = float(rng.uniform(*HOLE_RADIUS_RANGE))
                 hit = in_region & (np.linalg.norm(v - centre, axis=1) < radius)
             hit &= ~protect
-            if hit.sum() < 3:
+            if hit.sum() < MIN_HOLE_VERTICES:
                 continue
             remove |= hit
             hole_log.append({"region": name, "radius_m": None if radius is None else round(radius, 4),
@@ -237,19 +270,19 @@ def degrade(posed_vertices: np.ndarray, template, rng: np.random.Generator, *, r
     # debris
     debris_log = []
     if debris:
-        k = int(rng.choice([0, 1, 2, 3, 4], p=[0.3, 0.25, 0.2, 0.15, 0.1]))
+        k = int(rng.choice(list(range(len(DEBRIS_COUNT_P))), p=list(DEBRIS_COUNT_P)))
         tree = cKDTree(v)
-        lo, hi = v.min(0) - 0.15, v.max(0) + 0.15
-        hi[1] = v[:, 1].max() + 0.05
+        lo, hi = v.min(0) - DEBRIS_BOX_MARGIN, v.max(0) + DEBRIS_BOX_MARGIN
+        hi[1] = v[:, 1].max() + DEBRIS_ABOVE_HEAD
         lo[1] = max(lo[1], v[:, 1].min())
         tries = 0
-        while len(debris_log) < k and tries < 50:
+        while len(debris_log) < k and tries < DEBRIS_TRIES:
             tries += 1
             c = rng.uniform(lo, hi)
             d = tree.query(c)[0]
-            if not (0.03 <= d <= 0.25):
+            if not (DEBRIS_DISTANCE_RANGE[0] <= d <= DEBRIS_DISTANCE_RANGE[1]):
                 continue
-            r = float(rng.uniform(0.005, 0.015))
+            r = float(rng.uniform(*DEBRIS_RADIUS_RANGE))
             bv, bf = _blob(rng, c, r)
             f = np.concatenate([f, bf + len(v)])
             v = np.concatenate([v, bv])
