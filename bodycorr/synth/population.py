@@ -40,6 +40,14 @@ STANDARD_POSTURES = ("a_pose", "scan_pose", "arms_down", "attention", "wide_stan
 GENERATOR = "bodycorr synth"
 GENERATOR_VERSION = 1
 _STREAM_PLAN, _STREAM_SUBJECT, _STREAM_ITEM = 11, 12, 13
+#: The reference paper's training sets: 'posture' has this many subjects, 'both' about
+#: ``BOTH_SUBJECTS_PER_SCAN`` subjects per scan (43 per 200), at least as many as 'posture'.
+POSTURE_SUBJECTS = 7
+BOTH_SUBJECTS_PER_SCAN = 43 / 200
+#: Largest turn (degrees) of a body about the vertical axis, drawn uniformly in +- this.
+MAX_YAW_DEG = 30.0
+#: The demo scan's vertex count is drawn within this share of the one asked for.
+DEMO_VERTEX_TOLERANCE = 0.03
 
 
 @dataclass(frozen=True)
@@ -67,7 +75,9 @@ def plan(n: int, seed: int, variation: str = "both") -> list[ItemSpec]:
         postures = [base[i % len(base)] for i in rng.permutation(n)]
         scale = 0.5
     else:
-        n_subj = min(7, n) if variation == "posture" else max(min(7, n), int(round(n * 43 / 200)))
+        n_subj = min(POSTURE_SUBJECTS, n)
+        if variation == "both":
+            n_subj = max(n_subj, int(round(n * BOTH_SUBJECTS_PER_SCAN)))
         order = list(rng.permutation(len(names)))
         postures = [names[order[i % len(names)]] for i in range(n)]
         subjects = np.concatenate([np.arange(n_subj), rng.integers(0, n_subj, max(0, n - n_subj))])[:n]
@@ -119,7 +129,7 @@ def make_item(spec: ItemSpec, seed: int, out: str | Path | None, asset_path: str
     mirrored = bool(not posture.symmetric and rng.random() < 0.5)
     if mirrored:
         posture = posture.mirrored()
-    yaw = float(rng.uniform(-30.0, 30.0))
+    yaw = float(rng.uniform(-MAX_YAW_DEG, MAX_YAW_DEG))
     rest_depth = penetration(v_rest, tpl.faces, tpl.dominant_bone)
     body, used, isect = pose_without_intersection(v_rest, j_rest, tpl, posture, rng, yaw_deg=yaw,
                                                   perturbation=spec.perturbation, rest_depth=rest_depth)
@@ -245,7 +255,7 @@ def make_demo_scan(path: str | Path, seed: int = 0, posture: str = "walk_step", 
 
     path = Path(path)
     spec = ItemSpec(0, path.stem, 0, posture, 1.0)
-    lo, hi = int(vertices * 0.97), int(vertices * 1.03)
+    lo, hi = int(vertices * (1 - DEMO_VERTEX_TOLERANCE)), int(vertices * (1 + DEMO_VERTEX_TOLERANCE))
     item = make_item(spec, seed, None, vertex_range=(lo, hi), method="isotropic", holes=False, debris=False)
     arr = item.pop("_arrays")
     save_ply(path, arr["vertices"], arr["faces"])
