@@ -501,8 +501,9 @@ class LandmarkModel:
             arrays["cond_landmark"] = np.array([l for l, _ in conds], dtype=np.int64)
             for key in ("mean_n", "mean_d", "gain", "cov"):
                 arrays[f"cond_{key}"] = np.stack([getattr(c, key) for _, c in conds])
-        with atomic_path(path) as tmp:
-            np.savez_compressed(tmp, **arrays)
+        # through a file object: numpy adds ".npz" to a name without it (and the file named stays empty)
+        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
         return path
 
     @classmethod

@@ -118,3 +118,14 @@ def test_a_truncated_model_file_is_one_input_error(tmp_path):
     cut.write_bytes(data[: len(data) // 2])
     with pytest.raises(InputError, match="not a bodycorr landmark model file"):
         LandmarkModel.load(cut)
+
+
+def test_a_model_saved_under_any_name_is_that_file(tmp_path):
+    from bodycorr.model_assets import default_model
+
+    model = default_model()
+    path = model.save(tmp_path / "my_model.bin")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["my_model.bin"]
+    back = LandmarkModel.load(path)
+    assert np.array_equal(back.mean_, model.mean_) and np.array_equal(back.ref_cloud_, model.ref_cloud_)
+    assert all(np.array_equal(a.cov, b.cov) for a, b in zip(back.edge_, model.edge_))
