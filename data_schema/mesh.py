@@ -1,4 +1,5 @@
-"""Geometry of triangle meshes shared by the loader, the human check and the synthetic population.
+"""Geometry of triangle meshes shared by the loader, the human check, the geodesics, the fit quality and
+the synthetic population.
 
 Written with numpy over arrays rather than through :class:`trimesh.Trimesh` (whose
 ``area_faces`` and ``volume`` compute the same) so that callers holding plain arrays need not build

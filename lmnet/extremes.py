@@ -40,14 +40,13 @@ from data_schema.landmarks import LANDMARK_INDEX
 
 #: Geodesic search radius (m) around each predicted tip landmark. Hand: a little over a hand's
 #: length (wrist to fingertip is 17-20 cm on adults), so a prediction on the wrist or the back of
-#: the hand still reaches the fingertip (held-out synthetic bodies, best of 8: 1.6 / 35.5 mm at
-#: 0.20 m, 11.2 / 39.0 at 0.15, 20.8 / 46.2 at 0.10); the neighbourhood can only grow up the
+#: the hand still reaches the fingertip; the neighbourhood can only grow up the
 #: forearm, which lies behind the tip along the forearm's direction. Toe and heel: a little under
 #: half a foot's length (the foot is 22-28 cm), so the toe's neighbourhood does not reach the heel
 #: and vice versa. Head: 5 cm, the network's head
 #: is already on the upper head, and a small neighbourhood keeps the extreme from sliding down the
-#: dome when the direction is a little off (best of 8, held-out synthetic / SCAPE: 14.8 / 35.2 mm
-#: at 5 cm, 15.1 / 38.5 at 7 cm, 15.1 / 39.5 at 10 cm; the network alone 22.3 / 38.1).
+#: dome when the direction is a little off. (The radii were chosen on held-out synthetic bodies and
+#: SCAPE, ``benchmarks/RESULTS.md``.)
 DEFAULT_RADII_M = {"head": 0.05, "hand": 0.20, "toe": 0.10, "heel": 0.08}
 
 #: Downward tilt (degrees, towards the sole) of the heel's search direction; see the module docstring.

@@ -16,8 +16,8 @@ The lateral knee is likewise at a nearly fixed distance from the back of the hee
 :func:`place_along` therefore keeps the network's choice around the limb and corrects it along
 the limb: the joint moves to the vertex nearest (in space) to the network's joint among those
 whose geodesic distance from the tip is the average of the network joint's own distance and the
-expected one (the average of two estimates with similar errors; using the expected distance
-alone was worse on SCAPE: elbows 104 / 82 mm instead of 80 / 65 automatic, 94 / 81 before).
+expected one (the average of two estimates with similar errors; the expected distance alone was
+worse on SCAPE, ``benchmarks/RESULTS.md``).
 Geodesic distances are Dijkstra distances along the mesh's edges (scipy), as for the constants.
 
 :func:`place_crotch` puts the crotch at the front end of the saddle between the legs, the point
