@@ -58,6 +58,20 @@ AGE_MIN_YEARS, AGE_MID_YEARS, AGE_MAX_YEARS = 1.0, 25.0, 90.0
 #: The adult range sampled (MakeHuman age values) and the stature range (meters).
 ADULT_AGE = (0.5, 0.875)
 HEIGHT_RANGE = (1.45, 2.05)
+#: The sampled population (see :meth:`ShapeModel.sample`): the shares of bodies near female and near
+#: male (the rest anywhere) and the gender values "near" covers; the Beta shapes of muscle and weight
+#: and the range they are scaled to; the range of proportions; the share of statures drawn evenly
+#: over the range; the normal stature (m) of gender 0 and its rise to gender 1, its sd (m); how far
+#: (m) inside the stature range every draw stays.
+FEMALE_SHARE, MALE_SHARE = 0.45, 0.45
+NEAR_GENDER = 0.2
+MUSCLE_BETA = (1.5, 1.5)
+WEIGHT_BETA = (1.5, 1.3)
+MACRO_RANGE = (0.02, 0.98)
+PROPORTIONS_RANGE = (0.25, 1.0)
+EVEN_STATURE_SHARE = 0.2
+STATURE_FEMALE_M, STATURE_MALE_RISE_M, STATURE_SD_M = 1.63, 0.14, 0.08
+STATURE_MARGIN_M = 0.02
 
 
 def age_years(age: float) -> float:
@@ -230,22 +244,24 @@ class ShapeModel:
         (so that 1.45-2.05 m is covered, not only its middle), always 2 cm inside ``height_range``.
         """
         u = rng.random()
-        if u < 0.45:
-            gender = rng.uniform(0.0, 0.2)
-        elif u < 0.9:
-            gender = rng.uniform(0.8, 1.0)
+        if u < FEMALE_SHARE:
+            gender = rng.uniform(0.0, NEAR_GENDER)
+        elif u < FEMALE_SHARE + MALE_SHARE:
+            gender = rng.uniform(1.0 - NEAR_GENDER, 1.0)
         else:
             gender = rng.uniform(0.0, 1.0)
         age = rng.uniform(*ADULT_AGE)
-        muscle = 0.02 + 0.96 * rng.beta(1.5, 1.5)
-        weight = 0.02 + 0.96 * rng.beta(1.5, 1.3)
-        proportions = rng.uniform(0.25, 1.0)
+        m_lo, m_span = MACRO_RANGE[0], MACRO_RANGE[1] - MACRO_RANGE[0]
+        muscle = m_lo + m_span * rng.beta(*MUSCLE_BETA)
+        weight = m_lo + m_span * rng.beta(*WEIGHT_BETA)
+        proportions = rng.uniform(*PROPORTIONS_RANGE)
         race = tuple(float(r) for r in rng.dirichlet([1.0, 1.0, 1.0]))
-        lo, hi = height_range[0] + 0.02, height_range[1] - 0.02
-        if rng.random() < 0.2:   # a fifth spread evenly, so the tall and short ends are covered
+        lo, hi = height_range[0] + STATURE_MARGIN_M, height_range[1] - STATURE_MARGIN_M
+        if rng.random() < EVEN_STATURE_SHARE:   # spread evenly, so the tall and short ends are covered
             stature = float(rng.uniform(lo, hi))
         else:
-            stature = float(np.clip(rng.normal(1.63 + 0.14 * gender, 0.08), lo, hi))
+            stature = float(np.clip(rng.normal(STATURE_FEMALE_M + STATURE_MALE_RISE_M * gender, STATURE_SD_M),
+                                    lo, hi))
         p = ShapeParams(gender=float(gender), age=float(age), muscle=float(muscle), weight=float(weight),
                         height=0.5, proportions=float(proportions), race=race)
         p = self.with_stature(p, stature)
