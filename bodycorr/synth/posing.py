@@ -28,18 +28,22 @@ from . import postures as pl
 
 
 def _bone_distance() -> np.ndarray:
+    """(17, 17) int: bones between two bones along the skeleton tree (scipy's shortest paths)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import shortest_path
+
     n = sk.N_BONES
-    D = np.full((n, n), 99, dtype=int)
-    np.fill_diagonal(D, 0)
-    for b, p in enumerate(sk.BONE_PARENTS):
-        if p >= 0:
-            D[b, p] = D[p, b] = 1
-    for k in range(n):  # Floyd-Warshall on 17 nodes
-        D = np.minimum(D, D[:, [k]] + D[[k], :])
-    return D
+    child = [b for b, p in enumerate(sk.BONE_PARENTS) if p >= 0]
+    parent = [sk.BONE_PARENTS[b] for b in child]
+    tree = coo_matrix((np.ones(len(child)), (child, parent)), shape=(n, n))
+    return shortest_path(tree, directed=False, unweighted=True).astype(int)
 
 
 BONE_DISTANCE = _bone_distance()
+#: The repair's blend towards the A-pose grows by this share per step, for at most this many steps
+#: (the last one reaches the A-pose itself).
+REPAIR_STEP = 0.15
+REPAIR_STEPS = 7
 
 
 @dataclass(frozen=True)
@@ -152,7 +156,7 @@ def pose_without_intersection(vertices: np.ndarray, joints: np.ndarray, template
         if rep["ok"]:
             return body, p, {"attempts": k + 1, "repair_blend": 0.0, **rep}
     last = p
-    for t in np.arange(1, 8) * 0.15:
+    for t in np.arange(1, REPAIR_STEPS + 1) * REPAIR_STEP:
         p = pl.blend(last, safe, float(min(t, 1.0)))
         body = pose_body(vertices, joints, template.weights, p, yaw_deg)
         rep = intersection_report(body.vertices, rest_depth, faces, part, tol)
