@@ -182,6 +182,11 @@ SHARED_SETS = ("faust_dev/registrations", "faust_dev/remeshed_10k", "scape", "to
 
 #: The problem named when the shared research data is not on this machine.
 SHARED_DATA_MISSING = "the shared research data was not found"
+#: Vertices shared by index across the registrations of a research set (its ground truth), and
+#: FAUST's poses per subject (registration k is subject k // 10 in pose k % 10).
+FAUST_VERTICES = 6890
+SCAPE_VERTICES = 12500
+FAUST_POSES = 10
 
 
 def shared_data_root() -> Path:
@@ -223,10 +228,10 @@ def shared_database(name: str, root: str | Path | None = None) -> LandmarkDataba
             raise InputError(f"unknown shared set {name!r}", hint=f"use one of {', '.join(SHARED_SETS)}")
         ids, units = read_vertex_id_table(base / "faust_dev" / "landmarks.json")
         for mesh in sorted((base / "faust_dev" / sub).glob("tr_reg_*.ply")):
-            k = int(mesh.stem.split("_")[-1])
+            subject, pose = divmod(int(mesh.stem.split("_")[-1]), FAUST_POSES)
             items.append(DatabaseItem(id=mesh.stem, mesh=mesh, units=units,
-                                      meta={"subject": f"faust{k // 10}", "pose": f"faust_pose{k % 10}",
-                                            "gt_group": "faust", "gt_count": 6890, "dataset": "faust"},
+                                      meta={"subject": f"faust{subject}", "pose": f"faust_pose{pose}",
+                                            "gt_group": "faust", "gt_count": FAUST_VERTICES, "dataset": "faust"},
                                       loader=_ply_vertices_loader(mesh, ids)))
         return LandmarkDatabase(items, units, base / name, name)
     if name == "scape":
@@ -234,7 +239,7 @@ def shared_database(name: str, root: str | Path | None = None) -> LandmarkDataba
         for mesh in sorted((base / "scape").glob("mesh*.ply")):
             items.append(DatabaseItem(id=f"scape_{mesh.stem}", mesh=mesh, units=units,
                                       meta={"subject": "scape", "pose": mesh.stem, "gt_group": "scape",
-                                            "gt_count": 12500, "dataset": "scape"},
+                                            "gt_count": SCAPE_VERTICES, "dataset": "scape"},
                                       loader=_ply_vertices_loader(mesh, ids)))
         return LandmarkDatabase(items, units, base / name, name)
     if name in ("tosca", "tosca/david", "tosca/victoria"):
