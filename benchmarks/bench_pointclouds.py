@@ -150,7 +150,11 @@ def main(argv=None) -> int:
                                     "scan_vertices": scan.n_vertices, "flags": list(res.flags),
                                     "gt_vertices": int((ids >= 0).sum()),
                                     "mirrored": is_mirrored(res.landmarks, clean[lm_ids]),
-                                    "repairs": list(scan.report)}
+                                    "repairs": list(scan.report),
+                                    # the partial-scan report (absent in code before the trimmed data term)
+                                    "landmarks_missing": list(getattr(res.best, "missing", ())),
+                                    "no_data": (res.no_data_summary()["fraction"]
+                                                if hasattr(res, "no_data_summary") else None)}
                     print(variant, name, f"{cpu:.0f} s", rows[(s, p)]["mirrored"], res.flags, flush=True)
             pair_means, all_e = {}, []
             for a, b in permutations(fits, 2):

@@ -27,6 +27,7 @@ from data_schema.landmarks import front_direction
 from data_schema.scan import Scan, load_scan
 from data_schema.template import Template
 
+from . import partial
 from .human import check_human  # the human check shared by every command (kept importable from here)
 
 log = logging.getLogger(__name__)
@@ -34,7 +35,7 @@ log = logging.getLogger(__name__)
 
 #: The landmarks the model predicts to a few millimetres (FAUST, 50 scans: hands 3.4 / 4.0 mm, heels 3.5 /
 #: 4.3, toes 1.9 / 1.7, where the joints lie 24-43 mm off): they may pull on the fit harder than the rest.
-TIP_LANDMARKS = ("r_hand", "l_hand", "r_heel", "l_heel", "r_toe", "l_toe")
+TIP_LANDMARKS = partial.TIPS
 
 
 def tip_weights(tip: float, other: float) -> np.ndarray:
@@ -75,6 +76,9 @@ class PipelineOptions:
     flag_distance : a chosen vertex-to-vertex shape distance above this (meters) flags the result.
     flag_surface_distance : a chosen symmetric surface distance above this (meters) flags it.
     flag_collapsed, flag_flipped : fractions of collapsed / flipped faces above which it is flagged.
+    flag_no_data : the fraction of template vertices without scan data under them
+        (:func:`bodycorr.partial.no_data_vertices`) above which it is flagged as a partial scan (a
+        missing landmark flags it too).
     mirror_margin : the chosen option must beat the best differently-oriented option by this
         relative margin of shape distance, else the result is flagged as an ambiguous mirror choice.
     repair_crossed_limbs : when a posture fit crosses a pair of limbs (the knees, or elbows, in the
@@ -100,6 +104,7 @@ class PipelineOptions:
     flag_surface_distance: float = 0.005
     flag_collapsed: float = 0.005
     flag_flipped: float = 0.05
+    flag_no_data: float = 0.02
     mirror_margin: float = 0.05
     repair_crossed_limbs: bool = True
     repair_tolerance: float = 1.25
@@ -131,6 +136,8 @@ class OptionOutcome:
     pruned: bool = False
     note: str = ""
     seconds: float = 0.0
+    missing: tuple = ()             # names of the predicted landmarks the scan lacks (bodycorr.partial)
+    no_data: np.ndarray | None = None  # (n,) bool: fitted vertices without scan data under them
 
     @property
     def start_vertices(self) -> np.ndarray:
@@ -204,6 +211,14 @@ class PipelineResult:
     def flagged(self) -> bool:
         return bool(self.flags)
 
+    def no_data_summary(self) -> dict:
+        """The template vertices without scan data under them: their share, the share of each body
+        part, and their ids."""
+        mask = np.zeros(len(self.template.vertices), bool) if self.best.no_data is None else self.best.no_data
+        return {"fraction": round(float(np.mean(mask)), 4),
+                "regions": partial.no_data_regions(mask, self.template.weights),
+                "vertices": np.flatnonzero(mask).tolist()}
+
     def report(self) -> dict:
         b = self.best
         return {
@@ -219,6 +234,8 @@ class PipelineResult:
             "posture_distance_m": float(b.posture_distance),
             "surface_distance_m": _finite(b.surface_distance),
             "quality": {k: (float(v) if isinstance(v, float) else v) for k, v in (b.quality or {}).items()},
+            "landmarks_missing": list(b.missing),
+            "no_data": self.no_data_summary(),
             "posture_shape": None if b.posture_shape is None else b.posture_shape.summary(),
             "confidence": float(self.confidence),
             "flagged": self.flagged,
@@ -353,16 +370,34 @@ def screen_postures(predicted: list, template: Template, scan: Scan, opts: Pipel
     outcomes = []
     for k, opt in enumerate(_progress(predicted, progress, desc="posture", unit="option", leave=False)):
         ts = time.perf_counter()
-        posture = fitting.fit_posture(template, scan, opt.points, **settings)
+        posture, missing = _fit_posture_partial(template, scan, opt.points, settings)
         o = OptionOutcome(index=k, flip=tuple(opt.flip), landmark_score=float(opt.score),
                           predicted=np.asarray(opt.points, float),
                           landmarks=np.asarray(posture.vertices)[template.landmark_ids], posture=posture,
-                          posture_distance=float(fitting.shape_distance(posture.vertices, scan.vertices)),
-                          seconds=time.perf_counter() - ts)
+                          posture_distance=_posture_distance(posture, template, scan, missing),
+                          seconds=time.perf_counter() - ts, missing=missing)
         if opts.repair_crossed_limbs:
             o = repair_crossed_limbs(o, template, scan, opts, settings)
         outcomes.append(o)
     return outcomes
+
+
+def _posture_settings(settings: dict, missing) -> dict:
+    """``fitting.fit_posture`` keywords with the missing landmarks' weights set to 0."""
+    return {**settings, "landmark_weight": partial.presence(missing) * settings.get("landmark_weight", 1.0)}
+
+
+def _posture_distance(posture, template: Template, scan: Scan, missing) -> float:
+    """The shape distance of a posture fit, over the template without the parts the scan lost."""
+    keep = ~partial.missing_regions(template, missing)
+    return float(fitting.shape_distance(np.asarray(posture.vertices)[keep], scan.vertices))
+
+
+def _fit_posture_partial(template: Template, scan: Scan, points: np.ndarray, settings: dict):
+    """``fitting.fit_posture`` without the landmarks the scan lacks (:func:`bodycorr.partial.missing_landmarks`):
+    ``(posture, missing names)``."""
+    missing = partial.missing_landmarks(scan.vertices, scan.faces, points)
+    return fitting.fit_posture(template, scan, points, **_posture_settings(settings, missing)), missing
 
 
 def refine_posture(o: OptionOutcome, template: Template, scan: Scan, opts: PipelineOptions) -> OptionOutcome:
@@ -370,9 +405,9 @@ def refine_posture(o: OptionOutcome, template: Template, scan: Scan, opts: Pipel
     option, from its (possibly repaired) landmarks: the posture-and-shape stage started from the
     screening fit instead ends 0.1 cm worse in correspondence (benchmarks/RESULTS.md)."""
     ts = time.perf_counter()
-    posture = fitting.fit_posture(template, scan, o.predicted, **opts.posture)
+    posture = fitting.fit_posture(template, scan, o.predicted, **_posture_settings(opts.posture, o.missing))
     return replace(o, posture=posture, landmarks=np.asarray(posture.vertices)[template.landmark_ids],
-                   posture_distance=float(fitting.shape_distance(posture.vertices, scan.vertices)),
+                   posture_distance=_posture_distance(posture, template, scan, o.missing),
                    seconds=o.seconds + time.perf_counter() - ts)
 
 
@@ -409,10 +444,21 @@ def prune_refined(outcomes: list[OptionOutcome], survivors: list[int], opts: Pip
     return out
 
 
-def symmetric_surface_distance(vertices: np.ndarray, faces: np.ndarray, scan: Scan) -> float:
-    """Mean of the two point-to-surface distances (fit -> scan, scan -> fit), meters."""
+def symmetric_surface_distance(vertices: np.ndarray, faces: np.ndarray, scan: Scan,
+                               keep: np.ndarray | None = None) -> float:
+    """Mean of the two point-to-surface distances (fit -> scan, scan -> fit), meters; ``keep`` (n,) bool:
+    the fitted vertices counted fit -> scan (a partial scan verifies only those with data under them)."""
     a, b = fitting.surface_distances(vertices, faces, scan.vertices, scan.faces)
+    if keep is not None and not keep.all():
+        a = fit_to_scan_distance(vertices[keep], scan)
     return 0.5 * (a + b)
+
+
+def fit_to_scan_distance(points: np.ndarray, scan: Scan) -> float:
+    """Mean distance of points (k, 3) to the scan's surface, meters."""
+    from fitting.surface import SurfaceQuery
+
+    return float(SurfaceQuery(scan.vertices, scan.faces).closest(points).distances.mean())
 
 
 def fit_posture_shape_stage(o: OptionOutcome, template: Template, space, scan: Scan,
@@ -423,11 +469,11 @@ def fit_posture_shape_stage(o: OptionOutcome, template: Template, space, scan: S
     ps = None
     start = o.posture.vertices
     if space is not None and opts.shape_space:
-        kw = {"landmark_weight": tip_weights(opts.tip_weight, fitting.posture_shape.LANDMARK_WEIGHT),
-              **opts.posture_shape}
+        kw = {"landmark_weight": tip_weights(opts.tip_weight, fitting.posture_shape.LANDMARK_WEIGHT)
+              * partial.presence(o.missing), **opts.posture_shape}
         ps = fitting.fit_posture_shape(template, space, scan, o.predicted, posture=o.posture, **kw)
         start = ps.vertices
-    d = symmetric_surface_distance(start, template.faces, scan)
+    d = symmetric_surface_distance(start, template.faces, scan, ~partial.missing_regions(template, o.missing))
     return replace(o, posture_shape=ps, screen_distance=d, seconds=o.seconds + time.perf_counter() - ts)
 
 
@@ -437,13 +483,18 @@ def fit_dense_stage(o: OptionOutcome, template: Template, scan: Scan, opts: Pipe
     start = o.start_vertices
     kw = dict(opts.shape)
     if opts.tip_gamma > 0 and "landmarks" not in kw:
-        kw.update(landmark_ids=template.landmark_ids, landmarks=o.predicted, gamma=tip_weights(opts.tip_gamma, 0.0))
+        kw.update(landmark_ids=template.landmark_ids, landmarks=o.predicted,
+                  gamma=tip_weights(opts.tip_gamma, 0.0) * partial.presence(o.missing))
     shape = fitting.fit_shape(start, template.faces, scan, **kw)
+    no_data = partial.no_data_vertices(shape.vertices, scan.vertices, scan.faces, template, o.missing)
     quality = fitting.fit_quality(shape.vertices, template.faces, scan.vertices, scan.faces, start)
+    keep = ~no_data
+    if not keep.all():  # a partial scan: the fit -> scan measures count the vertices with data under them
+        quality["surface_distance_fit_to_scan_m"] = fit_to_scan_distance(shape.vertices[keep], scan)
     surface = 0.5 * (quality["surface_distance_fit_to_scan_m"] + quality["surface_distance_scan_to_fit_m"])
-    d = fitting.shape_distance(shape.vertices, scan.vertices)
+    d = fitting.shape_distance(shape.vertices[keep], scan.vertices)
     return replace(o, shape=shape, shape_distance=float(d), surface_distance=float(surface), quality=quality,
-                   refined=True, seconds=o.seconds + time.perf_counter() - ts)
+                   refined=True, no_data=no_data, seconds=o.seconds + time.perf_counter() - ts)
 
 
 #: (root joints, middle joints, end joints, landmarks of the middle, landmarks below it) per limb pair.
@@ -496,8 +547,8 @@ def repair_crossed_limbs(o: OptionOutcome, template: Template, scan: Scan, opts:
     for a, b in pairs:
         ia, ib = LANDMARK_INDEX[a], LANDMARK_INDEX[b]
         pts[[ia, ib]] = pts[[ib, ia]]
-    posture = fitting.fit_posture(template, scan, pts, **(opts.posture if settings is None else settings))
-    d = float(fitting.shape_distance(posture.vertices, scan.vertices))
+    posture, missing = _fit_posture_partial(template, scan, pts, opts.posture if settings is None else settings)
+    d = _posture_distance(posture, template, scan, missing)
     names = ", ".join(f"{a}/{b}" for a, b in pairs)
     # Crossed limbs are not a human posture, so the uncrossed refit is kept unless it fits clearly
     # worse (on FAUST a crossed fit can score a slightly smaller distance: 16.7 vs 17.3 mm).
@@ -505,7 +556,7 @@ def repair_crossed_limbs(o: OptionOutcome, template: Template, scan: Scan, opts:
         log.info("option %d: limbs crossed; exchanged %s (posture distance %.1f -> %.1f mm)",
                  o.index, names, 1000 * o.posture_distance, 1000 * d)
         return replace(o, predicted=pts, landmarks=np.asarray(posture.vertices)[template.landmark_ids],
-                       posture=posture, posture_distance=d, seconds=o.seconds + time.perf_counter() - ts,
+                       posture=posture, posture_distance=d, missing=missing, seconds=o.seconds + time.perf_counter() - ts,
                        note=f"repaired: the posture crossed limbs; labels {names} exchanged")
     return replace(o, seconds=o.seconds + time.perf_counter() - ts,
                    note=f"posture crosses limbs ({names}); exchanging the labels did not help")
@@ -535,6 +586,10 @@ def assess(outcomes: list[OptionOutcome], chosen: int, opts: PipelineOptions) ->
                    if a not in active and not a.startswith("shape_bound")]
     for name in active:
         flags.append(f"posture limit active: {name}")
+    no_data = 0.0 if best.no_data is None else float(np.mean(best.no_data))
+    if no_data > opts.flag_no_data or set(best.missing) & set(TIP_LANDMARKS):
+        lost = f"; landmarks missing: {', '.join(best.missing)}" if best.missing else ""
+        flags.append(f"partial scan: no data under {100 * no_data:.1f}% of the template{lost}")
     # The runner-up that faces another way (a front/back or left/right confusion), compared after the
     # posture-and-shape stage, which every surviving option had.
     others = [o for o in outcomes if o.index != chosen and np.isfinite(o.screen_distance)

@@ -36,7 +36,7 @@ from data_schema.skeleton import BONE_JOINTS, BONE_PARENTS, JOINT_INDEX as J, N_
 from . import skeleton as sk
 from ._nlopt import minimize
 from .energies import E_lnd, normal_gate, skinned_points_energy
-from .surface import scan_arrays
+from .surface import open_edges, scan_arrays
 
 log = logging.getLogger(__name__)
 
@@ -277,7 +277,8 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = DEFAULT_LIMIT
                 initial: InitialSkeleton | None = None, algorithm: str = "AUGLAG:LD_LBFGS",
                 landmark_maxeval: int = 300, nn_rounds: int = 8, nn_maxeval: int = 60,
                 ftol_rel: float = 1e-6, normal_angle: float = 110.0, nn_landmark_weight: float = 0.1,
-                max_points: int = 4000, regularizer: float = 1.0, progress: bool = False) -> PostureFit:
+                max_points: int = 4000, regularizer: float = 1.0, landmark_weight=1.0, trim: bool = True,
+                progress: bool = False) -> PostureFit:
     """Fit the template's skeleton posture to a scan.
 
     Parameters
@@ -299,10 +300,17 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = DEFAULT_LIMIT
     max_points : template vertices used in ``E_nn`` (an even subsample; all of them if fewer).
     regularizer : ``lambda`` (cm^2 per squared quaternion difference) of the pull towards the
         initial skeleton's bone rotations.
+    landmark_weight : a number, or one weight per landmark, of its share of ``E_lnd`` (0 leaves out a
+        landmark the scan lacks; it then only helps to place the initial skeleton).
+    trim : leave out of ``E_nn`` the template points whose nearest scan vertex is on the rim of a
+        hole or cut (the scan has no data there).
     progress : show a tqdm bar over the rounds.
     """
     t_start = time.perf_counter()
     lm = _as_landmarks(landmarks)
+    lm_w = np.broadcast_to(np.asarray(landmark_weight, float), (N_LANDMARKS,))
+    if not np.any(lm_w > 0):
+        raise ValueError("fit_posture needs at least one landmark of positive weight")
     sv, sf, sn = scan_arrays(scan)
     timings, energies, nevals, status = {}, {}, {}, {}
     init = initial if initial is not None else initial_skeleton(template, lm, limits)
@@ -317,7 +325,7 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = DEFAULT_LIMIT
     lo, hi, cons = solver_limits(limits)
     lo[sk.SCALE_INDEX], hi[sk.SCALE_INDEX] = scale_bounds(template, limits)
 
-    lm_term = (sk.SkinnedPoints(TV[lid], TW[lid]), lm, np.full(N_LANDMARKS, 1.0 / N_LANDMARKS))
+    lm_term = (sk.SkinnedPoints(TV[lid], TW[lid]), lm, lm_w / N_LANDMARKS)
 
     def solve(fun, x0, maxeval):
         sol = minimize(fun, x0, lower=lo, upper=hi, inequalities=cons, algorithm=algorithm,
@@ -344,6 +352,8 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = DEFAULT_LIMIT
     # Stage 2: nearest neighbours, re-queried between rounds.
     t0 = time.perf_counter()
     tree = cKDTree(sv)
+    rim = np.zeros(len(sv), bool)
+    rim[open_edges(sf).ravel()] = True
     step = max(1, int(np.ceil(len(TV) / max_points))) if max_points else 1
     sub = np.arange(0, len(TV), step)
     energies["nearest"] = []
@@ -359,6 +369,8 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = DEFAULT_LIMIT
         pn = vertex_normals(posed, TF)[sub]
         _, nn = tree.query(posed[sub])
         keep = normal_gate(pn, sn[nn], normal_angle)
+        if trim:  # no data where the nearest scan vertex is on the rim of a hole or cut
+            keep &= ~rim[nn]
         if keep.sum() < 10:
             log.warning("posture: only %d template points pass the normal gate; stopping E_nn", keep.sum())
             break

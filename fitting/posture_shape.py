@@ -131,7 +131,7 @@ def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | No
                       landmark_weight=LANDMARK_WEIGHT, cover_weight: float = COVER_WEIGHT,
                       rounds: int = ROUNDS, maxeval: int = MAXEVAL, max_points: int = MAX_POINTS,
                       normal_angle: float = NORMAL_GATE_DEGREES, regularizer: float = POSTURE_REGULARIZER,
-                      algorithm: str = "AUGLAG:LD_LBFGS") -> PostureShapeFit:
+                      algorithm: str = "AUGLAG:LD_LBFGS", trim: bool = True) -> PostureShapeFit:
     """Fit skeleton and shape coefficients together (see the module docstring).
 
     Each round re-queries the closest points, then minimises the same energy over the skeleton
@@ -155,6 +155,8 @@ def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | No
         landmark known to be precise may pull harder) and of the scan -> template term.
     rounds, maxeval : rounds of closest-point targets and NLopt evaluations per round.
     max_points : template (and scan) points per surface term.
+    trim : drop template points whose closest scan point lies on the rim of a hole or cut (no data
+        there; :func:`fitting.shape.data_terms`).
     """
     from scipy.optimize import lsq_linear
 
@@ -193,6 +195,8 @@ def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | No
         pn = vertex_normals(posed, faces)
         hit = query.closest(posed[sub])
         keep = normal_gate(pn[sub], hit.normals, normal_angle)
+        if trim:
+            keep &= ~hit.on_boundary
         _, back = cKDTree(posed).query(sv[scan_sub])
         keep_b = np.einsum("ij,ij->i", pn[back], sn[scan_sub]) >= cos_gate
         if keep.sum() < 10:

@@ -310,8 +310,12 @@ DATA_CANDIDATE_VERTICES = 2
 
 def data_terms(cur: np.ndarray, cur_normals: np.ndarray, faces: np.ndarray, scan_query: SurfaceQuery,
                scan_vertices: np.ndarray, scan_normals: np.ndarray, target: str, alpha: float,
-               alpha_scan: float, cos_gate: float, w_area=1.0) -> tuple[list, float]:
+               alpha_scan: float, cos_gate: float, w_area=1.0, trim: bool = True) -> tuple[list, float]:
     """The data terms of one round (both directions) and the fraction of template vertices gated in.
+
+    ``trim``: the trimmed data term: a template vertex whose closest scan point lies on the rim of a
+    hole or cut (an open edge) has no data there, so it does not pull (it follows its neighbours
+    through the smoothness terms instead of being dragged onto the rim).
 
     ``target="surface"``: each template vertex pulled to the closest point of the scan's surface, and
     each scan vertex pulls the closest point of the template's surface (a point inside a face: its
@@ -324,11 +328,15 @@ def data_terms(cur: np.ndarray, cur_normals: np.ndarray, faces: np.ndarray, scan
     if target == "surface":
         hit = scan_query.closest(cur)
         g = (np.einsum("ij,ij->i", cur_normals, hit.normals) >= cos_gate).astype(float)
+        if trim:
+            g[hit.on_boundary] = 0.0
         terms.append((np.arange(n), None, alpha * g * w_area, hit.points))
     else:
         _, nn = scan_query.tree.query(cur)
         sn = scan_normals[nn]
         g = (np.einsum("ij,ij->i", cur_normals, sn) >= cos_gate).astype(float)
+        if trim:
+            g[scan_query.open_vertices[nn]] = 0.0
         tgt = scan_vertices[nn]
         if target == "plane":
             tgt = cur - sn * np.einsum("ij,ij->i", cur - tgt, sn)[:, None]
@@ -370,7 +378,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
               alpha_scan: float = 1.0, method: str = "direct", lbfgs_maxeval: int = 200,
               target: str = "surface", area_weighted: bool = False,
               kappa: float = KAPPA, scale_invariant: bool = True, cg_rtol: float = CG_RTOL,
-              progress: bool = False) -> ShapeFit:
+              trim: bool = True, progress: bool = False) -> ShapeFit:
     """Fit the posed template's detailed shape to a scan.
 
     Parameters
@@ -404,6 +412,8 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
         short edges (the face's, the fingers') resist the same relative distortion as long ones.
     lbfgs_maxeval : evaluations per round for ``"lbfgs"``.
     cg_rtol : relative residual at which a round's conjugate gradients stop (``"direct"``).
+    trim : the trimmed data term (:func:`data_terms`): no pull towards the rims of the scan's holes
+        and cuts, so where the scan has no data the template keeps its own shape.
     """
     if method not in ("direct", "lbfgs"):
         raise ValueError(f"method must be 'direct' or 'lbfgs', got {method!r}")
@@ -457,7 +467,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
     for _ in range(max_rounds):
         cur = deformed_points(X, vh, np.arange(n))
         terms, g = data_terms(cur, vertex_normals(cur, f), f, query, svu, sn, target, alpha, alpha_scan,
-                              cos_gate, w_area)
+                              cos_gate, w_area, trim)
         if lm_idx is not None:
             terms.append((lm_idx, None, lm_gamma, lm_t))
         if reg_beta != beta:  # the parts are built once; beta only rescales the smoothness

@@ -22,6 +22,8 @@ from data_schema.scan import vertex_normals
 
 #: Nearest vertices whose incident faces are the candidates of one query.
 CANDIDATE_VERTICES = 3
+#: A closest point whose barycentric weight of a corner is at most this lies on the edge opposite it.
+ON_EDGE_BARY = 1e-6
 
 
 @dataclass(frozen=True, eq=False)
@@ -33,6 +35,7 @@ class SurfaceHits:
     bary: np.ndarray        # (k, 3) barycentric weights of the points in their faces
     normals: np.ndarray     # (k, 3) unit normals there (vertex normals interpolated)
     distances: np.ndarray   # (k,) distance from each query to its point
+    on_boundary: np.ndarray  # (k,) the point lies on an open edge of the mesh (the rim of a hole or a cut)
 
 
 def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -42,6 +45,29 @@ def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
     length = np.linalg.norm(n, axis=1, keepdims=True)
     return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+
+
+def open_edges(faces: np.ndarray) -> np.ndarray:
+    """The edges (e, 2) that belong to one face only: the rims of the mesh's holes and cuts."""
+    f = np.asarray(faces, np.int64)
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    n = int(f.max(initial=0)) + 1
+    key, count = np.unique(e[:, 0] * n + e[:, 1], return_counts=True)  # 1-D keys: faster than rows
+    key = key[count == 1]
+    return np.column_stack([key // n, key % n])
+
+
+def open_edge_table(faces: np.ndarray) -> np.ndarray:
+    """(m, 3) bool: the edge of each face opposite each corner is open (:func:`open_edges`)."""
+    f = np.asarray(faces, np.int64)
+    n = int(f.max(initial=0)) + 1
+    rims = open_edges(f)
+    rim_keys = rims[:, 0] * n + rims[:, 1]
+    table = np.zeros(f.shape, bool)
+    for c in range(3):
+        a, b = f[:, (c + 1) % 3], f[:, (c + 2) % 3]
+        table[:, c] = np.isin(np.minimum(a, b) * n + np.maximum(a, b), rim_keys)
+    return table
 
 
 def incident_faces(n_vertices: int, faces: np.ndarray) -> np.ndarray:
@@ -86,6 +112,14 @@ class SurfaceQuery:
         self._centers = tri.mean(axis=1)
         offsets = tri - self._centers[:, None]
         self._radii = np.sqrt(np.max(np.einsum("fcd,fcd->fc", offsets, offsets), axis=1))
+        self._open_edge = open_edge_table(self.faces)
+        #: (n,) bool: vertices on an open edge (a closed mesh has none)
+        self.open_vertices = np.zeros(len(self.vertices), bool)
+        self.open_vertices[open_edges(self.faces).ravel()] = True
+
+    @property
+    def has_open_edges(self) -> bool:
+        return bool(self._open_edge.any())
 
     def closest(self, points: np.ndarray) -> SurfaceHits:
         """The closest surface point of each query point (k, 3)."""
@@ -129,7 +163,19 @@ class SurfaceQuery:
         nrm = np.einsum("kj,kjd->kd", bary, self.vertex_normals[self.faces[face]])
         length = np.linalg.norm(nrm, axis=1, keepdims=True)
         nrm = np.divide(nrm, length, out=np.zeros_like(nrm), where=length > 0)
-        return SurfaceHits(points=pts, faces=face, bary=bary, normals=nrm, distances=np.sqrt(d2))
+        return SurfaceHits(points=pts, faces=face, bary=bary, normals=nrm, distances=np.sqrt(d2),
+                           on_boundary=self._on_open_edge(face, bary))
+
+    def _on_open_edge(self, face: np.ndarray, bary: np.ndarray) -> np.ndarray:
+        """Whether points (given by face and barycentric weights) lie on an open edge of the mesh: on
+        the edge opposite a corner of weight ~0, or at a corner of weight ~1 that is an open vertex."""
+        if not self._open_edge.any():
+            return np.zeros(len(face), bool)
+        on_edge = np.any((bary <= ON_EDGE_BARY) & self._open_edge[face], axis=1)
+        corner = np.argmax(bary, axis=1)
+        at_vertex = (bary[np.arange(len(face)), corner] >= 1 - ON_EDGE_BARY) & \
+            self.open_vertices[self.faces[face, corner]]
+        return on_edge | at_vertex
 
 
 def scan_arrays(scan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -145,4 +191,4 @@ def scan_arrays(scan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return v, f, (vertex_normals(v, f) if n is None else np.asarray(n, float))
 
 
-__all__ = ["SurfaceQuery", "SurfaceHits", "face_normals", "incident_faces", "CANDIDATE_VERTICES", "scan_arrays"]
+__all__ = ["SurfaceQuery", "SurfaceHits", "face_normals", "incident_faces", "open_edges", "open_edge_table", "CANDIDATE_VERTICES", "scan_arrays"]

@@ -10,7 +10,9 @@ nearest original vertex) so that a million-vertex scan still gives a page of a f
 
 The heat map is the distance from each (displayed) scan vertex to the closest point of the fitted
 surface of each stage (point-to-triangle, not only vertex-to-vertex; pymeshlab), in millimetres; the
-colour map itself is applied in the browser so the scale can be changed there.
+colour map itself is applied in the browser so the scale can be changed there. ``no_data`` (one byte
+per shown fit vertex) marks the fitted vertices that had no scan surface under them (a partial scan:
+``report.json`` ``no_data``), drawn in their own colour on the fit.
 """
 from __future__ import annotations
 
@@ -246,6 +248,23 @@ def report_figures(report: dict) -> tuple[list, list]:
     return rows, tables
 
 
+def no_data_layer(result: ResultData, max_faces: int = DEFAULT_MAX_FACES) -> np.ndarray | None:
+    """(shown fit vertices,) uint8, 1 where the fit had no scan data under it (``report.json``
+    ``no_data.vertices``, template vertex ids), for the page's "no data" layer; None without any."""
+    ids = (result.report.get("no_data") or {}).get("vertices") or []
+    fit = result.stages.get("shape")
+    if not ids or fit is None:
+        return None
+    mask = np.zeros(len(fit.vertices), np.uint8)
+    mask[np.asarray(ids, np.int64)[np.asarray(ids) < len(mask)]] = 1
+    v, _ = _decimate(fit, max_faces)
+    if len(v) != len(mask):  # the fit was decimated for the page: each shown vertex takes its nearest original
+        from scipy.spatial import cKDTree
+
+        mask = mask[cKDTree(fit.vertices).query(v)[1]]
+    return mask
+
+
 def measurement_rows(result: ResultData) -> list | None:
     """The result's body measurements (``bodycorr measure``, in the rest posture) as panel rows
     ``[[name, centimetres], ...]``; None (and a warning of the result) when it cannot be measured."""
@@ -322,6 +341,11 @@ def build_scene(result: ResultData, *, max_faces: int = DEFAULT_MAX_FACES, heat_
     scene["options"] = [{"label": label, "points": np.round(_to_frame(p, centre, rot), 6).tolist()}
                         for label, p in result.options]
     rows, tables = report_figures(result.report)
+    no_data = no_data_layer(result, max_faces)
+    if no_data is not None:
+        scene["no_data"] = b64(no_data, "u1")
+        regions = (result.report.get("no_data") or {}).get("regions") or {}
+        rows.append(["no_data.regions", ", ".join(f"{k} {100 * v:.0f}%" for k, v in regions.items()) or "none"])
     scene["figures"], scene["tables"] = rows, tables
     scene["measurements"] = measurement_rows(result)
     scene["warnings"] = list(result.warnings)

@@ -94,3 +94,26 @@ def test_no_fit_ends_with_the_head_backwards(faust_template, shared_data, faust_
         lm = scan.vertices[faust_ids] + rng.normal(0, 0.03, (14, 3))   # noisy, like predicted ones
         P = fit_posture(faust_template, scan, lm, nn_rounds=3, nn_maxeval=40)
         assert P.head_angle <= 90.0 + 0.5, (name, P.head_angle)
+
+
+def test_a_landmark_of_weight_zero_does_not_pull(faust_template, faust_scan, faust_ids):
+    """A landmark the scan lacks (here the right hand's, put 30 cm off) with weight 0 leaves the posture
+    where the true landmarks put it; with its weight it drags the hand away."""
+    from data_schema.landmarks import LANDMARK_INDEX
+
+    lm = faust_scan.vertices[faust_ids].copy()
+    r = LANDMARK_INDEX["r_hand"]
+    wrong = lm.copy()
+    wrong[r] += (0.0, -0.3, 0.0)
+    w = np.ones(len(lm))
+    w[r] = 0.0
+    true_hand = lm[r]
+    hand_v = faust_ids[r]
+    kw = dict(nn_rounds=3, max_points=1500)
+    ignored = fit_posture(faust_template, faust_scan, wrong, landmark_weight=w, **kw)
+    trusted = fit_posture(faust_template, faust_scan, wrong, **kw)
+    d_ignored = np.linalg.norm(ignored.vertices[hand_v] - true_hand)
+    d_trusted = np.linalg.norm(trusted.vertices[hand_v] - true_hand)
+    assert d_ignored < 0.05 and d_trusted > d_ignored + 0.03, (d_ignored, d_trusted)
+    with pytest.raises(ValueError):
+        fit_posture(faust_template, faust_scan, lm, landmark_weight=np.zeros(len(lm)))

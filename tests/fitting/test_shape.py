@@ -68,3 +68,36 @@ def test_identity_when_template_already_on_scan(faust_scan):
     v, f = faust_scan.vertices, faust_scan.faces
     S = fs(v, f, faust_scan, max_rounds=1)
     assert np.max(np.abs(S.vertices - v)) < 1e-6
+
+
+def test_trimmed_data_term_leaves_the_rim_of_a_cut_alone(faust_posture, faust_template, faust_scan, faust_ids):
+    """The scan's right hand cut off: the paper's data term drags the template's hand onto the rim of
+    the cut; the trimmed one (no pull towards an open edge) keeps it in shape, and the rest of the
+    body fits the same."""
+    from data_schema.landmarks import LANDMARK_INDEX
+    from data_schema.scan import scan_from_arrays
+    from fitting import fit_quality
+    from fitting.surface import SurfaceQuery
+
+    lm = faust_scan.vertices[faust_ids]
+    hand = lm[LANDMARK_INDEX["r_hand"]]
+    gone = np.linalg.norm(faust_scan.vertices - hand, axis=1) < 0.12
+    cut = scan_from_arrays(faust_scan.vertices, faust_scan.faces[~np.any(gone[faust_scan.faces], axis=1)], units="m")
+    gamma = np.ones(len(faust_ids))
+    gamma[LANDMARK_INDEX["r_hand"]] = 0.0          # the hand's landmark is not on the scan
+    truth = faust_scan.vertices[:6890]             # the registration: the template's own topology
+    region = np.linalg.norm(truth - hand, axis=1) < 0.12
+    rim, err, flipped = {}, {}, {}
+    for trim in (False, True):
+        S = fit_shape(faust_posture.vertices, faust_template.faces, cut, landmark_ids=faust_ids, landmarks=lm,
+                      gamma=gamma, trim=trim)
+        hit = SurfaceQuery(cut.vertices, cut.faces).closest(S.vertices)
+        rim[trim] = int(np.sum(region & hit.on_boundary & (hit.distances < 0.001)))
+        e = np.linalg.norm(S.vertices - truth, axis=1)
+        err[trim] = (e[region].mean(), e[~region].mean())
+        flipped[trim] = fit_quality(S.vertices, faust_template.faces, cut.vertices, cut.faces,
+                                    faust_posture.vertices)["flipped_faces"]
+    assert rim[False] >= 20 and rim[True] <= max(3, rim[False] // 8), rim      # measured: 38 vs 1
+    assert err[True][0] < err[False][0], err                                  # the hand nearer the truth
+    assert abs(err[True][1] - err[False][1]) < 0.001, err                     # the rest unchanged
+    assert flipped[True] <= 0.01 and flipped[True] < flipped[False], flipped

@@ -177,7 +177,7 @@
   // ------------------------------------------------------------------------------------------
   // colours
 
-  var SCAN_GREY = [0.78, 0.78, 0.80], FIT_COLOR = [0.96, 0.66, 0.38];
+  var SCAN_GREY = [0.78, 0.78, 0.80], FIT_COLOR = [0.96, 0.66, 0.38], NO_DATA_COLOR = [0.35, 0.45, 0.95];
   var PRED_COLOR = [0.85, 0.10, 0.10], GT_COLOR = [0.10, 0.75, 0.20], OPTION_COLOR = [0.55, 0.25, 0.85];
 
   /** RGB of value t in [0, 1] from the lookup table (linear interpolation between samples). */
@@ -205,7 +205,7 @@
     this.state = {
       stage: scene.stages.length ? scene.stages[scene.stages.length - 1] : null,
       layers: { scan: true, fit: true, heat: !!scene.meshes.scan && scene.stages.length > 0, corr: false,
-                landmarks: true, ground_truth: true, labels: false },
+                nodata: !!scene.no_data, landmarks: true, ground_truth: true, labels: false },
       layout: "beside", fitAlpha: 1.0, heatMax: scene.heat_max_mm || 10, option: -1
     };
     this.labels = [];
@@ -245,6 +245,11 @@
       var fitRgb = sc.corr_colors.fit ? rgb(sc.corr_colors.fit) : null;
       sc.stages.forEach(function (st) { if (fitRgb && self.meshes[st].nv * 3 === fitRgb.length) self.meshes[st].corr = fitRgb; });
       if (sc.corr_colors.scan && self.meshes.scan) self.meshes.scan.corr = rgb(sc.corr_colors.scan);
+    }
+    // fit vertices that had no scan data under them (a partial scan), marked on the final fit
+    if (sc.no_data && self.meshes.shape) {
+      var nd = decode(sc.no_data, Uint8Array);
+      if (nd.length === self.meshes.shape.nv) self.meshes.shape.noData = nd;
     }
     this.bbMin = bbMin; this.bbMax = bbMax;
     // "beside" layout: the fit stands to the scan's right (the viewer's +x), one body width apart
@@ -378,14 +383,18 @@
       upload(m, col);
     }
     this.scene.stages.forEach(function (st) {
-      var f = self.meshes[st];
-      upload(f, L.corr && f.corr ? f.corr : plain(f, FIT_COLOR));
+      var f = self.meshes[st], col = L.corr && f.corr ? f.corr : plain(f, FIT_COLOR);
+      if (L.nodata && f.noData) {
+        col = new Float32Array(col);
+        for (var v = 0; v < f.nv; v++) if (f.noData[v]) col.set(NO_DATA_COLOR, 3 * v);
+      }
+      upload(f, col);
     });
     this.requestDraw();
   };
   Viewer.prototype.set = function (key, value) {
     if (key in this.state.layers) this.state.layers[key] = value; else this.state[key] = value;
-    if (key === "heat" || key === "corr" || key === "stage" || key === "heatMax") this.updateScanColors();
+    if (key === "heat" || key === "corr" || key === "nodata" || key === "stage" || key === "heatMax") this.updateScanColors();
     if (key === "layout") { this._initCamera(); }
     this.requestDraw();
     if (this.onchange) this.onchange(key, value);
@@ -583,6 +592,7 @@
       checkbox(viewer, "scan", "scan", hasScan), checkbox(viewer, "fit", "fitted template", sc.stages.length > 0),
       checkbox(viewer, "heat", "heat map on the scan", hasScan && sc.stages.length > 0),
       checkbox(viewer, "corr", "correspondence colours (template parts, carried to the scan)", !!sc.corr_colors),
+      checkbox(viewer, "nodata", "no data: fit vertices without scan surface under them (blue)", !!sc.no_data),
       checkbox(viewer, "landmarks", "predicted landmarks (red)", !!lm.predicted),
       checkbox(viewer, "ground_truth", "ground-truth landmarks (green)", !!lm.ground_truth),
       checkbox(viewer, "labels", "landmark names", !!(lm.predicted || lm.ground_truth))];

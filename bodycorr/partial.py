@@ -1,0 +1,133 @@
+"""What a partial scan lacks: the landmarks at the rims of its holes and cuts, and the template regions
+the fit had no data for.
+
+A scan that lost a forearm or its feet still gets all 14 landmarks from the landmark model, which
+puts the missing ones at the edge of what is there (a hand on the stump of the elbow, the toes on the
+cut above the ankle: 10-20 cm from the truth on FAUST bodies cut that way). A landmark at a large rim
+(:func:`missing_landmarks`) is reported as missing and left out of the fit instead of being trusted. Where the fitted template has
+no scan surface under it, the trimmed data term of :mod:`fitting` let it keep the template's shape;
+:func:`no_data_vertices` finds those vertices for the report and the viewer.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from data_schema.landmarks import LANDMARK_INDEX, LANDMARK_NAMES
+from data_schema.skeleton import BONE_NAMES
+from fitting.surface import SurfaceQuery, open_edges
+
+#: The perimeter from which a rim (a closed loop of open edges) can stand where a body part is missing:
+#: a wrist is 15-18 cm around, an ankle 20-25 cm; smaller holes (armpits, scanner gaps) hide nothing
+#: a landmark marks.
+LARGE_RIM_M = 0.15
+#: A predicted landmark this close to a large rim stands at the edge of surface that is not there...
+AT_RIM_M = 0.03
+#: ... and a tip (:data:`TIPS`: the model puts it at the end of what is there, the middle of a
+#: stump's end, up to ~6 cm from its rim on FAUST bodies cut at the wrist) this close.
+TIP_AT_RIM_M = 0.08
+#: The landmarks at the body's extremities: the hands, heels and toes.
+TIPS = ("r_hand", "l_hand", "r_heel", "l_heel", "r_toe", "l_toe")
+#: The two landmarks of one foot: when one is missing, the other one within :data:`FOOT_REACH_M` of the
+#: same rim is too (the heel and the toe of a foot cut at the ankle).
+SAME_FOOT = {"r_heel": "r_toe", "r_toe": "r_heel", "l_heel": "l_toe", "l_toe": "l_heel"}
+FOOT_REACH_M = 0.15
+#: A fitted vertex has no data when its closest scan point lies on a rim at least this far away, or
+#: when it lies this close to a missing landmark on the rest template (a hand is ~19 cm long, a foot ~25).
+NO_DATA_M = 0.005
+MISSING_REGION_M = 0.08
+
+
+def rims(vertices: np.ndarray, faces: np.ndarray) -> list[tuple[np.ndarray, float]]:
+    """The closed loops of open edges of a mesh: ``[(vertex ids, perimeter in the mesh's units)]``."""
+    v = np.asarray(vertices, float)
+    e = open_edges(faces)
+    if len(e) == 0:
+        return []
+    graph = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(len(v), len(v)))
+    _, label = connected_components(graph, directed=False)
+    edge_label = label[e[:, 0]]
+    length = np.linalg.norm(v[e[:, 0]] - v[e[:, 1]], axis=1)
+    out = []
+    for lab in np.unique(edge_label):
+        mine = edge_label == lab
+        out.append((np.unique(e[mine].ravel()), float(length[mine].sum())))
+    return out
+
+
+def missing_landmarks(vertices: np.ndarray, faces: np.ndarray, landmarks: np.ndarray) -> tuple[str, ...]:
+    """Names of the landmarks (14, 3) that stand where the scan (meters) has no surface, in canonical
+    order: within :data:`AT_RIM_M` (a tip: :data:`TIP_AT_RIM_M`) of a rim of at least
+    :data:`LARGE_RIM_M`, with the other landmark of a foot (:data:`SAME_FOOT`).
+
+    The rule is geometric: a scan with open soles (a standing scanner's blind spot) loses its heels
+    and toes too, a hole at the top of the head its head landmark; the fit then goes by the surface
+    around them.
+    """
+    v = np.asarray(vertices, float)
+    lm = np.asarray(landmarks, float)
+    reach = np.array([TIP_AT_RIM_M if n in TIPS else AT_RIM_M for n in LANDMARK_NAMES])
+    missing = set()
+    for ids, perimeter in rims(v, faces):
+        if perimeter < LARGE_RIM_M:
+            continue
+        d = np.linalg.norm(lm[:, None, :] - v[ids][None], axis=2).min(axis=1)
+        near = {LANDMARK_NAMES[i] for i in np.flatnonzero(d <= reach)}
+        for name in list(near):
+            other = SAME_FOOT.get(name)
+            if other is not None and d[LANDMARK_INDEX[other]] <= FOOT_REACH_M:
+                near.add(other)
+        missing |= near
+    return tuple(n for n in LANDMARK_NAMES if n in missing)
+
+
+def presence(missing) -> np.ndarray:
+    """(14,) 1.0 for a landmark the scan has, 0.0 for a missing one (a weight factor for the fits)."""
+    w = np.ones(len(LANDMARK_NAMES))
+    w[[LANDMARK_INDEX[n] for n in missing]] = 0.0
+    return w
+
+
+def no_data_vertices(fitted: np.ndarray, scan_vertices: np.ndarray, scan_faces: np.ndarray, template=None,
+                     missing=()) -> np.ndarray:
+    """(n,) bool: the fitted template vertices (n, 3) without scan data under them (meters).
+
+    A vertex has no data when its closest scan point is on a rim of the scan at least
+    :data:`NO_DATA_M` away, or when it lies within :data:`MISSING_REGION_M` (on the rest ``template``)
+    of a ``missing`` landmark's vertex: the part the scan lost, wherever the fit put it (a hand cut off
+    while resting on the hip lies on the hip's surface, not over the cut).
+    """
+    out = np.zeros(len(fitted), bool)
+    query = SurfaceQuery(scan_vertices, scan_faces)
+    if query.has_open_edges:
+        hit = query.closest(np.asarray(fitted, float))
+        out = hit.on_boundary & (hit.distances >= NO_DATA_M)
+    if template is not None and missing:
+        out |= missing_regions(template, missing)
+    return out
+
+
+def missing_regions(template, missing) -> np.ndarray:
+    """(n,) bool: the template vertices within :data:`MISSING_REGION_M` (rest template) of a missing
+    landmark's vertex: the part of the body the scan lost."""
+    rest = np.asarray(template.vertices, float)
+    out = np.zeros(len(rest), bool)
+    for name in missing:
+        centre = rest[template.landmark_ids[LANDMARK_INDEX[name]]]
+        out |= np.linalg.norm(rest - centre, axis=1) <= MISSING_REGION_M
+    return out
+
+
+def no_data_regions(mask: np.ndarray, weights: np.ndarray) -> dict[str, float]:
+    """The share of each body part's vertices (by the bone of largest skinning weight, ``weights``
+    (n, 17)) in ``mask``, for the parts that have any, largest first."""
+    bone = np.argmax(np.asarray(weights), axis=1)
+    total = np.bincount(bone, minlength=len(BONE_NAMES))
+    hit = np.bincount(bone[np.asarray(mask, bool)], minlength=len(BONE_NAMES))
+    share = {BONE_NAMES[b]: round(float(hit[b] / total[b]), 3) for b in np.flatnonzero(hit)}
+    return dict(sorted(share.items(), key=lambda kv: -kv[1]))
+
+
+__all__ = ["rims", "missing_landmarks", "presence", "no_data_vertices", "missing_regions", "no_data_regions", "LARGE_RIM_M",
+           "AT_RIM_M", "NO_DATA_M"]

@@ -1,0 +1,101 @@
+"""Partial scans through the whole pipeline: FAUST bodies with a hand or the feet cut off. The missing
+landmarks are reported as missing (not invented), the fit follows the scan where it has data, and the
+report and the viewer show where it had none."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from data_schema.landmarks import LANDMARK_INDEX
+
+SCAN = "tr_reg_001"
+HAND_CUT_M = 0.12        # every vertex this close to the right hand's landmark goes: the hand off at the wrist
+ANKLE_ABOVE_HEEL_M = 0.08
+
+
+def _cut(scan, gone):
+    from data_schema.scan import scan_from_arrays
+
+    keep = ~np.any(gone[scan.faces], axis=1)
+    return scan_from_arrays(scan.vertices, scan.faces[keep], units="m")
+
+
+@pytest.fixture(scope="module")
+def faust_body(shared_data):
+    from data_schema.landmark_io import read_vertex_id_table
+    from data_schema.scan import load_scan
+
+    ids, _ = read_vertex_id_table(shared_data / "faust_dev/landmarks.json")
+    scan = load_scan(shared_data / f"faust_dev/remeshed_10k/{SCAN}.ply")
+    return scan, scan.vertices[ids]
+
+
+@pytest.fixture(scope="module")
+def hand_cut(faust_body, default_template):
+    from bodycorr.pipeline import correspond
+
+    scan, truth = faust_body
+    gone = np.linalg.norm(scan.vertices - truth[LANDMARK_INDEX["r_hand"]], axis=1) < HAND_CUT_M
+    partial = _cut(scan, gone)
+    return partial, correspond(partial, default_template), correspond(scan, default_template)
+
+
+def test_a_missing_hand_is_reported_and_flagged(hand_cut):
+    partial, res, whole = hand_cut
+    report = res.report()
+    assert report["landmarks_missing"] == ["r_hand"]
+    assert whole.report()["landmarks_missing"] == [] and not any("partial" in f for f in whole.flags)
+    assert any(f.startswith("partial scan:") and "r_hand" in f for f in res.flags), res.flags
+    no_data = report["no_data"]
+    assert 0.005 < no_data["fraction"] < 0.1, no_data["fraction"]
+    assert "r_forearm" in no_data["regions"] and set(no_data["regions"]) <= {"r_forearm", "r_upper_arm"}, no_data
+    assert len(no_data["vertices"]) == round(no_data["fraction"] * len(res.fitted_vertices))
+    assert whole.report()["no_data"]["fraction"] == 0.0
+
+
+def test_the_fit_follows_the_scan_where_it_has_data(hand_cut, default_template):
+    """Away from the cut the partial scan's fit is the whole scan's, to within a few millimetres."""
+    partial, res, whole = hand_cut
+    rest = np.ones(len(default_template.vertices), bool)
+    rest[res.report()["no_data"]["vertices"]] = False
+    bone = np.argmax(default_template.weights, axis=1)
+    from data_schema.skeleton import BONE_NAMES
+
+    far = rest & ~np.isin(bone, [BONE_NAMES.index("r_forearm"), BONE_NAMES.index("r_upper_arm")])
+    d = np.linalg.norm(res.fitted_vertices[far] - whole.fitted_vertices[far], axis=1)
+    assert np.median(d) < 0.005 and d.mean() < 0.01, (np.median(d), d.mean())
+
+
+def test_the_viewer_shows_the_regions_without_data(hand_cut, tmp_path):
+    from bodycorr.viewer.payload import build_scene
+    from bodycorr.viewer.reader import read_result
+
+    _, res, _ = hand_cut
+    res.save(tmp_path / "out")
+    scene = build_scene(read_result(tmp_path / "out"))
+    import base64
+
+    shown = np.frombuffer(base64.b64decode(scene["no_data"]), np.uint8)
+    assert shown.sum() == len(res.report()["no_data"]["vertices"]) > 0
+    assert any(r[0] == "no_data.regions" and "r_" in r[1] for r in scene["figures"])
+
+
+def test_feet_cut_at_the_ankles_lose_their_heels_and_toes(faust_body):
+    """The landmark model still puts heels and toes on a body without feet (on the cut); they are
+    reported missing, the rest are not."""
+    from bodycorr.model_assets import default_model
+    from bodycorr.partial import missing_landmarks
+
+    scan, truth = faust_body
+    up = 0.5 * (truth[LANDMARK_INDEX["r_shoulder"]] + truth[LANDMARK_INDEX["l_shoulder"]]) - truth[LANDMARK_INDEX["crotch"]]
+    up /= np.linalg.norm(up)
+    gone = np.zeros(len(scan.vertices), bool)
+    for heel in ("r_heel", "l_heel"):
+        h = truth[LANDMARK_INDEX[heel]]
+        gone |= ((scan.vertices - h) @ up < ANKLE_ABOVE_HEEL_M) & (np.linalg.norm(scan.vertices - h, axis=1) < 0.25)
+    partial = _cut(scan, gone)
+    best = list(default_model().predict(partial))[0]
+    missing = missing_landmarks(partial.vertices, partial.faces, best.points)
+    assert set(missing) == {"r_heel", "r_toe", "l_heel", "l_toe"}, missing
+    whole = list(default_model().predict(scan))[0]
+    assert missing_landmarks(scan.vertices, scan.faces, whole.points) == ()
