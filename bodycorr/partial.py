@@ -4,8 +4,9 @@ the fit had no data for.
 A scan that lost a forearm or its feet still gets all 14 landmarks from the landmark model, which
 puts the missing ones at the edge of what is there (a hand on the stump of the elbow, the toes on the
 cut above the ankle: 10-20 cm from the truth on FAUST bodies cut that way). A landmark at a large rim
-(:func:`missing_landmarks`) is reported as missing and left out of the fit instead of being trusted. Where the fitted template has
-no scan surface under it, the trimmed data term of :mod:`fitting` let it keep the template's shape;
+(:func:`missing_landmarks`) is reported as missing and left out of the fit instead of being trusted.
+Where the fitted template has no scan surface under it, the trimmed data term of :mod:`fitting` let it
+keep the template's shape;
 :func:`no_data_vertices` finds those vertices for the report and the viewer.
 """
 from __future__ import annotations
@@ -129,5 +130,5 @@ def no_data_regions(mask: np.ndarray, weights: np.ndarray) -> dict[str, float]:
     return dict(sorted(share.items(), key=lambda kv: -kv[1]))
 
 
-__all__ = ["rims", "missing_landmarks", "presence", "no_data_vertices", "missing_regions", "no_data_regions", "LARGE_RIM_M",
-           "AT_RIM_M", "NO_DATA_M"]
+__all__ = ["rims", "missing_landmarks", "presence", "no_data_vertices", "missing_regions", "no_data_regions",
+           "LARGE_RIM_M", "AT_RIM_M", "TIP_AT_RIM_M", "TIPS", "NO_DATA_M", "MISSING_REGION_M"]

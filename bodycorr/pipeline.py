@@ -556,7 +556,8 @@ def repair_crossed_limbs(o: OptionOutcome, template: Template, scan: Scan, opts:
         log.info("option %d: limbs crossed; exchanged %s (posture distance %.1f -> %.1f mm)",
                  o.index, names, 1000 * o.posture_distance, 1000 * d)
         return replace(o, predicted=pts, landmarks=np.asarray(posture.vertices)[template.landmark_ids],
-                       posture=posture, posture_distance=d, missing=missing, seconds=o.seconds + time.perf_counter() - ts,
+                       posture=posture, posture_distance=d, missing=missing,
+                       seconds=o.seconds + time.perf_counter() - ts,
                        note=f"repaired: the posture crossed limbs; labels {names} exchanged")
     return replace(o, seconds=o.seconds + time.perf_counter() - ts,
                    note=f"posture crosses limbs ({names}); exchanging the labels did not help")

@@ -191,4 +191,5 @@ def scan_arrays(scan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return v, f, (vertex_normals(v, f) if n is None else np.asarray(n, float))
 
 
-__all__ = ["SurfaceQuery", "SurfaceHits", "face_normals", "incident_faces", "open_edges", "open_edge_table", "CANDIDATE_VERTICES", "scan_arrays"]
+__all__ = ["SurfaceQuery", "SurfaceHits", "face_normals", "incident_faces", "open_edges", "open_edge_table",
+           "CANDIDATE_VERTICES", "ON_EDGE_BARY", "scan_arrays"]

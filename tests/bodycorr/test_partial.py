@@ -87,7 +87,8 @@ def test_feet_cut_at_the_ankles_lose_their_heels_and_toes(faust_body):
     from bodycorr.partial import missing_landmarks
 
     scan, truth = faust_body
-    up = 0.5 * (truth[LANDMARK_INDEX["r_shoulder"]] + truth[LANDMARK_INDEX["l_shoulder"]]) - truth[LANDMARK_INDEX["crotch"]]
+    at = {n: truth[i] for n, i in LANDMARK_INDEX.items()}
+    up = 0.5 * (at["r_shoulder"] + at["l_shoulder"]) - at["crotch"]
     up /= np.linalg.norm(up)
     gone = np.zeros(len(scan.vertices), bool)
     for heel in ("r_heel", "l_heel"):
