@@ -17,6 +17,11 @@ hold the fit in place. Writes to OUT: fitted.ply, posture.ply, correspondence.np
 report.json (every option, the choice, a confidence, failure flags, fit quality, CPU time per stage),
 landmarks.json and fit.png.
 
+Partial scans (holes, a hand or the feet cut off) are fitted where they have data: no pull onto the rims
+of holes and cuts, landmarks at a large rim reported under landmarks_missing and not used, the template
+vertices without data listed under no_data (drawn blue by bodycorr view); a missing hand or foot, or no
+data under more than 2% of the template, flags the result as a partial scan.
+
 Speed against accuracy (defaults measured best on FAUST; benchmarks/RESULTS.md, "Ten seconds a scan"):
 --max-options K fits only the K best-ranked landmark options; --option refit_ratio=1 fits one
 posture-and-shape body always, refit_ratio=10 always two (the second checks a close mirrored rival);
