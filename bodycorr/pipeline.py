@@ -29,6 +29,7 @@ from data_schema.template import Template
 
 from . import partial
 from .human import check_human  # the human check shared by every command (kept importable from here)
+from .limbs import crossed_limbs
 
 log = logging.getLogger(__name__)
 
@@ -448,17 +449,7 @@ def symmetric_surface_distance(vertices: np.ndarray, faces: np.ndarray, scan: Sc
                                keep: np.ndarray | None = None) -> float:
     """Mean of the two point-to-surface distances (fit -> scan, scan -> fit), meters; ``keep`` (n,) bool:
     the fitted vertices counted fit -> scan (a partial scan verifies only those with data under them)."""
-    a, b = fitting.surface_distances(vertices, faces, scan.vertices, scan.faces)
-    if keep is not None and not keep.all():
-        a = fit_to_scan_distance(vertices[keep], scan)
-    return 0.5 * (a + b)
-
-
-def fit_to_scan_distance(points: np.ndarray, scan: Scan) -> float:
-    """Mean distance of points (k, 3) to the scan's surface, meters."""
-    from fitting.surface import SurfaceQuery
-
-    return float(SurfaceQuery(scan.vertices, scan.faces).closest(points).distances.mean())
+    return 0.5 * sum(fitting.surface_distances(vertices, faces, scan.vertices, scan.faces, keep))
 
 
 def fit_posture_shape_stage(o: OptionOutcome, template: Template, space, scan: Scan,
@@ -487,50 +478,12 @@ def fit_dense_stage(o: OptionOutcome, template: Template, scan: Scan, opts: Pipe
                   gamma=tip_weights(opts.tip_gamma, 0.0) * partial.presence(o.missing))
     shape = fitting.fit_shape(start, template.faces, scan, **kw)
     no_data = partial.no_data_vertices(shape.vertices, scan.vertices, scan.faces, template, o.missing)
-    quality = fitting.fit_quality(shape.vertices, template.faces, scan.vertices, scan.faces, start)
-    keep = ~no_data
-    if not keep.all():  # a partial scan: the fit -> scan measures count the vertices with data under them
-        quality["surface_distance_fit_to_scan_m"] = fit_to_scan_distance(shape.vertices[keep], scan)
+    keep = ~no_data  # a partial scan: the fit -> scan measures count the vertices with data under them
+    quality = fitting.fit_quality(shape.vertices, template.faces, scan.vertices, scan.faces, start, keep)
     surface = 0.5 * (quality["surface_distance_fit_to_scan_m"] + quality["surface_distance_scan_to_fit_m"])
     d = fitting.shape_distance(shape.vertices[keep], scan.vertices)
     return replace(o, shape=shape, shape_distance=float(d), surface_distance=float(surface), quality=quality,
                    refined=True, no_data=no_data, seconds=o.seconds + time.perf_counter() - ts)
-
-
-#: (root joints, middle joints, end joints, landmarks of the middle, landmarks below it) per limb pair.
-_LIMB_PAIRS = (
-    (("r_hip", "l_hip"), ("r_knee", "l_knee"), ("r_ankle", "l_ankle"), ("r_knee", "l_knee"),
-     (("r_heel", "l_heel"), ("r_toe", "l_toe"))),
-    (("r_shoulder", "l_shoulder"), ("r_elbow", "l_elbow"), ("r_hand", "l_hand"), ("r_elbow", "l_elbow"),
-     (("r_hand", "l_hand"),)),
-)
-
-
-def crossed_limbs(joints: np.ndarray) -> list[tuple[str, str]]:
-    """Limb pairs of a posed skeleton (18, 3) whose left and right cross over below their roots.
-
-    Along the left/right axis of the limbs' roots (hips, shoulders), the middle joints (knees, elbows)
-    lie in the opposite order: the thighs (upper arms) cross. If the end joints (ankles, hands) are
-    back in order the limbs form an X (only the middle labels were swapped); otherwise everything from
-    the middle down sits on the wrong side (the whole limb's labels were swapped). Returns the landmark
-    pairs to exchange.
-    """
-    from data_schema.skeleton import JOINT_INDEX as J
-
-    out = []
-    for (ra, la), (rm, lm), (re, le), middle_pair, below in _LIMB_PAIRS:
-        axis = joints[J[la]] - joints[J[ra]]
-        n = np.linalg.norm(axis)
-        if n == 0:
-            continue
-        axis /= n
-        middle = np.dot(joints[J[lm]] - joints[J[rm]], axis)
-        end = np.dot(joints[J[le]] - joints[J[re]], axis)
-        if middle < 0:
-            out.append(middle_pair)
-            if end < 0:
-                out.extend(below)
-    return out
 
 
 def repair_crossed_limbs(o: OptionOutcome, template: Template, scan: Scan, opts: PipelineOptions,

@@ -29,9 +29,15 @@ SNAP_DISTANCE_M = 1e-5
 
 
 def surface_distances(fit_vertices: np.ndarray, fit_faces: np.ndarray, scan_vertices: np.ndarray,
-                      scan_faces: np.ndarray) -> tuple[float, float]:
-    """Mean point-to-surface distances ``(fit -> scan, scan -> fit)`` (input units)."""
-    to_scan = SurfaceQuery(scan_vertices, scan_faces).closest(fit_vertices).distances
+                      scan_faces: np.ndarray, counted: np.ndarray | None = None) -> tuple[float, float]:
+    """Mean point-to-surface distances ``(fit -> scan, scan -> fit)`` (input units).
+
+    ``counted`` (n,) bool: the fitted vertices the fit -> scan mean is taken over (on a partial scan,
+    those with scan surface under them; default all).
+    """
+    fit_vertices = np.asarray(fit_vertices, float)
+    measured = fit_vertices if counted is None else fit_vertices[np.asarray(counted, bool)]
+    to_scan = SurfaceQuery(scan_vertices, scan_faces).closest(measured).distances
     to_fit = SurfaceQuery(fit_vertices, fit_faces).closest(scan_vertices).distances
     return float(to_scan.mean()), float(to_fit.mean())
 
@@ -60,13 +66,14 @@ def snapped_fraction(vertices: np.ndarray, scan_vertices: np.ndarray, tol: float
 
 
 def fit_quality(fit_vertices: np.ndarray, faces: np.ndarray, scan_vertices: np.ndarray, scan_faces: np.ndarray,
-                reference_vertices: np.ndarray | None = None) -> dict:
+                reference_vertices: np.ndarray | None = None, counted: np.ndarray | None = None) -> dict:
     """All measures of one fit (lengths in meters): a JSON-ready dict.
 
     ``reference_vertices``: the template before the dense stage (for flipped faces); without it
-    flipped faces are not reported.
+    flipped faces are not reported. ``counted``: the fitted vertices the fit -> scan distance is
+    measured over (see :func:`surface_distances`).
     """
-    to_scan, to_fit = surface_distances(fit_vertices, faces, scan_vertices, scan_faces)
+    to_scan, to_fit = surface_distances(fit_vertices, faces, scan_vertices, scan_faces, counted)
     snapped, most = snapped_fraction(fit_vertices, scan_vertices)
     out = {
         "surface_distance_fit_to_scan_m": to_scan,
