@@ -6,6 +6,7 @@ For every scan of FAUST ``remeshed_10k`` (subjects x poses chosen on the command
 * ``points``: its vertices only, as a PLY point cloud (normals estimated by the loader);
 * ``noisy``: the vertices with 1 mm Gaussian noise per coordinate and 20% of them dropped at random
   (seeded per scan), as a PLY point cloud;
+* ``rotated``: the mesh turned by a random rotation (uniform, seeded per scan), its ground truth with it;
 * partial meshes (``--variants forearm,hole,feet``): the right arm below the elbow removed (vertices
   within 6 cm of the elbow -> hand segment past the elbow, and within 10 cm of the hand), a 10 cm hole in the
 back (vertices within 5 cm of the
@@ -42,7 +43,7 @@ from bench_fitting import shared_data  # noqa: E402
 N_GT = 6890
 NOISE_M = 0.001
 DROP = 0.2
-VARIANTS = ("mesh", "points", "noisy")
+VARIANTS = ("mesh", "points", "noisy", "rotated")
 PARTIAL = ("forearm", "hole", "feet")
 HOLE_RADIUS_M = 0.05
 FOREARM_RADIUS_M = 0.06
@@ -77,6 +78,13 @@ def removed_vertices(variant: str, v: np.ndarray, lm: np.ndarray) -> np.ndarray:
     raise ValueError(variant)
 
 
+def random_rotation(seed: int) -> np.ndarray:
+    """A rotation (3, 3) drawn uniformly (seeded): the ``rotated`` variant's."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.random(random_state=seed).as_matrix()
+
+
 def make_input(variant: str, mesh_path: Path, folder: Path, seed: int, lm: np.ndarray):
     """(file to load, file index -> FAUST vertex id or -1) for one variant."""
     import trimesh
@@ -86,6 +94,10 @@ def make_input(variant: str, mesh_path: Path, folder: Path, seed: int, lm: np.nd
     ids = np.where(np.arange(len(v)) < N_GT, np.arange(len(v)), -1)
     if variant == "mesh":
         return mesh_path, ids
+    if variant == "rotated":
+        out = folder / f"{mesh_path.stem}_{variant}.ply"
+        trimesh.Trimesh(v @ random_rotation(seed).T, np.asarray(m.faces), process=False).export(out)
+        return out, ids
     if variant in PARTIAL:
         gone = removed_vertices(variant, v, lm)
         faces = np.asarray(m.faces)[~np.any(gone[m.faces], axis=1)]
@@ -142,7 +154,7 @@ def main(argv=None) -> int:
                     res = correspond(scan, template, model)
                     cpu = time.process_time() - t
                     fits[(s, p)] = res.fitted_vertices
-                    gts[(s, p)] = clean[:N_GT]
+                    gts[(s, p)] = clean[:N_GT] @ (random_rotation(10 * s + p).T if variant == "rotated" else np.eye(3))
                     mask = np.zeros(N_GT, bool)
                     mask[ids[ids >= 0]] = True
                     alive[(s, p)] = mask
