@@ -62,3 +62,22 @@ def test_help_names_the_accepted_inputs(capsys):
             "PLY", "OBJ", "STL", "GLB", "glTF", "XYZ", "point cloud")
         for word in words:
             assert word in text, (cmd, word)
+
+
+def test_a_turned_point_cloud_fits_like_the_upright_mesh(faust, tmp_path):
+    """The same FAUST body as an upright mesh and as a point cloud turned by a random rotation (no
+    faces, no normals): both fits put every template vertex within a few centimetres of each other."""
+    from scipy.spatial.transform import Rotation
+
+    from bodycorr.pipeline import correspond
+
+    mesh, _ = faust
+    R = Rotation.random(random_state=7).as_matrix()
+    cloud = tmp_path / "turned.ply"
+    trimesh.PointCloud(np.asarray(mesh.vertices) @ R.T).export(cloud)
+    upright = correspond(mesh)
+    turned = correspond(cloud)
+    assert any("reconstructed" in line for line in turned.report()["scan_repairs"])
+    back = turned.fitted_vertices @ R                       # into the upright frame
+    d = np.linalg.norm(back - upright.fitted_vertices, axis=1)
+    assert np.median(d) < 0.02 and d.mean() < 0.03, (np.median(d), d.mean())
