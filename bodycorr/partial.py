@@ -4,10 +4,13 @@ the fit had no data for.
 A scan that lost a forearm or its feet still gets all 14 landmarks from the landmark model, which
 puts the missing ones at the edge of what is there (a hand on the stump of the elbow, the toes on the
 cut above the ankle: 10-20 cm from the truth on FAUST bodies cut that way). A landmark at a large rim
-(:func:`missing_landmarks`) is reported as missing and left out of the fit instead of being trusted.
-Where the fitted template has no scan surface under it, the trimmed data term of :mod:`fitting` let it
-keep the template's shape;
-:func:`no_data_vertices` finds those vertices for the report and the viewer.
+(:func:`missing_landmarks`) is reported as missing. :func:`no_data_vertices` finds the fitted template's
+vertices without scan surface under them, for the report and the viewer.
+
+A fit can follow such a scan only where it has data (``PipelineOptions.trim_rims``: the trimmed data
+term of :mod:`fitting`, the missing landmarks left out, :func:`used`, :func:`posture_settings`,
+:func:`left_out`). It is not the default: on FAUST bodies cut that way the pull onto the cut, and the
+landmark on it, tell the fit where the limb ends, and without them the remaining surface fitted worse.
 """
 from __future__ import annotations
 
@@ -90,6 +93,27 @@ def presence(missing) -> np.ndarray:
     return w
 
 
+def used(missing, trim: bool) -> np.ndarray:
+    """(14,) weight factors of the landmarks in a fit: 0 for the missing ones when the fit is ``trim``
+    (it follows the scan only where it has data), else 1."""
+    return presence(missing if trim else ())
+
+
+def posture_settings(settings: dict, missing, trim: bool) -> dict:
+    """``fitting.fit_posture`` keywords ``settings``, with ``trim`` the trimmed data term and the missing
+    landmarks' weights set to 0."""
+    if not trim:
+        return settings
+    weight = presence(missing) * settings.get("landmark_weight", 1.0)
+    return {"trim": True, **settings, "landmark_weight": weight}
+
+
+def left_out(template, missing, trim: bool) -> np.ndarray:
+    """(n,) bool: the template vertices an option's ranking leaves out: for a ``trim`` fit, the parts
+    around the missing landmarks (:func:`missing_regions`: they hang over no data and may lie anywhere)."""
+    return missing_regions(template, missing if trim else ())
+
+
 def no_data_vertices(fitted: np.ndarray, scan_vertices: np.ndarray, scan_faces: np.ndarray, template=None,
                      missing=()) -> np.ndarray:
     """(n,) bool: the fitted template vertices (n, 3) without scan data under them (meters).
@@ -130,5 +154,6 @@ def no_data_regions(mask: np.ndarray, weights: np.ndarray) -> dict[str, float]:
     return dict(sorted(share.items(), key=lambda kv: -kv[1]))
 
 
-__all__ = ["rims", "missing_landmarks", "presence", "no_data_vertices", "missing_regions", "no_data_regions",
+__all__ = ["rims", "missing_landmarks", "presence", "used", "posture_settings", "left_out", "no_data_vertices",
+           "missing_regions", "no_data_regions",
            "LARGE_RIM_M", "AT_RIM_M", "TIP_AT_RIM_M", "TIPS", "NO_DATA_M", "MISSING_REGION_M"]

@@ -79,7 +79,12 @@ class PipelineOptions:
     flag_collapsed, flag_flipped : fractions of collapsed / flipped faces above which it is flagged.
     flag_no_data : the fraction of template vertices without scan data under them
         (:func:`bodycorr.partial.no_data_vertices`) above which it is flagged as a partial scan (a
-        missing landmark flags it too).
+        missing hand, heel or toe flags it too).
+    trim_rims : fit a partial scan only where it has data: the trimmed data term (no pull towards the
+        rims of holes and cuts) in every stage, the missing landmarks left out of the fit and of the
+        option ranking. Off by default: on FAUST bodies with a forearm or the feet cut off it kept the
+        template's shape there but put the remaining surface 0.3-1.0 cm farther from the truth (the pull
+        onto a cut tells the fit where the limb ends; benchmarks/RESULTS.md, "Scans as they come").
     mirror_margin : the chosen option must beat the best differently-oriented option by this
         relative margin of shape distance, else the result is flagged as an ambiguous mirror choice.
     repair_crossed_limbs : when a posture fit crosses a pair of limbs (the knees, or elbows, in the
@@ -106,6 +111,7 @@ class PipelineOptions:
     flag_collapsed: float = 0.005
     flag_flipped: float = 0.05
     flag_no_data: float = 0.02
+    trim_rims: bool = False
     mirror_margin: float = 0.05
     repair_crossed_limbs: bool = True
     repair_tolerance: float = 1.25
@@ -371,11 +377,11 @@ def screen_postures(predicted: list, template: Template, scan: Scan, opts: Pipel
     outcomes = []
     for k, opt in enumerate(_progress(predicted, progress, desc="posture", unit="option", leave=False)):
         ts = time.perf_counter()
-        posture, missing = _fit_posture_partial(template, scan, opt.points, settings)
+        posture, missing = _fit_posture_partial(template, scan, opt.points, settings, opts)
         o = OptionOutcome(index=k, flip=tuple(opt.flip), landmark_score=float(opt.score),
                           predicted=np.asarray(opt.points, float),
                           landmarks=np.asarray(posture.vertices)[template.landmark_ids], posture=posture,
-                          posture_distance=_posture_distance(posture, template, scan, missing),
+                          posture_distance=_posture_distance(posture, template, scan, missing, opts),
                           seconds=time.perf_counter() - ts, missing=missing)
         if opts.repair_crossed_limbs:
             o = repair_crossed_limbs(o, template, scan, opts, settings)
@@ -383,22 +389,20 @@ def screen_postures(predicted: list, template: Template, scan: Scan, opts: Pipel
     return outcomes
 
 
-def _posture_settings(settings: dict, missing) -> dict:
-    """``fitting.fit_posture`` keywords with the missing landmarks' weights set to 0."""
-    return {**settings, "landmark_weight": partial.presence(missing) * settings.get("landmark_weight", 1.0)}
-
-
-def _posture_distance(posture, template: Template, scan: Scan, missing) -> float:
-    """The shape distance of a posture fit, over the template without the parts the scan lost."""
-    keep = ~partial.missing_regions(template, missing)
+def _posture_distance(posture, template: Template, scan: Scan, missing, opts: PipelineOptions) -> float:
+    """The shape distance of a posture fit, over the template without the parts
+    :func:`bodycorr.partial.left_out` leaves out."""
+    keep = ~partial.left_out(template, missing, opts.trim_rims)
     return float(fitting.shape_distance(np.asarray(posture.vertices)[keep], scan.vertices))
 
 
-def _fit_posture_partial(template: Template, scan: Scan, points: np.ndarray, settings: dict):
-    """``fitting.fit_posture`` without the landmarks the scan lacks (:func:`bodycorr.partial.missing_landmarks`):
-    ``(posture, missing names)``."""
+def _fit_posture_partial(template: Template, scan: Scan, points: np.ndarray, settings: dict,
+                         opts: PipelineOptions):
+    """``fitting.fit_posture`` and the landmarks the scan lacks (:func:`bodycorr.partial.missing_landmarks`;
+    left out of the fit with ``opts.trim_rims``): ``(posture, missing names)``."""
     missing = partial.missing_landmarks(scan.vertices, scan.faces, points)
-    return fitting.fit_posture(template, scan, points, **_posture_settings(settings, missing)), missing
+    posture = fitting.fit_posture(template, scan, points, **partial.posture_settings(settings, missing, opts.trim_rims))
+    return posture, missing
 
 
 def refine_posture(o: OptionOutcome, template: Template, scan: Scan, opts: PipelineOptions) -> OptionOutcome:
@@ -406,9 +410,10 @@ def refine_posture(o: OptionOutcome, template: Template, scan: Scan, opts: Pipel
     option, from its (possibly repaired) landmarks: the posture-and-shape stage started from the
     screening fit instead ends 0.1 cm worse in correspondence (benchmarks/RESULTS.md)."""
     ts = time.perf_counter()
-    posture = fitting.fit_posture(template, scan, o.predicted, **_posture_settings(opts.posture, o.missing))
+    settings = partial.posture_settings(opts.posture, o.missing, opts.trim_rims)
+    posture = fitting.fit_posture(template, scan, o.predicted, **settings)
     return replace(o, posture=posture, landmarks=np.asarray(posture.vertices)[template.landmark_ids],
-                   posture_distance=_posture_distance(posture, template, scan, o.missing),
+                   posture_distance=_posture_distance(posture, template, scan, o.missing, opts),
                    seconds=o.seconds + time.perf_counter() - ts)
 
 
@@ -461,10 +466,11 @@ def fit_posture_shape_stage(o: OptionOutcome, template: Template, space, scan: S
     start = o.posture.vertices
     if space is not None and opts.shape_space:
         kw = {"landmark_weight": tip_weights(opts.tip_weight, fitting.posture_shape.LANDMARK_WEIGHT)
-              * partial.presence(o.missing), **opts.posture_shape}
+              * partial.used(o.missing, opts.trim_rims), "trim": opts.trim_rims, **opts.posture_shape}
         ps = fitting.fit_posture_shape(template, space, scan, o.predicted, posture=o.posture, **kw)
         start = ps.vertices
-    d = symmetric_surface_distance(start, template.faces, scan, ~partial.missing_regions(template, o.missing))
+    keep = ~partial.left_out(template, o.missing, opts.trim_rims)
+    d = symmetric_surface_distance(start, template.faces, scan, keep)
     return replace(o, posture_shape=ps, screen_distance=d, seconds=o.seconds + time.perf_counter() - ts)
 
 
@@ -472,10 +478,10 @@ def fit_dense_stage(o: OptionOutcome, template: Template, scan: Scan, opts: Pipe
     """The dense fit of one option from its posture-and-shape fit, with its quality measures."""
     ts = time.perf_counter()
     start = o.start_vertices
-    kw = dict(opts.shape)
+    kw = {"trim": opts.trim_rims, **opts.shape}
     if opts.tip_gamma > 0 and "landmarks" not in kw:
         kw.update(landmark_ids=template.landmark_ids, landmarks=o.predicted,
-                  gamma=tip_weights(opts.tip_gamma, 0.0) * partial.presence(o.missing))
+                  gamma=tip_weights(opts.tip_gamma, 0.0) * partial.used(o.missing, opts.trim_rims))
     shape = fitting.fit_shape(start, template.faces, scan, **kw)
     no_data = partial.no_data_vertices(shape.vertices, scan.vertices, scan.faces, template, o.missing)
     keep = ~no_data  # a partial scan: the fit -> scan measures count the vertices with data under them
@@ -500,8 +506,8 @@ def repair_crossed_limbs(o: OptionOutcome, template: Template, scan: Scan, opts:
     for a, b in pairs:
         ia, ib = LANDMARK_INDEX[a], LANDMARK_INDEX[b]
         pts[[ia, ib]] = pts[[ib, ia]]
-    posture, missing = _fit_posture_partial(template, scan, pts, opts.posture if settings is None else settings)
-    d = _posture_distance(posture, template, scan, missing)
+    posture, missing = _fit_posture_partial(template, scan, pts, opts.posture if settings is None else settings, opts)
+    d = _posture_distance(posture, template, scan, missing, opts)
     names = ", ".join(f"{a}/{b}" for a, b in pairs)
     # Crossed limbs are not a human posture, so the uncrossed refit is kept unless it fits clearly
     # worse (on FAUST a crossed fit can score a slightly smaller distance: 16.7 vs 17.3 mm).

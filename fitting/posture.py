@@ -277,7 +277,7 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = DEFAULT_LIMIT
                 initial: InitialSkeleton | None = None, algorithm: str = "AUGLAG:LD_LBFGS",
                 landmark_maxeval: int = 300, nn_rounds: int = 8, nn_maxeval: int = 60,
                 ftol_rel: float = 1e-6, normal_angle: float = 110.0, nn_landmark_weight: float = 0.1,
-                max_points: int = 4000, regularizer: float = 1.0, landmark_weight=1.0, trim: bool = True,
+                max_points: int = 4000, regularizer: float = 1.0, landmark_weight=1.0, trim: bool = False,
                 progress: bool = False) -> PostureFit:
     """Fit the template's skeleton posture to a scan.
 

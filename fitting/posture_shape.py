@@ -131,7 +131,7 @@ def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | No
                       landmark_weight=LANDMARK_WEIGHT, cover_weight: float = COVER_WEIGHT,
                       rounds: int = ROUNDS, maxeval: int = MAXEVAL, max_points: int = MAX_POINTS,
                       normal_angle: float = NORMAL_GATE_DEGREES, regularizer: float = POSTURE_REGULARIZER,
-                      algorithm: str = "AUGLAG:LD_LBFGS", trim: bool = True) -> PostureShapeFit:
+                      algorithm: str = "AUGLAG:LD_LBFGS", trim: bool = False) -> PostureShapeFit:
     """Fit skeleton and shape coefficients together (see the module docstring).
 
     Each round re-queries the closest points, then minimises the same energy over the skeleton

@@ -310,7 +310,7 @@ DATA_CANDIDATE_VERTICES = 2
 
 def data_terms(cur: np.ndarray, cur_normals: np.ndarray, faces: np.ndarray, scan_query: SurfaceQuery,
                scan_vertices: np.ndarray, scan_normals: np.ndarray, target: str, alpha: float,
-               alpha_scan: float, cos_gate: float, w_area=1.0, trim: bool = True) -> tuple[list, float]:
+               alpha_scan: float, cos_gate: float, w_area=1.0, trim: bool = False) -> tuple[list, float]:
     """The data terms of one round (both directions) and the fraction of template vertices gated in.
 
     ``trim``: the trimmed data term: a template vertex whose closest scan point lies on the rim of a
@@ -378,7 +378,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
               alpha_scan: float = 1.0, method: str = "direct", lbfgs_maxeval: int = 200,
               target: str = "surface", area_weighted: bool = False,
               kappa: float = KAPPA, scale_invariant: bool = True, cg_rtol: float = CG_RTOL,
-              trim: bool = True, progress: bool = False) -> ShapeFit:
+              trim: bool = False, progress: bool = False) -> ShapeFit:
     """Fit the posed template's detailed shape to a scan.
 
     Parameters

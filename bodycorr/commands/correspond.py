@@ -17,10 +17,11 @@ hold the fit in place. Writes to OUT: fitted.ply, posture.ply, correspondence.np
 report.json (every option, the choice, a confidence, failure flags, fit quality, CPU time per stage),
 landmarks.json and fit.png.
 
-Partial scans (holes, a hand or the feet cut off) are fitted where they have data: no pull onto the rims
-of holes and cuts, landmarks at a large rim reported under landmarks_missing and not used, the template
-vertices without data listed under no_data (drawn blue by bodycorr view); a missing hand or foot, or no
-data under more than 2% of the template, flags the result as a partial scan.
+Partial scans (holes, a hand or the feet cut off): landmarks at a large rim are reported under
+landmarks_missing, the template vertices without data under no_data (drawn blue by bodycorr view); a
+missing hand or foot, or no data under more than 2% of the template, flags the result as a partial scan.
+--option trim_rims=true fits only where the scan has data (no pull onto rims, missing landmarks left out);
+not the default: the remaining surface fitted 0.3-1 cm worse that way on FAUST bodies cut so.
 
 Speed against accuracy (defaults measured best on FAUST; benchmarks/RESULTS.md, "Ten seconds a scan"):
 --max-options K fits only the K best-ranked landmark options; --option refit_ratio=1 fits one
