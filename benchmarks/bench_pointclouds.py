@@ -154,14 +154,15 @@ def main(argv=None) -> int:
                     res = correspond(scan, template, model)
                     cpu = time.process_time() - t
                     fits[(s, p)] = res.fitted_vertices
-                    gts[(s, p)] = clean[:N_GT] @ (random_rotation(10 * s + p).T if variant == "rotated" else np.eye(3))
+                    turn = random_rotation(10 * s + p) if variant == "rotated" else np.eye(3)
+                    gts[(s, p)] = clean[:N_GT] @ turn.T
                     mask = np.zeros(N_GT, bool)
                     mask[ids[ids >= 0]] = True
                     alive[(s, p)] = mask
                     rows[(s, p)] = {"scan": name, "variant": variant, "cpu_s": round(cpu, 1),
                                     "scan_vertices": scan.n_vertices, "flags": list(res.flags),
                                     "gt_vertices": int((ids >= 0).sum()),
-                                    "mirrored": is_mirrored(res.landmarks, clean[lm_ids]),
+                                    "mirrored": is_mirrored(res.landmarks, clean[lm_ids] @ turn.T),
                                     "repairs": list(scan.report),
                                     # the partial-scan report (absent in code before the trimmed data term)
                                     "landmarks_missing": list(getattr(res.best, "missing", ())),
