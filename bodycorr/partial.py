@@ -8,9 +8,10 @@ cut above the ankle: 10-20 cm from the truth on FAUST bodies cut that way). A la
 vertices without scan surface under them, for the report and the viewer.
 
 A fit can follow such a scan only where it has data (``PipelineOptions.trim_rims``: the trimmed data
-term of :mod:`fitting`, the missing landmarks left out, :func:`used`, :func:`posture_settings`,
-:func:`left_out`). It is not the default: on FAUST bodies cut that way the pull onto the cut, and the
-landmark on it, tell the fit where the limb ends, and without them the remaining surface fitted worse.
+term of :mod:`fitting`, the missing landmarks left out: :func:`posture_settings`, :func:`left_out`).
+It is not the default: on FAUST bodies cut that way the pull onto the cut, and the landmark on it, tell
+the fit where the limb ends, and without them the remaining surface fitted worse. By default a missing
+tip only loses the extra weight of a precise one (``bodycorr.pipeline.tip_weights``).
 """
 from __future__ import annotations
 
@@ -93,12 +94,6 @@ def presence(missing) -> np.ndarray:
     return w
 
 
-def used(missing, trim: bool) -> np.ndarray:
-    """(14,) weight factors of the landmarks in a fit: 0 for the missing ones when the fit is ``trim``
-    (it follows the scan only where it has data), else 1."""
-    return presence(missing if trim else ())
-
-
 def posture_settings(settings: dict, missing, trim: bool) -> dict:
     """``fitting.fit_posture`` keywords ``settings``, with ``trim`` the trimmed data term and the missing
     landmarks' weights set to 0."""
@@ -154,6 +149,6 @@ def no_data_regions(mask: np.ndarray, weights: np.ndarray) -> dict[str, float]:
     return dict(sorted(share.items(), key=lambda kv: -kv[1]))
 
 
-__all__ = ["rims", "missing_landmarks", "presence", "used", "posture_settings", "left_out", "no_data_vertices",
+__all__ = ["rims", "missing_landmarks", "presence", "posture_settings", "left_out", "no_data_vertices",
            "missing_regions", "no_data_regions",
            "LARGE_RIM_M", "AT_RIM_M", "TIP_AT_RIM_M", "TIPS", "NO_DATA_M", "MISSING_REGION_M"]

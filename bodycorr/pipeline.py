@@ -39,12 +39,15 @@ log = logging.getLogger(__name__)
 TIP_LANDMARKS = partial.TIPS
 
 
-def tip_weights(tip: float, other: float) -> np.ndarray:
-    """(14,) weights: ``tip`` for :data:`TIP_LANDMARKS`, ``other`` for the rest."""
+def tip_weights(tip: float, other: float, missing=(), trim: bool = False) -> np.ndarray:
+    """(14,) weights: ``tip`` for :data:`TIP_LANDMARKS`, ``other`` for the rest; a ``missing`` landmark
+    (at a rim of the scan, :func:`bodycorr.partial.missing_landmarks`: not where the body part is, only
+    where the scan of it ends) gets ``other``, or 0 in a ``trim`` fit."""
     from data_schema.landmarks import LANDMARK_INDEX
 
     w = np.full(len(LANDMARK_INDEX), float(other))
     w[[LANDMARK_INDEX[n] for n in TIP_LANDMARKS]] = tip
+    w[[LANDMARK_INDEX[n] for n in missing]] = 0.0 if trim else other
     return w
 
 
@@ -465,8 +468,8 @@ def fit_posture_shape_stage(o: OptionOutcome, template: Template, space, scan: S
     ps = None
     start = o.posture.vertices
     if space is not None and opts.shape_space:
-        kw = {"landmark_weight": tip_weights(opts.tip_weight, fitting.posture_shape.LANDMARK_WEIGHT)
-              * partial.used(o.missing, opts.trim_rims), "trim": opts.trim_rims, **opts.posture_shape}
+        w = tip_weights(opts.tip_weight, fitting.posture_shape.LANDMARK_WEIGHT, o.missing, opts.trim_rims)
+        kw = {"landmark_weight": w, "trim": opts.trim_rims, **opts.posture_shape}
         ps = fitting.fit_posture_shape(template, space, scan, o.predicted, posture=o.posture, **kw)
         start = ps.vertices
     keep = ~partial.left_out(template, o.missing, opts.trim_rims)
@@ -481,7 +484,7 @@ def fit_dense_stage(o: OptionOutcome, template: Template, scan: Scan, opts: Pipe
     kw = {"trim": opts.trim_rims, **opts.shape}
     if opts.tip_gamma > 0 and "landmarks" not in kw:
         kw.update(landmark_ids=template.landmark_ids, landmarks=o.predicted,
-                  gamma=tip_weights(opts.tip_gamma, 0.0) * partial.used(o.missing, opts.trim_rims))
+                  gamma=tip_weights(opts.tip_gamma, 0.0, o.missing, opts.trim_rims))
     shape = fitting.fit_shape(start, template.faces, scan, **kw)
     no_data = partial.no_data_vertices(shape.vertices, scan.vertices, scan.faces, template, o.missing)
     keep = ~no_data  # a partial scan: the fit -> scan measures count the vertices with data under them
