@@ -100,3 +100,14 @@ def test_feet_cut_at_the_ankles_lose_their_heels_and_toes(faust_body):
     assert set(missing) == {"r_heel", "r_toe", "l_heel", "l_toe"}, missing
     whole = list(default_model().predict(scan))[0]
     assert missing_landmarks(scan.vertices, scan.faces, whole.points) == ()
+
+
+def test_a_missing_tip_loses_its_extra_weight():
+    """A tip at a rim marks where the scan of the part ends, not the precise tip: it weighs as an
+    ordinary landmark, or nothing when the fit follows only the data (trim_rims)."""
+    from bodycorr.pipeline import tip_weights
+
+    r, lh = LANDMARK_INDEX["r_hand"], LANDMARK_INDEX["l_hand"]
+    w = tip_weights(3.0, 0.1, ("r_hand",))
+    assert w[r] == 0.1 and w[lh] == 3.0 and w[LANDMARK_INDEX["head"]] == 0.1
+    assert tip_weights(3.0, 0.1, ("r_hand",), trim=True)[r] == 0.0
