@@ -27,22 +27,27 @@ from data_schema.landmarks import front_direction
 from data_schema.scan import Scan, load_scan
 from data_schema.template import Template
 
+from . import partial
 from .human import check_human  # the human check shared by every command (kept importable from here)
+from .limbs import crossed_limbs
 
 log = logging.getLogger(__name__)
 
 
 #: The landmarks the model predicts to a few millimetres (FAUST, 50 scans: hands 3.4 / 4.0 mm, heels 3.5 /
 #: 4.3, toes 1.9 / 1.7, where the joints lie 24-43 mm off): they may pull on the fit harder than the rest.
-TIP_LANDMARKS = ("r_hand", "l_hand", "r_heel", "l_heel", "r_toe", "l_toe")
+TIP_LANDMARKS = partial.TIPS
 
 
-def tip_weights(tip: float, other: float) -> np.ndarray:
-    """(14,) weights: ``tip`` for :data:`TIP_LANDMARKS`, ``other`` for the rest."""
+def tip_weights(tip: float, other: float, missing=(), trim: bool = False) -> np.ndarray:
+    """(14,) weights: ``tip`` for :data:`TIP_LANDMARKS`, ``other`` for the rest; a ``missing`` landmark
+    (at a rim of the scan, :func:`bodycorr.partial.missing_landmarks`: not where the body part is, only
+    where the scan of it ends) gets ``other``, or 0 in a ``trim`` fit."""
     from data_schema.landmarks import LANDMARK_INDEX
 
     w = np.full(len(LANDMARK_INDEX), float(other))
     w[[LANDMARK_INDEX[n] for n in TIP_LANDMARKS]] = tip
+    w[[LANDMARK_INDEX[n] for n in missing]] = 0.0 if trim else other
     return w
 
 
@@ -75,6 +80,14 @@ class PipelineOptions:
     flag_distance : a chosen vertex-to-vertex shape distance above this (meters) flags the result.
     flag_surface_distance : a chosen symmetric surface distance above this (meters) flags it.
     flag_collapsed, flag_flipped : fractions of collapsed / flipped faces above which it is flagged.
+    flag_no_data : the fraction of template vertices without scan data under them
+        (:func:`bodycorr.partial.no_data_vertices`) above which it is flagged as a partial scan (a
+        missing hand, heel or toe flags it too).
+    trim_rims : fit a partial scan only where it has data: the trimmed data term (no pull towards the
+        rims of holes and cuts) in every stage, the missing landmarks left out of the fit and of the
+        option ranking. Off by default: on FAUST bodies with a forearm or the feet cut off it kept the
+        template's shape there but put the remaining surface 0.3-1.0 cm farther from the truth (the pull
+        onto a cut tells the fit where the limb ends; benchmarks/RESULTS.md, "Scans as they come").
     mirror_margin : the chosen option must beat the best differently-oriented option by this
         relative margin of shape distance, else the result is flagged as an ambiguous mirror choice.
     repair_crossed_limbs : when a posture fit crosses a pair of limbs (the knees, or elbows, in the
@@ -100,6 +113,8 @@ class PipelineOptions:
     flag_surface_distance: float = 0.005
     flag_collapsed: float = 0.005
     flag_flipped: float = 0.05
+    flag_no_data: float = 0.02
+    trim_rims: bool = False
     mirror_margin: float = 0.05
     repair_crossed_limbs: bool = True
     repair_tolerance: float = 1.25
@@ -131,6 +146,8 @@ class OptionOutcome:
     pruned: bool = False
     note: str = ""
     seconds: float = 0.0
+    missing: tuple = ()             # names of the predicted landmarks the scan lacks (bodycorr.partial)
+    no_data: np.ndarray | None = None  # (n,) bool: fitted vertices without scan data under them
 
     @property
     def start_vertices(self) -> np.ndarray:
@@ -204,6 +221,14 @@ class PipelineResult:
     def flagged(self) -> bool:
         return bool(self.flags)
 
+    def no_data_summary(self) -> dict:
+        """The template vertices without scan data under them: their share, the share of each body
+        part, and their ids."""
+        mask = np.zeros(len(self.template.vertices), bool) if self.best.no_data is None else self.best.no_data
+        return {"fraction": round(float(np.mean(mask)), 4),
+                "regions": partial.no_data_regions(mask, self.template.weights),
+                "vertices": np.flatnonzero(mask).tolist()}
+
     def report(self) -> dict:
         b = self.best
         return {
@@ -219,6 +244,8 @@ class PipelineResult:
             "posture_distance_m": float(b.posture_distance),
             "surface_distance_m": _finite(b.surface_distance),
             "quality": {k: (float(v) if isinstance(v, float) else v) for k, v in (b.quality or {}).items()},
+            "landmarks_missing": list(b.missing),
+            "no_data": self.no_data_summary(),
             "posture_shape": None if b.posture_shape is None else b.posture_shape.summary(),
             "confidence": float(self.confidence),
             "flagged": self.flagged,
@@ -353,16 +380,32 @@ def screen_postures(predicted: list, template: Template, scan: Scan, opts: Pipel
     outcomes = []
     for k, opt in enumerate(_progress(predicted, progress, desc="posture", unit="option", leave=False)):
         ts = time.perf_counter()
-        posture = fitting.fit_posture(template, scan, opt.points, **settings)
+        posture, missing = _fit_posture_partial(template, scan, opt.points, settings, opts)
         o = OptionOutcome(index=k, flip=tuple(opt.flip), landmark_score=float(opt.score),
                           predicted=np.asarray(opt.points, float),
                           landmarks=np.asarray(posture.vertices)[template.landmark_ids], posture=posture,
-                          posture_distance=float(fitting.shape_distance(posture.vertices, scan.vertices)),
-                          seconds=time.perf_counter() - ts)
+                          posture_distance=_posture_distance(posture, template, scan, missing, opts),
+                          seconds=time.perf_counter() - ts, missing=missing)
         if opts.repair_crossed_limbs:
             o = repair_crossed_limbs(o, template, scan, opts, settings)
         outcomes.append(o)
     return outcomes
+
+
+def _posture_distance(posture, template: Template, scan: Scan, missing, opts: PipelineOptions) -> float:
+    """The shape distance of a posture fit, over the template without the parts
+    :func:`bodycorr.partial.left_out` leaves out."""
+    keep = ~partial.left_out(template, missing, opts.trim_rims)
+    return float(fitting.shape_distance(np.asarray(posture.vertices)[keep], scan.vertices))
+
+
+def _fit_posture_partial(template: Template, scan: Scan, points: np.ndarray, settings: dict,
+                         opts: PipelineOptions):
+    """``fitting.fit_posture`` and the landmarks the scan lacks (:func:`bodycorr.partial.missing_landmarks`;
+    left out of the fit with ``opts.trim_rims``): ``(posture, missing names)``."""
+    missing = partial.missing_landmarks(scan.vertices, scan.faces, points)
+    posture = fitting.fit_posture(template, scan, points, **partial.posture_settings(settings, missing, opts.trim_rims))
+    return posture, missing
 
 
 def refine_posture(o: OptionOutcome, template: Template, scan: Scan, opts: PipelineOptions) -> OptionOutcome:
@@ -370,9 +413,10 @@ def refine_posture(o: OptionOutcome, template: Template, scan: Scan, opts: Pipel
     option, from its (possibly repaired) landmarks: the posture-and-shape stage started from the
     screening fit instead ends 0.1 cm worse in correspondence (benchmarks/RESULTS.md)."""
     ts = time.perf_counter()
-    posture = fitting.fit_posture(template, scan, o.predicted, **opts.posture)
+    settings = partial.posture_settings(opts.posture, o.missing, opts.trim_rims)
+    posture = fitting.fit_posture(template, scan, o.predicted, **settings)
     return replace(o, posture=posture, landmarks=np.asarray(posture.vertices)[template.landmark_ids],
-                   posture_distance=float(fitting.shape_distance(posture.vertices, scan.vertices)),
+                   posture_distance=_posture_distance(posture, template, scan, o.missing, opts),
                    seconds=o.seconds + time.perf_counter() - ts)
 
 
@@ -409,10 +453,11 @@ def prune_refined(outcomes: list[OptionOutcome], survivors: list[int], opts: Pip
     return out
 
 
-def symmetric_surface_distance(vertices: np.ndarray, faces: np.ndarray, scan: Scan) -> float:
-    """Mean of the two point-to-surface distances (fit -> scan, scan -> fit), meters."""
-    a, b = fitting.surface_distances(vertices, faces, scan.vertices, scan.faces)
-    return 0.5 * (a + b)
+def symmetric_surface_distance(vertices: np.ndarray, faces: np.ndarray, scan: Scan,
+                               keep: np.ndarray | None = None) -> float:
+    """Mean of the two point-to-surface distances (fit -> scan, scan -> fit), meters; ``keep`` (n,) bool:
+    the fitted vertices counted fit -> scan (a partial scan verifies only those with data under them)."""
+    return 0.5 * sum(fitting.surface_distances(vertices, faces, scan.vertices, scan.faces, keep))
 
 
 def fit_posture_shape_stage(o: OptionOutcome, template: Template, space, scan: Scan,
@@ -423,11 +468,12 @@ def fit_posture_shape_stage(o: OptionOutcome, template: Template, space, scan: S
     ps = None
     start = o.posture.vertices
     if space is not None and opts.shape_space:
-        kw = {"landmark_weight": tip_weights(opts.tip_weight, fitting.posture_shape.LANDMARK_WEIGHT),
-              **opts.posture_shape}
+        w = tip_weights(opts.tip_weight, fitting.posture_shape.LANDMARK_WEIGHT, o.missing, opts.trim_rims)
+        kw = {"landmark_weight": w, "trim": opts.trim_rims, **opts.posture_shape}
         ps = fitting.fit_posture_shape(template, space, scan, o.predicted, posture=o.posture, **kw)
         start = ps.vertices
-    d = symmetric_surface_distance(start, template.faces, scan)
+    keep = ~partial.left_out(template, o.missing, opts.trim_rims)
+    d = symmetric_surface_distance(start, template.faces, scan, keep)
     return replace(o, posture_shape=ps, screen_distance=d, seconds=o.seconds + time.perf_counter() - ts)
 
 
@@ -435,51 +481,18 @@ def fit_dense_stage(o: OptionOutcome, template: Template, scan: Scan, opts: Pipe
     """The dense fit of one option from its posture-and-shape fit, with its quality measures."""
     ts = time.perf_counter()
     start = o.start_vertices
-    kw = dict(opts.shape)
+    kw = {"trim": opts.trim_rims, **opts.shape}
     if opts.tip_gamma > 0 and "landmarks" not in kw:
-        kw.update(landmark_ids=template.landmark_ids, landmarks=o.predicted, gamma=tip_weights(opts.tip_gamma, 0.0))
+        kw.update(landmark_ids=template.landmark_ids, landmarks=o.predicted,
+                  gamma=tip_weights(opts.tip_gamma, 0.0, o.missing, opts.trim_rims))
     shape = fitting.fit_shape(start, template.faces, scan, **kw)
-    quality = fitting.fit_quality(shape.vertices, template.faces, scan.vertices, scan.faces, start)
+    no_data = partial.no_data_vertices(shape.vertices, scan.vertices, scan.faces, template, o.missing)
+    keep = ~no_data  # a partial scan: the fit -> scan measures count the vertices with data under them
+    quality = fitting.fit_quality(shape.vertices, template.faces, scan.vertices, scan.faces, start, keep)
     surface = 0.5 * (quality["surface_distance_fit_to_scan_m"] + quality["surface_distance_scan_to_fit_m"])
-    d = fitting.shape_distance(shape.vertices, scan.vertices)
+    d = fitting.shape_distance(shape.vertices[keep], scan.vertices)
     return replace(o, shape=shape, shape_distance=float(d), surface_distance=float(surface), quality=quality,
-                   refined=True, seconds=o.seconds + time.perf_counter() - ts)
-
-
-#: (root joints, middle joints, end joints, landmarks of the middle, landmarks below it) per limb pair.
-_LIMB_PAIRS = (
-    (("r_hip", "l_hip"), ("r_knee", "l_knee"), ("r_ankle", "l_ankle"), ("r_knee", "l_knee"),
-     (("r_heel", "l_heel"), ("r_toe", "l_toe"))),
-    (("r_shoulder", "l_shoulder"), ("r_elbow", "l_elbow"), ("r_hand", "l_hand"), ("r_elbow", "l_elbow"),
-     (("r_hand", "l_hand"),)),
-)
-
-
-def crossed_limbs(joints: np.ndarray) -> list[tuple[str, str]]:
-    """Limb pairs of a posed skeleton (18, 3) whose left and right cross over below their roots.
-
-    Along the left/right axis of the limbs' roots (hips, shoulders), the middle joints (knees, elbows)
-    lie in the opposite order: the thighs (upper arms) cross. If the end joints (ankles, hands) are
-    back in order the limbs form an X (only the middle labels were swapped); otherwise everything from
-    the middle down sits on the wrong side (the whole limb's labels were swapped). Returns the landmark
-    pairs to exchange.
-    """
-    from data_schema.skeleton import JOINT_INDEX as J
-
-    out = []
-    for (ra, la), (rm, lm), (re, le), middle_pair, below in _LIMB_PAIRS:
-        axis = joints[J[la]] - joints[J[ra]]
-        n = np.linalg.norm(axis)
-        if n == 0:
-            continue
-        axis /= n
-        middle = np.dot(joints[J[lm]] - joints[J[rm]], axis)
-        end = np.dot(joints[J[le]] - joints[J[re]], axis)
-        if middle < 0:
-            out.append(middle_pair)
-            if end < 0:
-                out.extend(below)
-    return out
+                   refined=True, no_data=no_data, seconds=o.seconds + time.perf_counter() - ts)
 
 
 def repair_crossed_limbs(o: OptionOutcome, template: Template, scan: Scan, opts: PipelineOptions,
@@ -496,8 +509,8 @@ def repair_crossed_limbs(o: OptionOutcome, template: Template, scan: Scan, opts:
     for a, b in pairs:
         ia, ib = LANDMARK_INDEX[a], LANDMARK_INDEX[b]
         pts[[ia, ib]] = pts[[ib, ia]]
-    posture = fitting.fit_posture(template, scan, pts, **(opts.posture if settings is None else settings))
-    d = float(fitting.shape_distance(posture.vertices, scan.vertices))
+    posture, missing = _fit_posture_partial(template, scan, pts, opts.posture if settings is None else settings, opts)
+    d = _posture_distance(posture, template, scan, missing, opts)
     names = ", ".join(f"{a}/{b}" for a, b in pairs)
     # Crossed limbs are not a human posture, so the uncrossed refit is kept unless it fits clearly
     # worse (on FAUST a crossed fit can score a slightly smaller distance: 16.7 vs 17.3 mm).
@@ -505,7 +518,8 @@ def repair_crossed_limbs(o: OptionOutcome, template: Template, scan: Scan, opts:
         log.info("option %d: limbs crossed; exchanged %s (posture distance %.1f -> %.1f mm)",
                  o.index, names, 1000 * o.posture_distance, 1000 * d)
         return replace(o, predicted=pts, landmarks=np.asarray(posture.vertices)[template.landmark_ids],
-                       posture=posture, posture_distance=d, seconds=o.seconds + time.perf_counter() - ts,
+                       posture=posture, posture_distance=d, missing=missing,
+                       seconds=o.seconds + time.perf_counter() - ts,
                        note=f"repaired: the posture crossed limbs; labels {names} exchanged")
     return replace(o, seconds=o.seconds + time.perf_counter() - ts,
                    note=f"posture crosses limbs ({names}); exchanging the labels did not help")
@@ -535,6 +549,10 @@ def assess(outcomes: list[OptionOutcome], chosen: int, opts: PipelineOptions) ->
                    if a not in active and not a.startswith("shape_bound")]
     for name in active:
         flags.append(f"posture limit active: {name}")
+    no_data = 0.0 if best.no_data is None else float(np.mean(best.no_data))
+    if no_data > opts.flag_no_data or set(best.missing) & set(TIP_LANDMARKS):
+        lost = f"; landmarks missing: {', '.join(best.missing)}" if best.missing else ""
+        flags.append(f"partial scan: no data under {100 * no_data:.1f}% of the template{lost}")
     # The runner-up that faces another way (a front/back or left/right confusion), compared after the
     # posture-and-shape stage, which every surviving option had.
     others = [o for o in outcomes if o.index != chosen and np.isfinite(o.screen_distance)
