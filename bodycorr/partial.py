@@ -45,7 +45,11 @@ MISSING_REGION_M = 0.08
 
 
 def rims(vertices: np.ndarray, faces: np.ndarray) -> list[tuple[np.ndarray, float]]:
-    """The closed loops of open edges of a mesh: ``[(vertex ids, perimeter in the mesh's units)]``."""
+    """The closed loops of open edges of a mesh: ``[(vertex ids, perimeter in the mesh's units)]``.
+
+    The loops are the connected components of the open edges (scipy); trimesh's ``outline`` would build
+    a path object with its own vertex handling for what is two arrays here.
+    """
     v = np.asarray(vertices, float)
     e = open_edges(faces)
     if len(e) == 0:
