@@ -40,6 +40,14 @@ from .surface import open_edges, scan_arrays
 
 log = logging.getLogger(__name__)
 
+#: Within this many degrees of the head limit the augmented-Lagrangian solution is polished with SLSQP
+#: (which lands on an active constraint exactly; the augmented Lagrangian only approaches it).
+HEAD_POLISH_MARGIN_DEGREES = 30.0
+#: E_nn stops when fewer template points than this pass the normal gate (no posture information left).
+MIN_GATED_POINTS = 10
+#: E_nn rounds stop when the energy changes by less than this fraction.
+NN_ROUND_TOL = 5e-3
+
 #: Energies are handed to the solvers in cm^2 (meters^2 * 1e4) so that they are O(1).
 _E_SCALE = 1e4
 _HEAD_BONE = 2
@@ -330,7 +338,8 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = DEFAULT_LIMIT
     def solve(fun, x0, maxeval):
         sol = minimize(fun, x0, lower=lo, upper=hi, inequalities=cons, algorithm=algorithm,
                        maxeval=maxeval, ftol_rel=ftol_rel)
-        if cons and algorithm != "LD_SLSQP" and max(head_angle(x0), head_angle(sol.x)) > limits.max_head_angle - 30.0:
+        near_limit = limits.max_head_angle - HEAD_POLISH_MARGIN_DEGREES
+        if cons and algorithm != "LD_SLSQP" and max(head_angle(x0), head_angle(sol.x)) > near_limit:
             # The head limit is (nearly) active: an augmented Lagrangian only approaches the
             # boundary from inside; SLSQP lands on it exactly. Polish from the best x.
             pol = minimize(fun, sol.x, lower=lo, upper=hi, inequalities=cons, algorithm="LD_SLSQP",
@@ -371,7 +380,7 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = DEFAULT_LIMIT
         keep = normal_gate(pn, sn[nn], normal_angle)
         if trim:  # no data where the nearest scan vertex is on the rim of a hole or cut
             keep &= ~rim[nn]
-        if keep.sum() < 10:
+        if keep.sum() < MIN_GATED_POINTS:
             log.warning("posture: only %d template points pass the normal gate; stopping E_nn", keep.sum())
             break
         k = sub[keep]
@@ -385,7 +394,7 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = DEFAULT_LIMIT
         r = terms[0][0].points(sk.forward_kinematics(x, prob.JT)) - terms[0][1]
         e = float(np.mean(np.einsum("ij,ij->i", r, r)))
         energies["nearest"].append(e)
-        if prev is not None and abs(prev - e) <= 5e-3 * prev:
+        if prev is not None and abs(prev - e) <= NN_ROUND_TOL * prev:
             break
         prev = e
     timings["nearest"] = time.perf_counter() - t0

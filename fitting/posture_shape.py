@@ -34,7 +34,7 @@ from . import skeleton as sk
 from ._nlopt import minimize
 from .energies import NORMAL_GATE_DEGREES, normal_gate, skinned_points_energy
 from .posture import (_E_SCALE, DEFAULT_LIMITS, PostureFit, PostureLimits, _as_landmarks, _PostureProblem,
-                      head_angle,
+                      MIN_GATED_POINTS, head_angle,
                       solver_limits)
 from .surface import SurfaceQuery, scan_arrays
 
@@ -199,7 +199,7 @@ def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | No
             keep &= ~hit.on_boundary
         _, back = cKDTree(posed).query(sv[scan_sub])
         keep_b = np.einsum("ij,ij->i", pn[back], sn[scan_sub]) >= cos_gate
-        if keep.sum() < 10:
+        if keep.sum() < MIN_GATED_POINTS:
             break
         ids = np.concatenate([sub[keep], back[keep_b], lid])
         tgt = np.concatenate([hit.points[keep], sv[scan_sub][keep_b], lm])

@@ -127,6 +127,10 @@ def preconditioned_cg(K: sp.spmatrix, B: np.ndarray, X0: np.ndarray, preconditio
     return X, max_iterations, bool(np.all(np.linalg.norm(R, axis=0) <= target))
 
 
+#: Unknowns per vertex and output coordinate: the 4 entries of one row of the vertex's 3x4 affine.
+_BLOCK = 4
+
+
 class BlockPattern:
     """The (4n, 4n) matrices of the dense stage, as 4x4 blocks on the template's mesh graph.
 
@@ -173,8 +177,10 @@ class BlockPattern:
 
     def sum_blocks(self, at: np.ndarray, blocks: np.ndarray) -> np.ndarray:
         """The blocks (k, 4, 4) summed into the pattern: (len(self), 4, 4)."""
-        flat = (np.asarray(at, np.int64)[:, None] * 16 + np.arange(16)).ravel()
-        return np.bincount(flat, weights=np.asarray(blocks, float).ravel(), minlength=16 * len(self)).reshape(-1, 4, 4)
+        size = _BLOCK * _BLOCK
+        flat = (np.asarray(at, np.int64)[:, None] * size + np.arange(size)).ravel()
+        weights = np.asarray(blocks, float).ravel()
+        return np.bincount(flat, weights=weights, minlength=size * len(self)).reshape(-1, _BLOCK, _BLOCK)
 
     def smoothness(self) -> np.ndarray:
         """The blocks of :func:`~fitting.energies.E_smooth`: ``Laplacian (x) I_4``."""
