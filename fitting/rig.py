@@ -26,6 +26,22 @@ from data_schema.template import Template
 
 log = logging.getLogger(__name__)
 
+# The first guess of the joints (:func:`anatomical_joints`): fractions along segments between landmarks,
+# adult proportions (the segment named first is the one the fraction is of).
+#: pelvis above the crotch and spine, of crotch -> shoulders' middle
+PELVIS_UP, SPINE_UP = 0.12, 0.50
+#: neck above the shoulders' middle, of shoulders -> head top; head joint below the top, of head -> shoulders
+NECK_TO_HEAD, HEAD_TO_SHOULDERS = 0.05, 0.06
+#: each hip from the pelvis, of the shoulder width
+HIP_LATERAL = 0.21
+#: ankle from the heel, of heel -> toe and of heel -> knee; toe joint back from the toe tip, of toe -> heel
+ANKLE_TO_TOE, ANKLE_TO_KNEE, TOE_TO_HEEL = 0.22, 0.14, 0.12
+#: hand joint back from the fingertip, of hand -> elbow
+HAND_TO_ELBOW = 0.06
+# Moving them inside (:func:`place_joints`), as fractions of the torso length (pelvis -> neck):
+#: how far a trunk / limb cross-section may lie from the first guess, the deepest a shoulder goes in
+TRUNK_SECTION_REACH, LIMB_SECTION_REACH, SHOULDER_MAX_DEPTH = 0.45, 0.12, 0.09
+
 
 def anatomical_joints(landmarks: np.ndarray) -> np.ndarray:
     """A first guess of the 18 joints as affine combinations of the 14 landmarks (on the surface
@@ -37,21 +53,21 @@ def anatomical_joints(landmarks: np.ndarray) -> np.ndarray:
     up = ms - crotch
     lat = ls - rs                     # towards the subject's left
     out = np.zeros((N_JOINTS, 3))
-    out[J["pelvis"]] = crotch + 0.12 * up
-    out[J["spine"]] = crotch + 0.50 * up
-    out[J["neck"]] = ms + 0.05 * (head - ms)
-    out[J["head"]] = head + 0.06 * (ms - head)
-    out[J["r_hip"]] = out[J["pelvis"]] - 0.21 * lat
-    out[J["l_hip"]] = out[J["pelvis"]] + 0.21 * lat
+    out[J["pelvis"]] = crotch + PELVIS_UP * up
+    out[J["spine"]] = crotch + SPINE_UP * up
+    out[J["neck"]] = ms + NECK_TO_HEAD * (head - ms)
+    out[J["head"]] = head + HEAD_TO_SHOULDERS * (ms - head)
+    out[J["r_hip"]] = out[J["pelvis"]] - HIP_LATERAL * lat
+    out[J["l_hip"]] = out[J["pelvis"]] + HIP_LATERAL * lat
     for side in ("r", "l"):
         knee, heel, toe = p[L[f"{side}_knee"]], p[L[f"{side}_heel"]], p[L[f"{side}_toe"]]
         out[J[f"{side}_knee"]] = knee
-        out[J[f"{side}_ankle"]] = heel + 0.22 * (toe - heel) + 0.14 * (knee - heel)
-        out[J[f"{side}_toe"]] = toe + 0.12 * (heel - toe)
+        out[J[f"{side}_ankle"]] = heel + ANKLE_TO_TOE * (toe - heel) + ANKLE_TO_KNEE * (knee - heel)
+        out[J[f"{side}_toe"]] = toe + TOE_TO_HEEL * (heel - toe)
         sh, el, ha = p[L[f"{side}_shoulder"]], p[L[f"{side}_elbow"]], p[L[f"{side}_hand"]]
         out[J[f"{side}_shoulder"]] = sh
         out[J[f"{side}_elbow"]] = el
-        out[J[f"{side}_hand"]] = ha + 0.06 * (el - ha)
+        out[J[f"{side}_hand"]] = ha + HAND_TO_ELBOW * (el - ha)
     return out
 
 
@@ -115,7 +131,7 @@ def place_joints(vertices: np.ndarray, faces: np.ndarray, landmark_ids: np.ndarr
     size = float(np.linalg.norm(torso))
     # Torso joints: centroid of the horizontal (torso-normal) cross-section of the trunk.
     for name in ("pelvis", "spine", "neck"):
-        c = _section_centroid(mesh, g[J[name]], torso, radius=0.45 * size)
+        c = _section_centroid(mesh, g[J[name]], torso, radius=TRUNK_SECTION_REACH * size)
         if c is not None:
             out[J[name]] = c
     # Hips: keep their lateral and vertical place, take the pelvis's front-back depth.
@@ -131,10 +147,10 @@ def place_joints(vertices: np.ndarray, faces: np.ndarray, landmark_ids: np.ndarr
         "head": ("neck", "head"),
     }
     for name, (a, b) in limb.items():
-        c = _section_centroid(mesh, g[J[name]], g[J[b]] - g[J[a]], radius=0.12 * size)
+        c = _section_centroid(mesh, g[J[name]], g[J[b]] - g[J[a]], radius=LIMB_SECTION_REACH * size)
         out[J[name]] = c if c is not None else _medial(mesh, g[J[name]])
     for name in ("r_shoulder", "l_shoulder"):
-        out[J[name]] = _medial(mesh, g[J[name]], max_depth=0.09 * size)
+        out[J[name]] = _medial(mesh, g[J[name]], max_depth=SHOULDER_MAX_DEPTH * size)
     return out
 
 
