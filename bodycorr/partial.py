@@ -11,7 +11,7 @@ A fit can follow such a scan only where it has data (``PipelineOptions.trim_rims
 term of :mod:`fitting`, the missing landmarks left out: :func:`posture_settings`, :func:`left_out`).
 It is not the default: on FAUST bodies cut that way the pull onto the cut, and the landmark on it, tell
 the fit where the limb ends, and without them the remaining surface fitted worse. By default a missing
-tip only loses the extra weight of a precise one (``bodycorr.pipeline.tip_weights``).
+tip only loses the extra weight of a precise one (:func:`tip_weights`).
 """
 from __future__ import annotations
 
@@ -91,6 +91,16 @@ def missing_landmarks(vertices: np.ndarray, faces: np.ndarray, landmarks: np.nda
     return tuple(n for n in LANDMARK_NAMES if n in missing)
 
 
+def tip_weights(tip: float, other: float, missing=(), trim: bool = False) -> np.ndarray:
+    """(14,) weights: ``tip`` for :data:`TIPS`, ``other`` for the rest; a ``missing`` landmark
+    (at a rim of the scan, :func:`missing_landmarks`: not where the body part is, only
+    where the scan of it ends) gets ``other``, or 0 in a ``trim`` fit."""
+    w = np.full(len(LANDMARK_INDEX), float(other))
+    w[[LANDMARK_INDEX[n] for n in TIPS]] = tip
+    w[[LANDMARK_INDEX[n] for n in missing]] = 0.0 if trim else other
+    return w
+
+
 def presence(missing) -> np.ndarray:
     """(14,) 1.0 for a landmark the scan has, 0.0 for a missing one (a weight factor for the fits)."""
     w = np.ones(len(LANDMARK_NAMES))
@@ -153,6 +163,6 @@ def no_data_regions(mask: np.ndarray, weights: np.ndarray) -> dict[str, float]:
     return dict(sorted(share.items(), key=lambda kv: -kv[1]))
 
 
-__all__ = ["rims", "missing_landmarks", "presence", "posture_settings", "left_out", "no_data_vertices",
+__all__ = ["rims", "missing_landmarks", "tip_weights", "presence", "posture_settings", "left_out", "no_data_vertices",
            "missing_regions", "no_data_regions",
            "LARGE_RIM_M", "AT_RIM_M", "TIP_AT_RIM_M", "TIPS", "NO_DATA_M", "MISSING_REGION_M"]

@@ -30,6 +30,7 @@ from data_schema.template import Template
 from . import partial
 from .human import check_human  # the human check shared by every command (kept importable from here)
 from .limbs import crossed_limbs
+from .partial import tip_weights
 
 log = logging.getLogger(__name__)
 
@@ -37,18 +38,9 @@ log = logging.getLogger(__name__)
 #: The landmarks the model predicts to a few millimetres (FAUST, 50 scans: hands 3.4 / 4.0 mm, heels 3.5 /
 #: 4.3, toes 1.9 / 1.7, where the joints lie 24-43 mm off): they may pull on the fit harder than the rest.
 TIP_LANDMARKS = partial.TIPS
-
-
-def tip_weights(tip: float, other: float, missing=(), trim: bool = False) -> np.ndarray:
-    """(14,) weights: ``tip`` for :data:`TIP_LANDMARKS`, ``other`` for the rest; a ``missing`` landmark
-    (at a rim of the scan, :func:`bodycorr.partial.missing_landmarks`: not where the body part is, only
-    where the scan of it ends) gets ``other``, or 0 in a ``trim`` fit."""
-    from data_schema.landmarks import LANDMARK_INDEX
-
-    w = np.full(len(LANDMARK_INDEX), float(other))
-    w[[LANDMARK_INDEX[n] for n in TIP_LANDMARKS]] = tip
-    w[[LANDMARK_INDEX[n] for n in missing]] = 0.0 if trim else other
-    return w
+#: Confidence: full at this many mirror margins between the choice and its best rival facing another way;
+#: without any rival fitted, or with a shape distance above ``flag_distance``, at most these.
+CONFIDENT_MARGINS, UNKNOWN_CONFIDENCE, BAD_FIT_CONFIDENCE = 4.0, 0.5, 0.1
 
 
 #: The posture fit that screens every landmark option (keyword arguments of ``fitting.fit_posture``): a
@@ -365,7 +357,7 @@ def correspond(scan, template: Template | None = None, model=None,
 
 def predict_options(scan: Scan, model, opts: PipelineOptions) -> list:
     """The landmark model's options, best-ranked first, at most ``opts.max_options``."""
-    predicted = list(model.predict(scan))[: max(1, min(8, opts.max_options))]
+    predicted = list(model.predict(scan))[: max(1, opts.max_options)]
     if not predicted:
         raise NotHumanError("no landmark option could be predicted", path=scan.path,
                             hint="is this a scan of one whole human body?")
@@ -560,16 +552,16 @@ def assess(outcomes: list[OptionOutcome], chosen: int, opts: PipelineOptions) ->
     if others:
         rival = min(others, key=lambda o: o.screen_distance)
         margin = (rival.screen_distance - best.screen_distance) / max(best.screen_distance, 1e-9)
-        confidence = float(np.clip(margin / (4 * opts.mirror_margin), 0.0, 1.0))
+        confidence = float(np.clip(margin / (CONFIDENT_MARGINS * opts.mirror_margin), 0.0, 1.0))
         if margin < opts.mirror_margin:
             flags.append(f"ambiguous orientation: option {rival.index} facing the other way fits almost as well "
                          f"({1000 * rival.screen_distance:.1f} vs {1000 * best.screen_distance:.1f} mm)")
     else:
         # Every differently-facing option was pruned after posture fitting: a clear choice.
         pruned_rivals = [o for o in outcomes if o.index != chosen and np.dot(o.facing, best.facing) < 0.0]
-        confidence = 1.0 if pruned_rivals else 0.5
+        confidence = 1.0 if pruned_rivals else UNKNOWN_CONFIDENCE
     if best.shape_distance > opts.flag_distance:
-        confidence = min(confidence, 0.1)
+        confidence = min(confidence, BAD_FIT_CONFIDENCE)
     return confidence, flags
 
 
