@@ -37,15 +37,13 @@ body, samples); aligning a body to the model before projecting it is the applica
 from __future__ import annotations
 
 import json
-import zipfile
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_path
-from .errors import MissingFileError, SchemaError
+from .errors import InputError, SchemaError
+from .npz_files import reading_npz, write_npz
 from .schemas import validate
 
 BODY_MODEL_FORMAT = "bodycorr-body-model"
@@ -164,38 +162,29 @@ def save_body_model(model: BodyModel, path: str | Path) -> Path:
               "faces": model.faces}
     if model.training_coefficients is not None:
         arrays["training_coefficients"] = model.training_coefficients
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as fh:  # a file object: numpy would add ".npz" to a name without it
-            np.savez_compressed(fh, header=np.array(json.dumps(header)), **arrays)
-    return path
+    return write_npz(path, header, **arrays)
 
 
 def is_body_model_file(path: str | Path) -> bool:
     """True if ``path`` is a file whose header names the body model format (any version)."""
     try:
-        with np.load(path, allow_pickle=False) as z:
+        with reading_npz(path, "body model") as z:
             header = json.loads(str(z["header"]))
-        return isinstance(header, dict) and header.get("format") == BODY_MODEL_FORMAT
-    except Exception:  # noqa: BLE001 -- anything unreadable is simply not a body model
+    except InputError:  # missing, not a file, or not a readable NPZ with a JSON header: not a body model
         return False
+    return isinstance(header, dict) and header.get("format") == BODY_MODEL_FORMAT
 
 
 def load_body_model(path: str | Path) -> BodyModel:
     """Read a body model written by :func:`save_body_model` (SchemaError / MissingFileError otherwise)."""
     path = Path(path)
-    if not path.is_file():
-        raise MissingFileError("body model file not found" if not path.exists() else "is not a file", path=path,
-                               hint="give a model written by 'bodycorr model build'")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            text = str(z["header"])
-            if len(text) > MAX_HEADER_BYTES:
-                raise ValueError("header too large")
-            header = json.loads(text)
-            arrays = {k: z[k] for k in ("mean", "components", "explained_variance", "faces")}
-            tc = z["training_coefficients"] if "training_coefficients" in z.files else None
-    except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as e:
-        raise SchemaError(f"not a bodycorr body model file ({type(e).__name__})", path=path) from None
+    with reading_npz(path, "body model", hint="give a model written by 'bodycorr model build'") as z:
+        text = str(z["header"])
+        if len(text) > MAX_HEADER_BYTES:
+            raise ValueError("header too large")
+        header = json.loads(text)
+        arrays = {k: z[k] for k in ("mean", "components", "explained_variance", "faces")}
+        tc = z["training_coefficients"] if "training_coefficients" in z.files else None
     if not isinstance(header, dict) or header.get("format") != BODY_MODEL_FORMAT:
         raise SchemaError("not a bodycorr body model file (wrong format name)", path=path,
                           hint="give a model written by 'bodycorr model build'")
