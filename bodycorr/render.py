@@ -34,6 +34,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from data_schema.atomic import atomic_path
+from data_schema.mesh import face_normals
 
 log = logging.getLogger(__name__)
 
@@ -229,7 +230,7 @@ def _mesh_polygons(layer: MeshLayer, basis: np.ndarray, max_faces: int, cache: d
     if len(v) == 0 or len(f) == 0:
         return None
     tri = v[f]                                        # (m, 3, 3)
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n = face_normals(v, f, normalize=False)
     nn = np.linalg.norm(n, axis=1)
     keep = nn > 0
     tri, n, nn, f = tri[keep], n[keep], nn[keep], f[keep]

@@ -1,5 +1,5 @@
-"""Geometry of triangle meshes shared by the loader, the human check, the geodesics, the fit quality and
-the synthetic population.
+"""Geometry of triangle meshes shared by the loader, the human check, the geodesics, the surface queries,
+the fit quality, the renderer and the synthetic population.
 
 Written with numpy over arrays rather than through :class:`trimesh.Trimesh` (whose
 ``area_faces`` and ``volume`` compute the same) so that callers holding plain arrays need not build
@@ -10,11 +10,24 @@ from __future__ import annotations
 import numpy as np
 
 
-def triangle_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area (m,) of each triangle of vertices (n, 3) and faces (m, 3), in the square of the vertices' unit."""
+def face_normals(vertices: np.ndarray, faces: np.ndarray, normalize: bool = True) -> np.ndarray:
+    """Normals (m, 3) of the triangles of vertices (n, 3) and faces (m, 3), wound right-handed.
+
+    Unit vectors (zero-area faces get a zero vector); with ``normalize=False`` the sides' cross product,
+    whose length is twice the face's area (what area-weighted vertex normals sum).
+    """
     v = np.asarray(vertices, dtype=float)
     f = np.asarray(faces, dtype=np.int64)
-    return 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    if not normalize:
+        return n
+    length = np.linalg.norm(n, axis=1, keepdims=True)
+    return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+
+
+def triangle_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area (m,) of each triangle of vertices (n, 3) and faces (m, 3), in the square of the vertices' unit."""
+    return 0.5 * np.linalg.norm(face_normals(vertices, faces, normalize=False), axis=1)
 
 
 def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
@@ -25,4 +38,4 @@ def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
     return float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0)
 
 
-__all__ = ["triangle_areas", "signed_volume"]
+__all__ = ["face_normals", "triangle_areas", "signed_volume"]

@@ -16,7 +16,7 @@ import numpy as np
 
 from .errors import (CorruptFileError, EmptyMeshError, InputError, MissingFileError, NonFiniteError,
                      PointCloudError, UnitsError, UnsupportedFormatError)
-from .mesh import signed_volume, triangle_areas
+from .mesh import face_normals, signed_volume, triangle_areas
 from .units import HUMAN_EXTENT_M, UNIT_SCALE, detect_units, normalize_units
 
 log = logging.getLogger(__name__)
@@ -76,7 +76,7 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Area-weighted unit vertex normals (zero-area neighbourhoods get +y)."""
     v = np.asarray(vertices, dtype=float)
     f = np.asarray(faces, dtype=np.int64)
-    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    fn = face_normals(v, f, normalize=False)  # length twice the area: the weights
     n = np.zeros_like(v)
     for k in range(3):
         np.add.at(n, f[:, k], fn)

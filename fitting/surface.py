@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from data_schema.mesh import face_normals  # re-exported: fitting.quality and callers import it from here
 from data_schema.scan import vertex_normals
 
 #: Nearest vertices whose incident faces are the candidates of one query.
@@ -36,15 +37,6 @@ class SurfaceHits:
     normals: np.ndarray     # (k, 3) unit normals there (vertex normals interpolated)
     distances: np.ndarray   # (k,) distance from each query to its point
     on_boundary: np.ndarray  # (k,) the point lies on an open edge of the mesh (the rim of a hole or a cut)
-
-
-def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Unit face normals (m, 3); zero-area faces get a zero vector."""
-    v = np.asarray(vertices, float)
-    f = np.asarray(faces, np.int64)
-    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    length = np.linalg.norm(n, axis=1, keepdims=True)
-    return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
 
 
 def open_edges(faces: np.ndarray) -> np.ndarray:
