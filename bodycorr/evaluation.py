@@ -19,6 +19,25 @@ import numpy as np
 
 from data_schema.atomic import write_json
 
+#: The error levels (m) whose shares of vertices the field reports beside the mean ("under 5 cm",
+#: "under 10 cm"); the summary's keys name them.
+NEAR_ERROR_M = 0.05
+FAR_ERROR_M = 0.10
+#: A scan's correspondence error (cm) under this counts as a success (the success definition below).
+SUCCESS_ERROR_CM = 5.0
+#: Without ground-truth correspondence, a shape distance (mm) under this counts as a success instead.
+SUCCESS_SHAPE_DISTANCE_MM = 10.0
+#: The automatic choice is the best of the options when its mean landmark error is within this (m) of
+#: the best's: the chosen option is read from two places of landmarks.json, so may differ in the last bits.
+TIE_TOLERANCE_M = 1e-9
+#: Scans listed in the Markdown table of the worst, and worst fit pictures copied beside the report.
+WORST_IN_TABLE = 5
+WORST_PICTURES = 3
+#: The plots: resolution (dots per inch), bins of the histograms, width of a landmark's bar (two per landmark).
+PLOT_DPI = 100
+HISTOGRAM_BINS = 20
+BAR_WIDTH = 0.4
+
 
 def closest_surface_points(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray):
     """Closest point of a triangle mesh to each query point: ``(face_ids, bary, distance)``."""
@@ -62,7 +81,8 @@ class ErrorSummary:
         e = np.asarray(errors_m, float).ravel()
         if e.size == 0:
             return cls(float("nan"), float("nan"), float("nan"), 0)
-        return cls(float(100 * e.mean()), float(np.mean(e < 0.05)), float(np.mean(e < 0.10)), int(e.size))
+        return cls(float(100 * e.mean()), float(np.mean(e < NEAR_ERROR_M)), float(np.mean(e < FAR_ERROR_M)),
+                   int(e.size))
 
     def as_dict(self) -> dict:
         return {"mean_cm": self.mean_cm, "under_5cm": self.under_5cm, "under_10cm": self.under_10cm, "n": self.n}
@@ -100,10 +120,11 @@ def evaluation_pairs(items: list) -> dict[str, list[tuple[int, int]]]:
 SUCCESS_DEFINITION = (
     "A scan is a success when its chosen landmark option is not mirrored (its predicted landmarks are "
     "closer to the ground-truth landmarks than to their left/right-swapped counterparts, by mean distance) "
-    "AND its correspondence error is under 5 cm: the mean over its ground-truth vertices of the error "
+    f"AND its correspondence error is under {SUCCESS_ERROR_CM:g} cm: the mean over its ground-truth vertices "
+    "of the error "
     "against a known dense map, or, for sets with vertex-index ground truth, the mean of its inter-subject "
     "pair errors (intra-subject when the set has one subject). Without any ground-truth correspondence, "
-    "the second condition is a shape distance under 1 cm."
+    f"the second condition is a shape distance under {SUCCESS_SHAPE_DISTANCE_MM / 10:g} cm."
 )
 
 
@@ -194,7 +215,8 @@ def evaluate_results(db, results: dict, faces: np.ndarray, gt_stride: int = 1, p
         row.update(status=report.get("status"), flagged=bool(report.get("flagged")), flags=report.get("flags", []),
                    shape_distance_mm=1000 * float(report["shape_distance_m"]),
                    landmark_error_mm=float(1000 * e_auto.mean()), best_landmark_error_mm=float(1000 * e_best.mean()),
-                   auto_is_best=bool(e_auto.mean() <= e_best.mean() + 1e-9), mirrored=is_mirrored(chosen_lm, truth),
+                   auto_is_best=bool(e_auto.mean() <= e_best.mean() + TIE_TOLERANCE_M),
+                   mirrored=is_mirrored(chosen_lm, truth),
                    seconds=report.get("timings", {}).get("total"))
         if isinstance(report.get("quality"), dict):
             row["quality"] = report["quality"]
@@ -251,7 +273,8 @@ def evaluate_results(db, results: dict, faces: np.ndarray, gt_stride: int = 1, p
             err_cm = row["correspondence"]["mean_cm"]
         else:
             err_cm = row.get("inter_pair_error_cm", row.get("intra_pair_error_cm"))
-        ok_corr = (err_cm < 5.0) if err_cm is not None else (row["shape_distance_mm"] < 10.0)
+        ok_corr = (err_cm < SUCCESS_ERROR_CM) if err_cm is not None \
+            else (row["shape_distance_mm"] < SUCCESS_SHAPE_DISTANCE_MM)
         row["success"] = bool(ok_corr and not row["mirrored"])
 
     def table(errs):
@@ -373,7 +396,8 @@ def markdown_report(metrics: dict, title: str = "bodycorr evaluation") -> str:
         for name, a in s["landmarks_from_fit"].items():
             lines.append(f"| {name} | {a['mean_mm']:.1f} | {a['std_mm']:.1f} | {a['max_mm']:.1f} |")
     lines += ["", "## Success", "", s["success_definition"], ""]
-    worst = sorted([r for r in metrics["items"] if "shape_distance_mm" in r], key=lambda r: -r["shape_distance_mm"])[:5]
+    worst = sorted([r for r in metrics["items"] if "shape_distance_mm" in r],
+                   key=lambda r: -r["shape_distance_mm"])[:WORST_IN_TABLE]
     if worst:
         lines += ["## Worst scans by shape distance", "",
                   "| scan | shape distance (mm) | landmark error (mm) | mirrored | flagged | success |",
@@ -443,35 +467,37 @@ def write_plots(metrics: dict, out_root: Path, results_dir: Path) -> list[Path]:
     if s.get("landmarks_auto"):
         fig, ax = plt.subplots(figsize=(9, 3.5))
         x = np.arange(len(LANDMARK_NAMES))
-        ax.bar(x - 0.2, [s["landmarks_auto"][n]["mean_mm"] for n in LANDMARK_NAMES], 0.4, label="automatic choice")
-        ax.bar(x + 0.2, [s["landmarks_best_of_8"][n]["mean_mm"] for n in LANDMARK_NAMES], 0.4, label="best of 8")
+        ax.bar(x - BAR_WIDTH / 2, [s["landmarks_auto"][n]["mean_mm"] for n in LANDMARK_NAMES], BAR_WIDTH,
+               label="automatic choice")
+        ax.bar(x + BAR_WIDTH / 2, [s["landmarks_best_of_8"][n]["mean_mm"] for n in LANDMARK_NAMES], BAR_WIDTH,
+               label="best of 8")
         ax.set_xticks(x, LANDMARK_NAMES, rotation=45, ha="right")
         ax.set_ylabel("mean error (mm)")
         ax.legend()
         fig.tight_layout()
         p = out_root / "landmark_errors.png"
-        fig.savefig(p, dpi=100)
+        fig.savefig(p, dpi=PLOT_DPI)
         plt.close(fig)
         paths.append(p)
     rows = [r for r in metrics["items"] if "shape_distance_mm" in r]
     if rows:
         fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
-        axes[0].hist([r["shape_distance_mm"] for r in rows], bins=20)
+        axes[0].hist([r["shape_distance_mm"] for r in rows], bins=HISTOGRAM_BINS)
         axes[0].set_xlabel("shape distance (mm)")
         corr = [r.get("inter_pair_error_cm",
                       r.get("intra_pair_error_cm", (r.get("correspondence") or {}).get("mean_cm"))) for r in rows]
         corr = [c for c in corr if c is not None]
         if corr:
-            axes[1].hist(corr, bins=20)
+            axes[1].hist(corr, bins=HISTOGRAM_BINS)
             axes[1].set_xlabel("correspondence error per scan (cm)")
         for ax in axes:
             ax.set_ylabel("scans")
         fig.tight_layout()
         p = out_root / "error_histograms.png"
-        fig.savefig(p, dpi=100)
+        fig.savefig(p, dpi=PLOT_DPI)
         plt.close(fig)
         paths.append(p)
-        for k, r in enumerate(sorted(rows, key=lambda r: -r["shape_distance_mm"])[:3]):
+        for k, r in enumerate(sorted(rows, key=lambda r: -r["shape_distance_mm"])[:WORST_PICTURES]):
             src = results_dir / r["id"] / "fit.png"
             if src.is_file():
                 dst = out_root / f"worst_{k + 1}_{r['id']}.png"

@@ -22,6 +22,17 @@ from data_schema.landmarks import as_dict
 from data_schema.result import write_result
 from data_schema.result_folder import read_report, writing
 
+#: fit.png: predicted landmarks green and larger, ground truth red and smaller, so both show where they
+#: coincide.
+PREDICTED_COLOR, PREDICTED_SIZE = (0.1, 0.7, 0.1), 25
+TRUTH_COLOR, TRUTH_SIZE = (0.85, 0.1, 0.1), 18
+#: fit.png: scan grey-blue, posture fit skin-toned, shape fit light blue, to tell the three panels apart.
+SCAN_COLOR = (0.75, 0.75, 0.8)
+POSTURE_COLOR = (0.85, 0.7, 0.55)
+SHAPE_COLOR = (0.55, 0.7, 0.85)
+#: Decimals of the timings in report.json (milliseconds: finer is noise).
+TIMING_DECIMALS = 3
+
 
 def write_ply(path: Path, vertices, faces) -> None:
     """A PLY mesh written atomically."""
@@ -39,14 +50,14 @@ def draw_fit(path, scan, landmarks, template_faces, posed, fitted, title: str = 
     from .render import MeshLayer, Panel, PointLayer, frame_from_landmarks, render_panels
 
     up, front = frame_from_landmarks(landmarks)
-    pts = [PointLayer(landmarks, color=(0.1, 0.7, 0.1), size=25)]
+    pts = [PointLayer(landmarks, color=PREDICTED_COLOR, size=PREDICTED_SIZE)]
     if truth is not None:
-        pts.append(PointLayer(truth, color=(0.85, 0.1, 0.1), size=18))
+        pts.append(PointLayer(truth, color=TRUTH_COLOR, size=TRUTH_SIZE))
     panels = [
-        Panel((MeshLayer(scan.vertices, scan.faces, (0.75, 0.75, 0.8)), *pts), title="scan + landmarks",
+        Panel((MeshLayer(scan.vertices, scan.faces, SCAN_COLOR), *pts), title="scan + landmarks",
               up=up, front=front),
-        Panel((MeshLayer(posed, template_faces, (0.85, 0.7, 0.55)), pts[0]), title="posture fit", up=up, front=front),
-        Panel((MeshLayer(fitted, template_faces, (0.55, 0.7, 0.85)),), title="shape fit", up=up, front=front),
+        Panel((MeshLayer(posed, template_faces, POSTURE_COLOR), pts[0]), title="posture fit", up=up, front=front),
+        Panel((MeshLayer(fitted, template_faces, SHAPE_COLOR),), title="shape fit", up=up, front=front),
     ]
     return render_panels(panels, path, title=title or None)
 
@@ -87,7 +98,7 @@ def write_correspondence(result, out_dir, picture: bool = True, overwrite: bool 
             draw_fit(tmp / "fit.png", scan, best.predicted, template.faces, posture.vertices, shape.vertices,
                      title=f"{Path(scan.path).name or 'scan'}: option {result.chosen}, shape distance "
                            f"{1000 * best.shape_distance:.1f} mm" + ("  [FLAGGED]" if result.flagged else ""))
-        report["timings"]["outputs"] = round(time.perf_counter() - t0, 3)
+        report["timings"]["outputs"] = round(time.perf_counter() - t0, TIMING_DECIMALS)
         report["timings_s"] = report["timings"]
         write_result(tmp, corr, report)
         written = read_report(tmp)  # what readers will get, checked before the folder is published
