@@ -22,9 +22,9 @@ from .units import HUMAN_EXTENT_M, UNIT_SCALE, detect_units, normalize_units
 log = logging.getLogger(__name__)
 
 #: The scan files bodycorr reads (the one list: the commands, the batch and the viewer use it).
-SCAN_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".glb", ".gltf", ".xyz")
+SCAN_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".glb", ".gltf", ".xyz", ".pcd")
 #: How the accepted inputs are named to users (error hints, --help).
-SCAN_FORMATS_TEXT = "a PLY, OBJ, OFF, STL, GLB or glTF triangle mesh, or a PLY, OBJ or XYZ point cloud"
+SCAN_FORMATS_TEXT = "a PLY, OBJ, OFF, STL, GLB or glTF triangle mesh, or a PLY, OBJ, XYZ or PCD point cloud"
 
 
 @dataclass(frozen=True, eq=False)
@@ -139,9 +139,39 @@ def _weld_close_vertices(mesh, distance: float):
     return trimesh.Trimesh(v[np.sort(first)], rank[inverse][np.asarray(mesh.faces)], process=False)
 
 
+def _read_pcd(path: Path) -> PointCloud:
+    """A PCL point cloud file (ascii, binary or binary_compressed), with its normals when it has
+    ``normal_x/y/z`` fields; read by pypcd4 (trimesh does not read PCD)."""
+    from pypcd4 import PointCloud as PCD
+
+    try:
+        pc = PCD.from_path(str(path))
+        fields = set(pc.fields)
+        if not {"x", "y", "z"} <= fields:
+            raise ValueError(f"no x, y, z fields (it has {', '.join(pc.fields) or 'none'})")
+        points = np.asarray(pc.numpy(("x", "y", "z")), dtype=np.float64)
+        normals = None
+        if {"normal_x", "normal_y", "normal_z"} <= fields:
+            normals = np.asarray(pc.numpy(("normal_x", "normal_y", "normal_z")), dtype=np.float64)
+    except (MemoryError, KeyboardInterrupt):
+        raise
+    except Exception as e:  # pypcd4 raises many types for a damaged header or body
+        raise CorruptFileError(f"cannot be read as PCD ({type(e).__name__}: {e})", path=path,
+                               hint="check that the file is complete and a valid PCD point cloud") from None
+    keep = np.all(np.isfinite(points), axis=1)  # an organised cloud marks missing points with NaN
+    points = points[keep]
+    if normals is not None:
+        normals = normals[keep]
+        if not np.all(np.isfinite(normals)) or not np.all(np.linalg.norm(normals, axis=1) > 1e-12):
+            normals = None
+    return PointCloud(points, normals)
+
+
 def _read_mesh(path: Path):
     import trimesh
 
+    if path.suffix.lower() == ".pcd":
+        return _read_pcd(path)
     source, kind = str(path), None
     if path.suffix.lower() in (".obj", ".off"):
         # Text formats: trimesh needs the optional charset_normalizer for text that is not UTF-8 and

@@ -103,3 +103,38 @@ def test_a_body_of_impossible_size_is_refused_with_a_hint_to_units(body, tmp_pat
     assert len(str(e.value).splitlines()) == 1
     with pytest.raises(errors.UnitsError, match="not the 0.75-2.5 m of a person"):
         load_scan(path, units="m")
+
+
+def test_pcd_point_cloud_with_normals_is_reconstructed(body, tmp_path):
+    """A FAUST body as a PCL point cloud (binary, with its normals; and ascii without): read through
+    pypcd4 and reconstructed like a PLY point cloud."""
+    import numpy as np
+    from pypcd4 import Encoding, PointCloud
+
+    from data_schema.scan import load_scan, vertex_normals
+
+    v = np.asarray(body.vertices, np.float32)
+    n = vertex_normals(np.asarray(body.vertices, float), np.asarray(body.faces)).astype(np.float32)
+    fields = ("x", "y", "z", "normal_x", "normal_y", "normal_z")
+    with_normals = tmp_path / "body.pcd"
+    PointCloud.from_points(np.hstack([v, n]), fields, (np.float32,) * 6).save(with_normals, encoding=Encoding.BINARY)
+    plain = tmp_path / "plain.pcd"
+    PointCloud.from_xyz_points(v).save(plain, encoding=Encoding.ASCII)
+    for path, said in ((with_normals, "the file's normals"), (plain, "normals estimated")):
+        scan = load_scan(path)
+        assert any(said in line for line in scan.report), scan.report
+        d = np.linalg.norm(scan.vertices[:, None] - v[None, ::50], axis=2).min(axis=0)
+        assert np.median(d) < 0.005, np.median(d)          # the surface passes through the body's points
+        assert 1.5 < float(np.ptp(scan.vertices, axis=0).max()) < 2.0
+
+
+def test_a_damaged_pcd_is_one_clear_error(tmp_path):
+    import pytest
+
+    from data_schema.errors import CorruptFileError
+    from data_schema.scan import load_scan
+
+    bad = tmp_path / "bad.pcd"
+    bad.write_bytes(b"# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nPOINTS 10\nDATA binary\n\x00\x01")
+    with pytest.raises(CorruptFileError, match="PCD"):
+        load_scan(bad)
