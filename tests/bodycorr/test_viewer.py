@@ -464,5 +464,10 @@ def test_real_fit_output_of_the_demo_scan_in_chromium(tmp_path):
     run = load_page(page, chromium=exe)
     assert run.title == "bodycorr-viewer-ok" and run.errors == "", (run.errors, run.console[-5:])
     assert "height_m" in run.dom and "correspondence.npz" in run.dom
+    # the measurements panel holds what 'bodycorr measure' gives for the folder (centimetres)
+    from bodycorr.measurements import measure
+    measured = measure(out)["measurements"]
+    assert scene["measurements"] == [[n, "-" if v is None else f"{100 * v:.1f}"] for n, v in measured.items()]
+    assert "Measurements (rest posture" in run.dom and "waist_circumference" in run.dom
     run = load_page(page, fragment="corr=1&heat=0", chromium=exe)
     assert run.title == "bodycorr-viewer-ok" and float(run.status["data-nonblank"]) > 0.05
