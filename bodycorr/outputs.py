@@ -51,21 +51,6 @@ def draw_fit(path, scan, landmarks, template_faces, posed, fitted, title: str = 
     return render_panels(panels, path, title=title or None)
 
 
-#: Decimals kept of stored skeleton parameters (quaternion components and meters: 1e-7 is far below
-#: what a refit of the skeleton can tell apart).
-PARAMS_DIGITS = 7
-
-
-def posture_shape_record(ps) -> dict | None:
-    """``report.json``'s ``posture_shape`` entry of a :class:`fitting.posture_shape.PostureShapeFit`
-    (None without one): its summary and its final skeleton ``params`` (72, meters, the scan's frame),
-    which the rest-posing of ``bodycorr measure`` starts from (the ``params`` at the top of the
-    report are the posture stage's, before the shape coefficients moved the joints)."""
-    if ps is None:
-        return None
-    return {**ps.summary(), "params": [round(float(x), PARAMS_DIGITS) for x in np.asarray(ps.params).ravel()]}
-
-
 def write_correspondence(result, out_dir, picture: bool = True, overwrite: bool = False) -> dict:
     """Write a :class:`bodycorr.pipeline.PipelineResult` into ``out_dir``; returns the report dict.
 
@@ -88,7 +73,6 @@ def write_correspondence(result, out_dir, picture: bool = True, overwrite: bool 
                         options=options, chosen_option=int(result.chosen), source="bodycorr correspond",
                         from_fit=from_fit)
         report = result.report()
-        report["posture_shape"] = posture_shape_record(best.posture_shape)
         posture, shape = best.posture, best.shape
         report.update({
             "format": "bodycorr-fit-report", "version": 1, "units": scan.units,

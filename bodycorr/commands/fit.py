@@ -91,7 +91,7 @@ def run(args) -> int:
     from data_schema.units import UNIT_SCALE
 
     from ..human import check_human
-    from ..outputs import draw_fit, posture_shape_record, write_ply  # shared with correspond
+    from ..outputs import draw_fit, write_ply  # shared with correspond
 
     t0 = time.perf_counter()
     # Everything cheap first: arguments, the output folder, the files' formats; then the fit.
@@ -157,7 +157,7 @@ def run(args) -> int:
             "quality": quality,
             "surface_distance_m": 0.5 * (quality["surface_distance_fit_to_scan_m"]
                                          + quality["surface_distance_scan_to_fit_m"]),
-            "posture_shape": posture_shape_record(both),
+            "posture_shape": None if both is None else both.summary(),
             "landmark_warnings": landmark_warnings, "flags": [f"landmarks: {w}" for w in landmark_warnings]
                      + [f"scan: {x[len('warning: '):]}" for x in scan.report if x.startswith("warning: ")],
         }

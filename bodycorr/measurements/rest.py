@@ -3,12 +3,10 @@
 A ``correspond`` / ``fit`` result folder holds the fitted template (``correspondence.npz``:
 ``fitted_vertices``, in the scan's units and frame), the posture stage's 72 parameters
 (``report.json`` ``params``) and, when the template has a shape space, the posture-and-shape
-stage's coefficients and final skeleton (``report.json`` ``posture_shape.coefficients`` and
-``.params``; results written before ``.params`` existed lack it). The rest body of the fit is rebuilt
-(the shape-space body of those coefficients, else the template's own rest body), the skeleton that
-skins it best onto the fitted vertices is refitted starting from the stored skeleton
-(:func:`fitting.rest_pose.fit_skeleton`: the dense stage moved the vertices beyond the skinned
-posture), and the fitted vertices are put
+stage's coefficients (``report.json`` ``posture_shape.coefficients``), but not that stage's final
+skeleton. So the rest body of the fit is rebuilt (the shape-space body of those coefficients, else
+the template's own rest body), the skeleton that skins it best onto the fitted vertices is refitted
+from the stored parameters (:func:`fitting.rest_pose.fit_skeleton`), and the fitted vertices are put
 through the inverse of their skinning into the rest posture (:func:`fitting.rest_pose.rest_pose`),
 the dense stage's detail included, at the body's own size.
 
@@ -158,29 +156,18 @@ def rest_body_from_folder(folder: str | Path, template=None) -> RestBody:
     return rest_body_from_fit(fitted, tmpl, report, folder)
 
 
-def _params_or_none(value):
-    try:
-        return None if value is None else np.asarray(value, float)
-    except (TypeError, ValueError):
-        return None
-
-
-def rest_body_from_fit(fitted: np.ndarray, tmpl, report: dict, folder: str | Path = "",
-                       use_stored_skeleton: bool = True) -> RestBody:
-    """The rest body of a fit read by :func:`read_fit` (its report's shape-space coefficients rebuild
-    the rest body; see the module docstring).
-
-    The skeleton is refitted from the posture-and-shape stage's final skeleton
-    (``posture_shape.params``, written since that entry exists) when the report has it, else from the
-    posture stage's ``params`` (older results); ``use_stored_skeleton=False`` forces the latter.
-    """
+def rest_body_from_fit(fitted: np.ndarray, tmpl, report: dict, folder: str | Path = "") -> RestBody:
+    """The rest body of a fit read by :func:`read_fit` (its report's posture parameters and
+    shape-space coefficients rebuild the rest body; see the module docstring)."""
     ps = report.get("posture_shape")
-    ps = ps if isinstance(ps, dict) else {}
-    stored = _params_or_none(ps.get("params")) if use_stored_skeleton else None
-    params = stored if stored is not None else _params_or_none(report.get("params"))
-    body = rest_body(fitted, tmpl, params=params, coefficients=ps.get("coefficients"))
-    body.info.update({"result": str(folder), "template": tmpl.name, "scan": report.get("scan"),
-                      "skeleton_start": "posture_shape" if stored is not None else "posture"})
+    coefficients = ps.get("coefficients") if isinstance(ps, dict) else None
+    params = report.get("params")
+    try:
+        params = None if params is None else np.asarray(params, float)
+    except (TypeError, ValueError):
+        params = None
+    body = rest_body(fitted, tmpl, params=params, coefficients=coefficients)
+    body.info.update({"result": str(folder), "template": tmpl.name, "scan": report.get("scan")})
     return body
 
 

@@ -46,13 +46,10 @@ def posture_params(turns: dict, root_deg: float = 30.0) -> np.ndarray:
 
 
 def write_skinned_result(out: Path, template, params: np.ndarray, kind: str = "fit", name: str | None = None, *,
-                         rest: tuple[np.ndarray, np.ndarray] | None = None, flagged: bool = False,
-                         start_noise: float = 0.03, stored_skeleton: bool = False) -> Path:
+                         rest: tuple[np.ndarray, np.ndarray] | None = None, flagged: bool = False) -> Path:
     """A result folder holding the template (or the rest body ``rest = (vertices, joints)`` in its
-    topology) skinned with ``params``, in centimetres; the report's ``params`` are off by ``start_noise``
-    per quaternion component (a few degrees, as a posture fit's are, before the later stages), no
-    shape-space coefficients; ``stored_skeleton``: the exact ``params`` stored as the posture-and-shape
-    stage's final skeleton (``posture_shape.params``, as ``correspond`` writes it); ``flagged`` marks it."""
+    topology) skinned with ``params``, in centimetres; the report's ``params`` are a few degrees off (as a
+    posture fit's are, before the later stages), no shape-space coefficients; ``flagged`` marks it so."""
     from data_schema.result import Correspondence, write_result
     from data_schema.result_folder import writing
 
@@ -67,9 +64,8 @@ def write_skinned_result(out: Path, template, params: np.ndarray, kind: str = "f
         scan_to_template_bary=np.tile([1.0, 0.0, 0.0], (n, 1)), scan_to_template_distance=np.zeros(n),
         scan_source_ids=np.arange(n), units="cm", meta={"template": template.name})
     start = np.array(params)
-    start[sk.QUAT_INDEX[1:]] += np.random.default_rng(7).normal(scale=start_noise, size=(sk.N_BONES - 1, 4))
-    report = {"template": name or template.name, "params": start,
-              "posture_shape": {"params": [float(x) for x in params]} if stored_skeleton else None}
+    start[sk.QUAT_INDEX[1:]] += np.random.default_rng(7).normal(scale=0.03, size=(sk.N_BONES - 1, 4))
+    report = {"template": name or template.name, "params": start, "posture_shape": None}
     if flagged:
         report.update(flagged=True, flags=["large surface distance"])
     with writing(out, kind) as tmp:
@@ -178,30 +174,6 @@ def test_a_posed_template_body_measures_as_its_rest_body(results, rest_truth):
     assert 0.25 < rest_truth["calf_circumference_left"] < rest_truth["thigh_circumference_left"] < 0.7
 
 
-def test_the_stored_final_skeleton_is_the_start_of_the_rest_posing(default_template, tmp_path, rest_truth):
-    """A result whose posture stage's ``params`` are far off (quaternion components off by 0.8: tens of
-    degrees) but whose report stores the final skeleton (``posture_shape.params``): rest-posed from
-    the stored skeleton, every measurement within 2 mm of the rest body's (from the far-off start the
-    refit ends 7 mm off); a result without it (written before it was stored) is still read, from the
-    posture stage's parameters."""
-    from bodycorr.measurements import measure
-    from bodycorr.measurements.rest import read_fit, rest_body_from_fit
-
-    params = posture_params(POSTURES["reach"])
-    new = write_skinned_result(tmp_path / "new", default_template, params, start_noise=0.8, stored_skeleton=True)
-    old = write_skinned_result(tmp_path / "old", default_template, params, start_noise=0.8)
-    doc = measure(new)
-    assert doc["rest_pose"]["skeleton_start"] == "posture_shape" and doc["rest_pose"]["skeleton_rms_m"] < 1e-3
-    errors = {k: abs(doc["measurements"][k] - rest_truth[k]) for k in REQUIRED}
-    assert max(errors.values()) < 0.002, errors
-    assert measure(old)["rest_pose"]["skeleton_start"] == "posture"
-    # The same folder read while ignoring the stored skeleton starts from the far-off parameters.
-    fitted, tmpl, report = read_fit(new)
-    body = rest_body_from_fit(fitted, tmpl, report, new, use_stored_skeleton=False)
-    assert body.info["skeleton_start"] == "posture"
-    assert body.info["skeleton_rms_m"] > 10 * doc["rest_pose"]["skeleton_rms_m"]
-
-
 # --------------------------------------------------------------------------------------------------
 # The format, the API, the command
 
@@ -212,7 +184,7 @@ def test_document_format_and_api(results, tmp_path):
     doc = bodycorr.measure(results["walk"])
     assert (doc["format"], doc["version"], doc["units"], doc["posture"]) == ("bodycorr-measurements", 1, "m", "rest")
     assert set(REQUIRED) <= set(doc["measurements"])
-    assert doc["rest_pose"]["skeleton_rms_m"] < 1e-3 and doc["rest_pose"]["skeleton_start"] == "posture"
+    assert doc["rest_pose"]["skeleton_rms_m"] < 1e-3
     out = tmp_path / "walk.json"
     assert main(["measure", str(results["walk"]), "--out", str(out), "-q"]) == 0
     back = read_measurements(out)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -184,9 +183,6 @@ def test_measure_the_demo_result_against_its_known_rest_body(demo_result, defaul
     code, text, err = run_cli(["measure", out])
     assert code == 0, err
     got = json.loads(text)["measurements"]
-    # the posture-and-shape stage's final skeleton is stored, and the rest-posing started from it
-    assert len(json.loads((Path(out) / "report.json").read_text())["posture_shape"]["params"]) == 72
-    assert json.loads(text)["rest_pose"]["skeleton_start"] == "posture_shape"
     ctx = _context()
     v, j = ctx.model.body(subject_shape(ctx, 0, 0)[0])
     t = default_template
