@@ -331,13 +331,23 @@ def test_batch_folder_gives_one_table(results, tmp_path, rest_truth):
 
 
 def test_bad_input_is_refused_in_one_line(results, tmp_path):
+    import shutil
+
     plain = tmp_path / "plain"
     plain.mkdir()
     (plain / "report.json").write_text("{}")
     notes = tmp_path / "notes.txt"
     notes.write_text("mine")
+    # Results damaged after they were written: a cut-off correspondence.npz, a report of another shape.
+    cut = shutil.copytree(results["walk"], tmp_path / "cut")
+    data = (cut / "correspondence.npz").read_bytes()
+    (cut / "correspondence.npz").write_bytes(data[: len(data) // 3])
+    odd = shutil.copytree(results["walk"], tmp_path / "odd")
+    (odd / "report.json").write_text(json.dumps({"format": "bodycorr-fit-report", "version": 1, "units": "parsec"}))
     cases = [
         [plain],                                        # a folder that is not a result
+        [cut],
+        [odd],
         [tmp_path / "nothing"],                         # no folder
         [notes],                                        # a file
         [results["walk"], "--out", notes],              # would replace a file bodycorr did not write
