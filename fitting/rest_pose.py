@@ -42,10 +42,9 @@ ROTATION_REGULARIZER = 0.0005
 MAX_POINTS = 3000
 _IDENTITY_QUATERNION = np.array([1.0, 0.0, 0.0, 0.0])
 #: Weight of the tie between mirror bones' turns (see :func:`fit_skeleton`), like
-#: :data:`ROTATION_REGULARIZER`. Strong enough to make the tie nearly exact: a raised knee pulls its
-#: hip bone's turn, and a looser tie lets the two hip joints drop by different amounts (on FAUST, 0.5
-#: against 0.05 lowers the stature's spread across postures by 0.05-0.09 cm for each of the 5
-#: subjects; 5.0 gives the same as 0.5).
+#: :data:`ROTATION_REGULARIZER`. Strong enough to make the tie nearly exact (a larger weight changes
+#: nothing): a raised knee pulls its hip bone's turn, and a looser tie lets the two hip joints sit
+#: differently, which varies the rest body's stature across postures (benchmarks/RESULTS.md).
 MIRROR_WEIGHT = 0.5
 #: The mirror image across x = 0 of the rotation of quaternion (w, x, y, z) is (w, x, -y, -z).
 _MIRROR = np.array([1.0, 1.0, -1.0, -1.0])
