@@ -49,9 +49,8 @@ COVER_WEIGHT = 1.0
 #: Rounds of closest-point targets (re-queried between rounds) and evaluations per round.
 ROUNDS = 12
 MAXEVAL = 60
-#: Points of each surface term (even subsamples). 1500 fitted 5 FAUST scans of one pose as well in 80% of
-#: the time but lost 0.1 cm intra-subject on 10 scans of two poses (tr_reg_037's start 7.4 vs 7.0 mm
-#: from the scan): kept at 3000.
+#: Points of each surface term (even subsamples): half as many cost accuracy in some postures
+#: (benchmarks/RESULTS.md, "Ten seconds a scan").
 MAX_POINTS = 3000
 #: Rounds stop when the energy changes by less than this fraction.
 ROUND_TOL = 5e-3

@@ -308,9 +308,9 @@ class ShapeSystem:
 
 #: The targets of the dense stage.
 TARGETS = ("surface", "point", "plane")
-#: Nearest vertices whose faces are searched for a data term's closest point: 2 instead of the exact
-#: measures' 3 (:data:`fitting.surface.CANDIDATE_VERTICES`) misses the closest face for 0.3-0.6% of the
-#: queries by micrometres on average, and fitted 5 FAUST scans as well (1.701 vs 1.702 cm) in 11% less time.
+#: Nearest vertices whose faces are searched for a data term's closest point: fewer than the exact
+#: measures' 3 (:data:`fitting.surface.CANDIDATE_VERTICES`), which misses the closest face rarely and by
+#: micrometres and saves time (benchmarks/RESULTS.md, "Ten seconds a scan").
 DATA_CANDIDATE_VERTICES = 2
 
 
