@@ -131,7 +131,10 @@ def test_collect_inputs_files_folders_globs(tmp_path):
         batch.collect_inputs([str(tmp_path / "*.stl")])
     (tmp_path / "c").mkdir()
     (tmp_path / "c" / "readme.txt").write_text("x")
-    with pytest.raises(errors.MissingFileError, match="c: folder holds no PLY/OBJ/OFF/STL/GLB/GLTF/XYZ files"):
+    from data_schema.scan import SCAN_SUFFIXES
+
+    listed = "/".join(s[1:].upper() for s in SCAN_SUFFIXES)
+    with pytest.raises(errors.MissingFileError, match=f"c: folder holds no {listed} files"):
         batch.collect_inputs([tmp_path / "c"])
 
 

@@ -101,7 +101,7 @@ def test_empty_and_unsupported(tmp_path):
         load_scan(tmp_path / "e.ply")
     (tmp_path / "x.fbx").write_text("x")
     with pytest.raises(errors.UnsupportedFormatError,
-                       match="PLY, OBJ, OFF, STL, GLB or glTF triangle mesh, or a PLY, OBJ or XYZ point cloud"):
+                       match="PLY, OBJ, OFF, STL, GLB or glTF triangle mesh, or a PLY, OBJ, XYZ or PCD point cloud"):
         load_scan(tmp_path / "x.fbx")
 
 
