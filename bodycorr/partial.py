@@ -65,20 +65,21 @@ def rims(vertices: np.ndarray, faces: np.ndarray) -> list[tuple[np.ndarray, floa
     return out
 
 
-def missing_landmarks(vertices: np.ndarray, faces: np.ndarray, landmarks: np.ndarray) -> tuple[str, ...]:
+def missing_landmarks(vertices: np.ndarray, faces: np.ndarray, landmarks: np.ndarray,
+                      loops: list | None = None) -> tuple[str, ...]:
     """Names of the landmarks (14, 3) that stand where the scan (meters) has no surface, in canonical
     order: within :data:`AT_RIM_M` (a tip: :data:`TIP_AT_RIM_M`) of a rim of at least
     :data:`LARGE_RIM_M`, with the other landmark of a foot (:data:`SAME_FOOT`).
 
     The rule is geometric: a scan with open soles (a standing scanner's blind spot) loses its heels
     and toes too, a hole at the top of the head its head landmark; the fit then goes by the surface
-    around them.
+    around them. ``loops``: the scan's :func:`rims` when already found (one scan, many options).
     """
     v = np.asarray(vertices, float)
     lm = np.asarray(landmarks, float)
     reach = np.array([TIP_AT_RIM_M if n in TIPS else AT_RIM_M for n in LANDMARK_NAMES])
     missing = set()
-    for ids, perimeter in rims(v, faces):
+    for ids, perimeter in (rims(v, faces) if loops is None else loops):
         if perimeter < LARGE_RIM_M:
             continue
         d = np.linalg.norm(lm[:, None, :] - v[ids][None], axis=2).min(axis=1)
@@ -133,9 +134,8 @@ def no_data_vertices(fitted: np.ndarray, scan_vertices: np.ndarray, scan_faces: 
     while resting on the hip lies on the hip's surface, not over the cut).
     """
     out = np.zeros(len(fitted), bool)
-    query = SurfaceQuery(scan_vertices, scan_faces)
-    if query.has_open_edges:
-        hit = query.closest(np.asarray(fitted, float))
+    if len(open_edges(scan_faces)):  # a closed scan has no rim to be away from
+        hit = SurfaceQuery(scan_vertices, scan_faces).closest(np.asarray(fitted, float), rims=True)
         out = hit.on_boundary & (hit.distances >= NO_DATA_M)
     if template is not None and missing:
         out |= missing_regions(template, missing)

@@ -369,10 +369,11 @@ def screen_postures(predicted: list, template: Template, scan: Scan, opts: Pipel
     """A screening posture fit (:data:`SCREENING_POSTURE` updated by ``opts.posture``) of every option,
     with crossed limbs repaired; each outcome's ``posture_distance`` ranks it for :func:`prune`."""
     settings = {**SCREENING_POSTURE, **opts.posture}
+    loops = partial.rims(scan.vertices, scan.faces)  # once for the scan, not per option
     outcomes = []
     for k, opt in enumerate(_progress(predicted, progress, desc="posture", unit="option", leave=False)):
         ts = time.perf_counter()
-        posture, missing = _fit_posture_partial(template, scan, opt.points, settings, opts)
+        posture, missing = _fit_posture_partial(template, scan, opt.points, settings, opts, loops)
         o = OptionOutcome(index=k, flip=tuple(opt.flip), landmark_score=float(opt.score),
                           predicted=np.asarray(opt.points, float),
                           landmarks=np.asarray(posture.vertices)[template.landmark_ids], posture=posture,
@@ -392,10 +393,10 @@ def _posture_distance(posture, template: Template, scan: Scan, missing, opts: Pi
 
 
 def _fit_posture_partial(template: Template, scan: Scan, points: np.ndarray, settings: dict,
-                         opts: PipelineOptions):
+                         opts: PipelineOptions, loops=None):
     """``fitting.fit_posture`` and the landmarks the scan lacks (:func:`bodycorr.partial.missing_landmarks`;
     left out of the fit with ``opts.trim_rims``): ``(posture, missing names)``."""
-    missing = partial.missing_landmarks(scan.vertices, scan.faces, points)
+    missing = partial.missing_landmarks(scan.vertices, scan.faces, points, loops)
     posture = fitting.fit_posture(template, scan, points, **partial.posture_settings(settings, missing, opts.trim_rims))
     return posture, missing
 

@@ -38,4 +38,14 @@ def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
     return float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0)
 
 
-__all__ = ["face_normals", "triangle_areas", "signed_volume"]
+def open_edges(faces: np.ndarray) -> np.ndarray:
+    """The edges (e, 2) that belong to one face only: the rims of the mesh's holes and cuts."""
+    f = np.asarray(faces, np.int64)
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    n = int(f.max(initial=0)) + 1
+    key, count = np.unique(e[:, 0] * n + e[:, 1], return_counts=True)  # 1-D keys: faster than rows
+    key = key[count == 1]
+    return np.column_stack([key // n, key % n])
+
+
+__all__ = ["face_normals", "triangle_areas", "signed_volume", "open_edges"]

@@ -16,7 +16,7 @@ import numpy as np
 
 from .errors import (CorruptFileError, EmptyMeshError, InputError, MissingFileError, NonFiniteError,
                      PointCloudError, UnitsError, UnsupportedFormatError)
-from .mesh import face_normals, signed_volume, triangle_areas
+from .mesh import face_normals, open_edges, signed_volume, triangle_areas
 from .units import HUMAN_EXTENT_M, UNIT_SCALE, detect_units, normalize_units
 
 log = logging.getLogger(__name__)
@@ -482,9 +482,7 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
         report.append(flipped)
     # Open boundaries: scans have holes (armpits, soles: up to 1.8 times the body's extent in all on
     # the synthetic bodies, 0.3 on FAUST/SCAPE/TOSCA); far more is a file that lost faces.
-    edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-    key, count = np.unique(edges[:, 0] * len(v) + edges[:, 1], return_counts=True)  # 1-D keys: fast
-    border = np.c_[key // len(v), key % len(v)][count == 1]
+    border = open_edges(f)
     extent = float(np.ptp(v, axis=0).max())
     open_ratio = float(np.linalg.norm(v[border[:, 0]] - v[border[:, 1]], axis=1).sum()) / extent if extent else 0.0
     if open_ratio > MAX_OPEN_BOUNDARY:

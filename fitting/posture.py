@@ -362,7 +362,8 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = DEFAULT_LIMIT
     t0 = time.perf_counter()
     tree = cKDTree(sv)
     rim = np.zeros(len(sv), bool)
-    rim[open_edges(sf).ravel()] = True
+    if trim:
+        rim[open_edges(sf).ravel()] = True
     step = max(1, int(np.ceil(len(TV) / max_points))) if max_points else 1
     sub = np.arange(0, len(TV), step)
     energies["nearest"] = []

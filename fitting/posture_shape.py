@@ -192,7 +192,7 @@ def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | No
     for _ in range(rounds):
         posed, V, J, _ = model.posed(np.concatenate([x, beta]))
         pn = vertex_normals(posed, faces)
-        hit = query.closest(posed[sub])
+        hit = query.closest(posed[sub], rims=trim)
         keep = normal_gate(pn[sub], hit.normals, normal_angle)
         if trim:
             keep &= ~hit.on_boundary

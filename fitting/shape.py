@@ -332,7 +332,7 @@ def data_terms(cur: np.ndarray, cur_normals: np.ndarray, faces: np.ndarray, scan
     n = len(cur)
     terms = []
     if target == "surface":
-        hit = scan_query.closest(cur)
+        hit = scan_query.closest(cur, rims=trim)
         g = (np.einsum("ij,ij->i", cur_normals, hit.normals) >= cos_gate).astype(float)
         if trim:
             g[hit.on_boundary] = 0.0

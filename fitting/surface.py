@@ -14,11 +14,12 @@ than the distance to it); the exact point-triangle distance to each candidate is
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from data_schema.mesh import face_normals  # re-exported: fitting.quality and callers import it from here
+from data_schema.mesh import face_normals, open_edges  # re-exported: fitting.quality and callers import them here
 from data_schema.scan import vertex_normals
 
 #: Nearest vertices whose incident faces are the candidates of one query.
@@ -36,17 +37,7 @@ class SurfaceHits:
     bary: np.ndarray        # (k, 3) barycentric weights of the points in their faces
     normals: np.ndarray     # (k, 3) unit normals there (vertex normals interpolated)
     distances: np.ndarray   # (k,) distance from each query to its point
-    on_boundary: np.ndarray  # (k,) the point lies on an open edge of the mesh (the rim of a hole or a cut)
-
-
-def open_edges(faces: np.ndarray) -> np.ndarray:
-    """The edges (e, 2) that belong to one face only: the rims of the mesh's holes and cuts."""
-    f = np.asarray(faces, np.int64)
-    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-    n = int(f.max(initial=0)) + 1
-    key, count = np.unique(e[:, 0] * n + e[:, 1], return_counts=True)  # 1-D keys: faster than rows
-    key = key[count == 1]
-    return np.column_stack([key // n, key % n])
+    on_boundary: np.ndarray | None = None  # (k,) on an open edge (a hole's or cut's rim); with ``rims=True``
 
 
 def open_edge_table(faces: np.ndarray) -> np.ndarray:
@@ -104,17 +95,27 @@ class SurfaceQuery:
         self._centers = tri.mean(axis=1)
         offsets = tri - self._centers[:, None]
         self._radii = np.sqrt(np.max(np.einsum("fcd,fcd->fc", offsets, offsets), axis=1))
-        self._open_edge = open_edge_table(self.faces)
-        #: (n,) bool: vertices on an open edge (a closed mesh has none)
-        self.open_vertices = np.zeros(len(self.vertices), bool)
-        self.open_vertices[open_edges(self.faces).ravel()] = True
+
+    # The rims are found on first use only: most queries (the dense stage re-indexes the deformed,
+    # closed template every round) never ask for them.
+    @cached_property
+    def _open_edge(self) -> np.ndarray:
+        return open_edge_table(self.faces)
+
+    @cached_property
+    def open_vertices(self) -> np.ndarray:
+        """(n,) bool: vertices on an open edge (a closed mesh has none)."""
+        out = np.zeros(len(self.vertices), bool)
+        out[open_edges(self.faces).ravel()] = True
+        return out
 
     @property
     def has_open_edges(self) -> bool:
         return bool(self._open_edge.any())
 
-    def closest(self, points: np.ndarray) -> SurfaceHits:
-        """The closest surface point of each query point (k, 3)."""
+    def closest(self, points: np.ndarray, rims: bool = False) -> SurfaceHits:
+        """The closest surface point of each query point (k, 3); ``rims``: also whether it lies on an
+        open edge of the mesh (``SurfaceHits.on_boundary``)."""
         import trimesh
 
         p = np.asarray(points, float)
@@ -156,7 +157,7 @@ class SurfaceQuery:
         length = np.linalg.norm(nrm, axis=1, keepdims=True)
         nrm = np.divide(nrm, length, out=np.zeros_like(nrm), where=length > 0)
         return SurfaceHits(points=pts, faces=face, bary=bary, normals=nrm, distances=np.sqrt(d2),
-                           on_boundary=self._on_open_edge(face, bary))
+                           on_boundary=self._on_open_edge(face, bary) if rims else None)
 
     def _on_open_edge(self, face: np.ndarray, bary: np.ndarray) -> np.ndarray:
         """Whether points (given by face and barycentric weights) lie on an open edge of the mesh: on

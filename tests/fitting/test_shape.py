@@ -91,7 +91,7 @@ def test_trimmed_data_term_leaves_the_rim_of_a_cut_alone(faust_posture, faust_te
     for trim in (False, True):
         S = fit_shape(faust_posture.vertices, faust_template.faces, cut, landmark_ids=faust_ids, landmarks=lm,
                       gamma=gamma, trim=trim)
-        hit = SurfaceQuery(cut.vertices, cut.faces).closest(S.vertices)
+        hit = SurfaceQuery(cut.vertices, cut.faces).closest(S.vertices, rims=True)
         rim[trim] = int(np.sum(region & hit.on_boundary & (hit.distances < 0.001)))
         e = np.linalg.norm(S.vertices - truth, axis=1)
         err[trim] = (e[region].mean(), e[~region].mean())

@@ -29,10 +29,10 @@ def test_hits_over_the_hole_land_on_the_rim_and_others_do_not():
     closed, holed = _sphere_with_a_hole()
     over_hole = np.array([[0.0, 0.0, 1.3], [0.1, -0.05, 0.9], [0.3, 0.0, 0.95]])
     elsewhere = np.array([[0.0, 0.0, -1.3], [1.2, 0.0, 0.0], [0.0, -0.8, -0.2]])
-    hits = SurfaceQuery(holed.vertices, holed.faces).closest(np.vstack([over_hole, elsewhere]))
+    hits = SurfaceQuery(holed.vertices, holed.faces).closest(np.vstack([over_hole, elsewhere]), rims=True)
     assert hits.on_boundary.tolist() == [True] * 3 + [False] * 3
     # the rim points are exact closest points: at the cut, as far as the geometry says
     assert np.all(hits.points[:3, 2] > 0.5)
-    closed_hits = SurfaceQuery(closed.vertices, closed.faces).closest(np.vstack([over_hole, elsewhere]))
+    closed_hits = SurfaceQuery(closed.vertices, closed.faces).closest(np.vstack([over_hole, elsewhere]), rims=True)
     assert not closed_hits.on_boundary.any()
     assert np.allclose(closed_hits.distances[3:], hits.distances[3:])
