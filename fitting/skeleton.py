@@ -34,6 +34,8 @@ N_PARAMS = 8 + 4 * (N_BONES - 1)
 SCALE_INDEX = 4
 TRANSLATION_SLICE = slice(5, 8)
 ROOT_JOINT = BONE_JOINTS[0][0]
+#: (17,) the head joint of each bone (the joint it rotates about).
+HEAD_JOINTS = np.array([h for h, _ in BONE_JOINTS])
 
 
 def quat_slice(bone: int) -> slice:
@@ -47,20 +49,36 @@ def quat_slice(bone: int) -> slice:
 QUAT_INDEX = np.array([np.arange(N_PARAMS)[quat_slice(b)] for b in range(N_BONES)])
 
 
-def _chain_params() -> tuple[np.ndarray, ...]:
-    """Per bone, the parameter indices its global transform depends on: scale, translation and the
-    quaternions of the bone and its ancestors (the rest of the Jacobian is zero)."""
-    out = []
+def _param_subtree() -> tuple[np.ndarray, np.ndarray]:
+    """Per parameter, the bone it belongs to (72,) (scale and translation: the root) and the bones its
+    change moves (72, 17) as 0/1: that bone and all its descendants."""
+    owner = np.zeros(N_PARAMS, np.int64)
+    owner[QUAT_INDEX] = np.arange(N_BONES)[:, None]
+    moves = np.zeros((N_BONES, N_BONES))
     for b in range(N_BONES):
-        rows, a = [SCALE_INDEX, *range(TRANSLATION_SLICE.start, TRANSLATION_SLICE.stop)], b
+        a = b
         while a >= 0:
-            rows.extend(QUAT_INDEX[a])
+            moves[a, b] = 1.0
             a = BONE_PARENTS[a]
-        out.append(np.array(sorted(rows)))
-    return tuple(out)
+    return owner, moves[owner]
 
 
-_CHAIN_PARAMS = _chain_params()
+_PARAM_BONE, _PARAM_SUBTREE = _param_subtree()
+
+
+def _depth_levels() -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    """The non-root bones grouped by depth below the root, each group with its parents."""
+    depth = [0] * N_BONES
+    for b in range(1, N_BONES):       # bones are listed parents first
+        depth[b] = depth[BONE_PARENTS[b]] + 1
+    levels = []
+    for d in range(1, max(depth) + 1):
+        bones = np.array([b for b in range(N_BONES) if depth[b] == d])
+        levels.append((bones, np.array([BONE_PARENTS[b] for b in bones])))
+    return tuple(levels)
+
+
+_DEPTH_LEVELS = _depth_levels()
 
 
 def identity_params() -> np.ndarray:
@@ -191,36 +209,45 @@ def forward_kinematics(params: np.ndarray, joints: np.ndarray, jacobian: bool = 
     s = x[SCALE_INDEX]
     t = x[TRANSLATION_SLICE]
     c = J[ROOT_JOINT]
-    heads = J[[h for h, _ in BONE_JOINTS]]                # (17,3)
+    heads = J[HEAD_JOINTS]                                # (17,3)
     # Local transforms L_b = [R_b | j_b - R_b j_b] (bone 0: the scaled root transform).
     L = _homogeneous(R, heads - np.einsum("bij,bj->bi", R, heads))
     L[0, :3, :3] = s * R[0]
     L[0, :3, 3] = c + t - s * R[0] @ c
     G = np.empty((N_BONES, 4, 4))
     G[0] = L[0]
-    for b in range(1, N_BONES):
-        G[b] = G[BONE_PARENTS[b]] @ L[b]
+    for bones, parents in _DEPTH_LEVELS:                  # a level's bones at once: their parents are done
+        G[bones] = G[parents] @ L[bones]
     if not jacobian:
         return G[:, :3, :]
-    # dL: derivative of each bone's local transform w.r.t. its own parameters.
-    dG = np.zeros((N_PARAMS, N_BONES, 4, 4))
-    dL_own = np.zeros((N_BONES, 4, 4, 4))                 # per bone, per quaternion component
-    dL_own[:, :, :3, :3] = dR
-    dL_own[:, :, :3, 3] = -np.einsum("bkij,bj->bki", dR, heads)
-    dL_own[0, :, :3, :3] = s * dR[0]
-    dL_own[0, :, :3, 3] = -s * np.einsum("kij,j->ki", dR[0], c)
-    for k in range(4):
-        dG[QUAT_INDEX[0, k], 0] = dL_own[0, k]
-    dG[SCALE_INDEX, 0, :3, :3] = R[0]
-    dG[SCALE_INDEX, 0, :3, 3] = -R[0] @ c
+    # A parameter k of bone a moves every bone b of a's subtree alike: G_b = G_p(a) L_a (G_a^-1 G_b),
+    # so dG_b/dk = S_k G_b with the spatial derivative S_k = G_p(a) dL_a/dk G_a^-1. One batched
+    # product over (parameter, bone) pairs replaces carrying the derivatives down the chain bone by
+    # bone (a Python loop of 16 small products per evaluation, the posture fit's largest cost).
+    dL = np.zeros((N_PARAMS, 4, 4))                       # derivative of the owner bone's local transform
+    dL[QUAT_INDEX, :3, :3] = dR
+    dL[QUAT_INDEX, :3, 3] = -np.einsum("bkij,bj->bki", dR, heads)
+    dL[QUAT_INDEX[0], :3, :3] = s * dR[0]
+    dL[QUAT_INDEX[0], :3, 3] = -s * np.einsum("kij,j->ki", dR[0], c)
+    dL[SCALE_INDEX, :3, :3] = R[0]
+    dL[SCALE_INDEX, :3, 3] = -R[0] @ c
     for k in range(3):
-        dG[TRANSLATION_SLICE.start + k, 0, k, 3] = 1.0
-    for b in range(1, N_BONES):
-        p = BONE_PARENTS[b]
-        rows = _CHAIN_PARAMS[p]                            # only the parent chain's parameters move G_p
-        dG[rows, b] = dG[rows, p] @ L[b]                   # carried down
-        dG[QUAT_INDEX[b], b] += G[p] @ dL_own[b]           # the bone's own quaternion
-    return G[:, :3, :], dG[:, :, :3, :]
+        dL[TRANSLATION_SLICE.start + k, k, 3] = 1.0
+    parent_G = np.concatenate([np.eye(4)[None], G[list(BONE_PARENTS[1:])]])    # G_p(a), identity above the root
+    # G_a = [s Q | t] with Q a rotation (the root's scale s carried down), so G_a^-1 = [Q^T/s | -Q^T t/s]
+    G_inv = np.zeros_like(G)
+    A_inv = G[:, :3, :3].transpose(0, 2, 1) / (s * s)
+    G_inv[:, :3, :3] = A_inv
+    G_inv[:, :3, 3] = -np.einsum("bij,bj->bi", A_inv, G[:, :3, 3])
+    G_inv[:, 3, 3] = 1.0
+    owner = _PARAM_BONE
+    S = parent_G[owner, :3, :] @ dL @ G_inv[owner]        # (72, 3, 4): its last row is zero
+    # all (parameter, bone) products as one matrix product: (72 * 3, 4) @ (4, 17 * 4)
+    dG = (S.reshape(-1, 4) @ G.transpose(1, 0, 2).reshape(4, -1)).reshape(N_PARAMS, 3, N_BONES, 4)
+    # (72, 17, 3, 4) in C order: the gradients flatten it without a copy
+    dG = np.multiply(dG.transpose(0, 2, 1, 3), _PARAM_SUBTREE[:, :, None, None],
+                     out=np.empty((N_PARAMS, N_BONES, 3, 4)))
+    return G[:, :3, :], dG
 
 
 def skin(vertices: np.ndarray, weights: np.ndarray, G: np.ndarray) -> np.ndarray:
