@@ -5,26 +5,14 @@ import numpy as np
 
 from data_schema.result import Correspondence
 
+from .surface import SurfaceQuery
+
 
 def closest_points_on_mesh(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray):
     """Closest surface points of a triangle mesh: ``(points (k,3), face ids (k,), barycentric (k,3),
-    distances (k,))`` (trimesh's exact point-triangle query, accelerated with its r-tree)."""
-    import trimesh
-
-    mesh = trimesh.Trimesh(np.asarray(vertices, float), np.asarray(faces, np.int64), process=False)
-    p = np.asarray(points, float)
-    closest, dist, tri = trimesh.proximity.closest_point(mesh, p)
-    tri = np.asarray(tri, np.int64)
-    corners = mesh.vertices[mesh.faces[tri]]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        bary = trimesh.triangles.points_to_barycentric(corners, closest)
-    bad = ~np.all(np.isfinite(bary), axis=1)
-    if bad.any():  # degenerate (zero-area) triangles: all weight on the corner nearest the point
-        near = np.argmin(np.linalg.norm(corners[bad] - closest[bad, None, :], axis=2), axis=1)
-        bary[bad] = np.eye(3)[near]
-    bary = np.clip(bary, 0.0, None)
-    bary /= np.maximum(bary.sum(axis=1, keepdims=True), 1e-300)
-    return closest, tri, bary, np.asarray(dist, float)
+    distances (k,))`` (exact: :class:`fitting.surface.SurfaceQuery`)."""
+    hits = SurfaceQuery(vertices, faces).closest(points)
+    return hits.points, hits.faces, hits.bary, hits.distances
 
 
 def correspondence(fitted_vertices: np.ndarray, template_faces: np.ndarray, scan, meta: dict | None = None

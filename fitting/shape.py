@@ -308,10 +308,6 @@ class ShapeSystem:
 
 #: The targets of the dense stage.
 TARGETS = ("surface", "point", "plane")
-#: Nearest vertices whose faces are searched for a data term's closest point: fewer than the exact
-#: measures' 3 (:data:`fitting.surface.CANDIDATE_VERTICES`), which misses the closest face rarely and by
-#: micrometres and saves time (benchmarks/RESULTS.md, "Ten seconds a scan").
-DATA_CANDIDATE_VERTICES = 2
 
 
 def data_terms(cur: np.ndarray, cur_normals: np.ndarray, faces: np.ndarray, scan_query: SurfaceQuery,
@@ -350,7 +346,7 @@ def data_terms(cur: np.ndarray, cur_normals: np.ndarray, faces: np.ndarray, scan
     if alpha_scan > 0:  # scan -> template: every scan vertex pulls the template towards it
         w_back = alpha * alpha_scan * (n / len(scan_vertices))
         if target == "surface":
-            back = SurfaceQuery(cur, faces, cur_normals, k=DATA_CANDIDATE_VERTICES).closest(scan_vertices)
+            back = SurfaceQuery(cur, faces, cur_normals).closest(scan_vertices)
             gb = (np.einsum("ij,ij->i", back.normals, scan_normals) >= cos_gate).astype(float)
             terms.append((faces[back.faces], back.bary, w_back * gb, scan_vertices))
         else:
@@ -438,7 +434,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
     u = float(length_unit)
     vh = np.concatenate([(pv - center) / u, np.ones((n, 1))], axis=1)
     svu = (sv - center) / u
-    query = SurfaceQuery(svu, sf, sn, k=DATA_CANDIDATE_VERTICES)
+    query = SurfaceQuery(svu, sf, sn)
     edges = mesh_edges(f)
     lap = _laplacian(n, edges)
     solver = ReusedFactorSolver(rtol=cg_rtol)
