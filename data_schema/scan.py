@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .errors import (CorruptFileError, EmptyMeshError, InputError, MissingFileError, NonFiniteError,
                      PointCloudError, UnitsError, UnsupportedFormatError)
@@ -70,6 +72,12 @@ class Scan:
     @property
     def area(self) -> float:
         return float(triangle_areas(self.vertices, self.faces).sum())
+
+    @cached_property
+    def kdtree(self) -> cKDTree:
+        """A kd-tree of the vertices, built on first use and shared by every stage's nearest-vertex
+        queries (the options' posture fits and distances all search the same scan)."""
+        return cKDTree(self.vertices)
 
 
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:

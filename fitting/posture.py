@@ -360,7 +360,9 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = DEFAULT_LIMIT
 
     # Stage 2: nearest neighbours, re-queried between rounds.
     t0 = time.perf_counter()
-    tree = cKDTree(sv)
+    tree = getattr(scan, "kdtree", None)   # a Scan's own tree, shared by all its options' fits
+    if tree is None:
+        tree = cKDTree(sv)
     rim = np.zeros(len(sv), bool)
     if trim:
         rim[open_edges(sf).ravel()] = True

@@ -267,25 +267,29 @@ class ShapeSystem:
             regularizer = beta * pattern.smoothness()
             if kappa > 0:
                 regularizer = regularizer + kappa * pattern.consistency(vh)
-        at, blocks = [], []
-        rhs = np.zeros((n, 4, 3))
+        at, blocks, rhs_ids, rhs_parts = [], [], [], []
         const = 0.0
         for idx, bary, w, t in terms:
             idx = np.asarray(idx, np.int64)
             if idx.ndim == 1:
                 idx = idx[:, None]
                 bary = np.ones((len(idx), 1))
-            c = idx.shape[1]
-            for a in range(c):
-                wa = w * bary[:, a]
-                np.add.at(rhs, idx[:, a], np.einsum("i,ij,ik->ijk", wa, vh[idx[:, a]], t))
-                for b in range(c):
-                    blocks.append(np.einsum("i,ij,ik->ijk", wa * bary[:, b], vh[idx[:, a]], vh[idx[:, b]]))
-                    at.append(pattern.locate(idx[:, a], idx[:, b]))
+            k, c = idx.shape
+            V = vh[idx]                                              # (k, c, 4)
+            wb = np.asarray(w, float)[:, None] * bary                # (k, c): w b_a
+            # all corner pairs (a, b) of every point at once: w b_a b_b v~_a v~_b^T
+            pair = (wb[:, :, None] * bary[:, None, :])[:, :, :, None, None]
+            blocks.append((pair * V[:, :, None, :, None] * V[:, None, :, None, :]).reshape(-1, 4, 4))
+            at.append(pattern.locate(np.repeat(idx, c, axis=1).ravel(), np.tile(idx, (1, c)).ravel()))
+            rhs_ids.append(idx.ravel())
+            rhs_parts.append((wb[:, :, None, None] * V[:, :, :, None] * t[:, None, None, :]).reshape(-1, 12))
             const += float(np.sum(w * np.einsum("ij,ij->i", t, t)))
         data = regularizer + pattern.sum_blocks(np.concatenate(at), np.concatenate(blocks))
         self.K = pattern.matrix(data)
-        self.b = rhs.reshape(4 * n, 3)
+        # the right-hand side scattered with one bincount (np.add.at is several times slower)
+        ids, parts = np.concatenate(rhs_ids), np.concatenate(rhs_parts)
+        flat = (ids[:, None] * 12 + np.arange(12)).ravel()
+        self.b = np.bincount(flat, weights=parts.ravel(), minlength=12 * n).reshape(4 * n, 3)
         self.const = const
 
     def energy(self, X: np.ndarray) -> float:
@@ -312,8 +316,11 @@ TARGETS = ("surface", "point", "plane")
 
 def data_terms(cur: np.ndarray, cur_normals: np.ndarray, faces: np.ndarray, scan_query: SurfaceQuery,
                scan_vertices: np.ndarray, scan_normals: np.ndarray, target: str, alpha: float,
-               alpha_scan: float, cos_gate: float, w_area=1.0, trim: bool = False) -> tuple[list, float]:
+               alpha_scan: float, cos_gate: float, w_area=1.0, trim: bool = False,
+               pulling: np.ndarray | None = None) -> tuple[list, float]:
     """The data terms of one round (both directions) and the fraction of template vertices gated in.
+
+    ``pulling``: the scan vertices of the scan -> template term (indices; None: all of them).
 
     ``trim``: the trimmed data term: a template vertex whose closest scan point lies on the rim of a
     hole or cut (an open edge) has no data there, so it does not pull (it follows its neighbours
@@ -343,7 +350,9 @@ def data_terms(cur: np.ndarray, cur_normals: np.ndarray, faces: np.ndarray, scan
         if target == "plane":
             tgt = cur - sn * np.einsum("ij,ij->i", cur - tgt, sn)[:, None]
         terms.append((np.arange(n), None, alpha * g * w_area, tgt))
-    if alpha_scan > 0:  # scan -> template: every scan vertex pulls the template towards it
+    if alpha_scan > 0:  # scan -> template: every (pulling) scan vertex pulls the template towards it
+        if pulling is not None:
+            scan_vertices, scan_normals = scan_vertices[pulling], scan_normals[pulling]
         w_back = alpha * alpha_scan * (n / len(scan_vertices))
         if target == "surface":
             back = SurfaceQuery(cur, faces, cur_normals).closest(scan_vertices)
@@ -368,6 +377,11 @@ BETA_START = 2.0
 BETA_MIN = 0.1
 STALL = 0.05
 MAX_ROUNDS = 10
+#: Most scan vertices in the scan -> template term: a larger scan pulls through an even random subsample
+#: of this many (a fixed seed: the same fit every run), so the dense stage's cost stops growing with
+#: the scan once its vertices are far denser than the template's.
+MAX_PULLING, PULLING_SEED = 20000, 0
+
 #: Bounds of the per-edge weight ``(median edge / edge)^2`` of the scale-invariant E_consistency.
 EDGE_WEIGHT_RANGE = (0.25, 100.0)
 
@@ -380,7 +394,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
               alpha_scan: float = 1.0, method: str = "direct", lbfgs_maxeval: int = 200,
               target: str = "surface", area_weighted: bool = False,
               kappa: float = KAPPA, scale_invariant: bool = True, cg_rtol: float = CG_RTOL,
-              trim: bool = False, progress: bool = False) -> ShapeFit:
+              trim: bool = False, max_pulling: int | None = MAX_PULLING, progress: bool = False) -> ShapeFit:
     """Fit the posed template's detailed shape to a scan.
 
     Parameters
@@ -416,6 +430,8 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
     cg_rtol : relative residual at which a round's conjugate gradients stop (``"direct"``).
     trim : the trimmed data term (:func:`data_terms`): no pull towards the rims of the scan's holes
         and cuts, so where the scan has no data the template keeps its own shape.
+    max_pulling : at most this many scan vertices (an even random subsample) in the scan -> template
+        term (None: all).
     """
     if method not in ("direct", "lbfgs"):
         raise ValueError(f"method must be 'direct' or 'lbfgs', got {method!r}")
@@ -435,6 +451,9 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
     vh = np.concatenate([(pv - center) / u, np.ones((n, 1))], axis=1)
     svu = (sv - center) / u
     query = SurfaceQuery(svu, sf, sn)
+    pulling = None
+    if max_pulling is not None and len(svu) > max_pulling:
+        pulling = np.sort(np.random.default_rng(PULLING_SEED).choice(len(svu), int(max_pulling), replace=False))
     edges = mesh_edges(f)
     lap = _laplacian(n, edges)
     solver = ReusedFactorSolver(rtol=cg_rtol)
@@ -469,7 +488,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
     for _ in range(max_rounds):
         cur = deformed_points(X, vh, np.arange(n))
         terms, g = data_terms(cur, vertex_normals(cur, f), f, query, svu, sn, target, alpha, alpha_scan,
-                              cos_gate, w_area, trim)
+                              cos_gate, w_area, trim, pulling)
         if lm_idx is not None:
             terms.append((lm_idx, None, lm_gamma, lm_t))
         if reg_beta != beta:  # the parts are built once; beta only rescales the smoothness
@@ -508,11 +527,12 @@ def shape_distance(a: np.ndarray, b: np.ndarray) -> float:
     """The paper's symmetric shape distance between two vertex sets (meters).
 
     ``d(P0, P1) = mean_i |p0_i - NN_P1(p0_i)| / 2 + mean_j |p1_j - NN_P0(p1_j)| / 2``.
-    Accepts arrays (n, 3) or objects with ``.vertices``.
+    Accepts arrays (n, 3) or objects with ``.vertices`` (and uses ``b.kdtree`` when ``b`` has one).
     """
+    tree_b = getattr(b, "kdtree", None)          # a Scan's own tree, built once per scan
     a = np.asarray(getattr(a, "vertices", a), float)
     b = np.asarray(getattr(b, "vertices", b), float)
-    da, _ = cKDTree(b).query(a)
+    da, _ = (tree_b if tree_b is not None else cKDTree(b)).query(a)
     db, _ = cKDTree(a).query(b)
     return 0.5 * float(da.mean()) + 0.5 * float(db.mean())
 

@@ -101,3 +101,21 @@ def test_trimmed_data_term_leaves_the_rim_of_a_cut_alone(faust_posture, faust_te
     assert err[True][0] < err[False][0], err                                  # the hand nearer the truth
     assert abs(err[True][1] - err[False][1]) < 0.001, err                     # the rest unchanged
     assert flipped[True] <= 0.01 and flipped[True] < flipped[False], flipped
+
+
+def test_a_dense_scan_pulls_through_a_subsample(faust_posture, faust_template, faust_scan, faust_ids):
+    """Beyond ``max_pulling`` scan vertices the scan -> template term uses an even random subsample:
+    the fit stays as close to the scan and to the truth as with every vertex pulling."""
+    from fitting import fit_quality
+
+    P = faust_posture
+    kw = dict(landmark_ids=faust_ids, landmarks=faust_scan.vertices[faust_ids], max_rounds=4)
+    every = fit_shape(P.vertices, faust_template.faces, faust_scan, max_pulling=None, **kw)
+    some = fit_shape(P.vertices, faust_template.faces, faust_scan, max_pulling=len(faust_scan.vertices) // 3, **kw)
+    assert np.abs(some.vertices - every.vertices).max() > 1e-6             # the subsample was used
+    q = fit_quality(some.vertices, faust_template.faces, faust_scan.vertices, faust_scan.faces, P.vertices)
+    assert q["surface_distance_fit_to_scan_m"] < 0.003 and q["surface_distance_scan_to_fit_m"] < 0.003, q
+    gt = faust_scan.vertices[:6890]
+    err_every = np.linalg.norm(every.vertices - gt, axis=1).mean()
+    err_some = np.linalg.norm(some.vertices - gt, axis=1).mean()
+    assert err_some < 1.05 * err_every, (err_some, err_every)
