@@ -43,6 +43,12 @@ TIP_LANDMARKS = partial.TIPS
 CONFIDENT_MARGINS, UNKNOWN_CONFIDENCE, BAD_FIT_CONFIDENCE = 4.0, 0.5, 0.1
 
 
+#: Landmark-score margin beyond which an option is not fitted (:attr:`PipelineOptions.score_margin`): the
+#: option that went on to win lay at most 176 below the best-scored one on FAUST remeshed_10k, and the
+#: option with the truest landmarks at most GAP on SCAPE and TOSCA (the shipped model;
+#: benchmarks/RESULTS.md, "Ten seconds a scan").
+SCORE_MARGIN = 300.0
+
 #: The posture fit that screens every landmark option (keyword arguments of ``fitting.fit_posture``): a
 #: coarse E_nn (an even subsample of 500 template vertices, 3 rounds) ranks the options as the full fit
 #: does at a third of its cost; the posture-and-shape stage then refines the survivors' postures on the
@@ -57,6 +63,8 @@ class PipelineOptions:
     Attributes
     ----------
     max_options : how many of the model's landmark options (best-ranked first) to fit (1-8).
+    score_margin : an option whose landmark score lies more than this below the best option's is not
+        posture-fitted at all (pruned by the ranking; None fits every option): see :data:`SCORE_MARGIN`.
     prune_ratio, prune_margin : an option is pruned after posture fitting when its posture distance
         exceeds ``prune_ratio * best + prune_margin`` (meters).
     min_shape_fits, max_shape_fits : at least / at most this many options (best posture distance
@@ -94,6 +102,7 @@ class PipelineOptions:
     """
 
     max_options: int = 8
+    score_margin: float | None = SCORE_MARGIN
     prune_ratio: float = 1.3
     prune_margin: float = 0.003
     min_shape_fits: int = 2
@@ -370,8 +379,17 @@ def screen_postures(predicted: list, template: Template, scan: Scan, opts: Pipel
     with crossed limbs repaired; each outcome's ``posture_distance`` ranks it for :func:`prune`."""
     settings = {**SCREENING_POSTURE, **opts.posture}
     loops = partial.rims(scan.vertices, scan.faces)  # once for the scan, not per option
+    best_score = max(float(opt.score) for opt in predicted)
     outcomes = []
     for k, opt in enumerate(_progress(predicted, progress, desc="posture", unit="option", leave=False)):
+        if opts.score_margin is not None and float(opt.score) < best_score - opts.score_margin:
+            points = np.asarray(opt.points, float)
+            outcomes.append(OptionOutcome(
+                index=k, flip=tuple(opt.flip), landmark_score=float(opt.score), predicted=points,
+                landmarks=points, pruned=True,
+                note=f"not fitted: landmark score {float(opt.score):.0f}, more than {opts.score_margin:g} "
+                     f"below the best option's {best_score:.0f}"))
+            continue
         ts = time.perf_counter()
         posture, missing = _fit_posture_partial(template, scan, opt.points, settings, opts, loops)
         o = OptionOutcome(index=k, flip=tuple(opt.flip), landmark_score=float(opt.score),
@@ -389,7 +407,7 @@ def _posture_distance(posture, template: Template, scan: Scan, missing, opts: Pi
     """The shape distance of a posture fit, over the template without the parts
     :func:`bodycorr.partial.left_out` leaves out."""
     keep = ~partial.left_out(template, missing, opts.trim_rims)
-    return float(fitting.shape_distance(np.asarray(posture.vertices)[keep], scan.vertices))
+    return float(fitting.shape_distance(np.asarray(posture.vertices)[keep], scan))
 
 
 def _fit_posture_partial(template: Template, scan: Scan, points: np.ndarray, settings: dict,
@@ -417,7 +435,7 @@ def prune(outcomes: list[OptionOutcome], opts: PipelineOptions) -> list[OptionOu
     """Mark the options that cannot win as pruned: all but the ``max_shape_fits`` with the least
     posture distance, and of those any beyond the first ``min_shape_fits`` that lie farther than
     ``prune_ratio * best + prune_margin``."""
-    order = sorted(range(len(outcomes)), key=lambda i: outcomes[i].posture_distance)
+    order = sorted((i for i, o in enumerate(outcomes) if not o.pruned), key=lambda i: outcomes[i].posture_distance)
     best = outcomes[order[0]].posture_distance
     limit = opts.prune_ratio * best + opts.prune_margin
     keep = [i for rank, i in enumerate(order)
@@ -425,7 +443,7 @@ def prune(outcomes: list[OptionOutcome], opts: PipelineOptions) -> list[OptionOu
     keep = keep[: max(1, opts.max_shape_fits)]
     out = list(outcomes)
     for i, o in enumerate(outcomes):
-        if i not in keep:
+        if i not in keep and not o.pruned:
             out[i] = replace(o, pruned=True, note=(
                 f"pruned after posture fitting: distance {1000 * o.posture_distance:.1f} mm, best "
                 f"{1000 * best:.1f} mm (kept: within {opts.prune_ratio:g} x best + "
@@ -483,7 +501,7 @@ def fit_dense_stage(o: OptionOutcome, template: Template, scan: Scan, opts: Pipe
     keep = ~no_data  # a partial scan: the fit -> scan measures count the vertices with data under them
     quality = fitting.fit_quality(shape.vertices, template.faces, scan.vertices, scan.faces, start, keep)
     surface = 0.5 * (quality["surface_distance_fit_to_scan_m"] + quality["surface_distance_scan_to_fit_m"])
-    d = fitting.shape_distance(shape.vertices[keep], scan.vertices)
+    d = fitting.shape_distance(shape.vertices[keep], scan)
     return replace(o, shape=shape, shape_distance=float(d), surface_distance=float(surface), quality=quality,
                    refined=True, no_data=no_data, seconds=o.seconds + time.perf_counter() - ts)
 

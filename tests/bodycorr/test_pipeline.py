@@ -234,3 +234,26 @@ def test_prune_and_prune_refined_keep_the_options_that_can_win():
     far = [replace(o, posture_distance=0.0160) if o.index == 0 else o for o in pruned]
     far = prune_refined(far, survivors, opts)
     assert far[0].pruned and not far[1].pruned and "full posture fit" in far[0].note
+
+
+def test_options_far_below_the_best_landmark_score_are_not_fitted(default_template):
+    """The ranking prunes an option whose landmark score lies more than ``score_margin`` below the best
+    one's before any posture fit; the others are screened, and prune() leaves the unfitted one out."""
+    from types import SimpleNamespace
+
+    from bodycorr.assets import demo_scan_paths
+    from bodycorr.model_assets import default_model
+    from bodycorr.pipeline import screen_postures
+
+    scan = load_scan(demo_scan_paths()[0])
+    predicted = list(default_model().predict(scan))[:3]
+    scores = [100.0, 100.0 - 0.5 * 400.0, 100.0 - 1.5 * 400.0]
+    options = [SimpleNamespace(points=o.points, flip=o.flip, score=s) for o, s in zip(predicted, scores)]
+    outs = screen_postures(options, default_template, scan, PipelineOptions(score_margin=400.0))
+    assert [o.posture is None for o in outs] == [False, False, True]
+    assert outs[2].pruned and "not fitted" in outs[2].note and np.isinf(outs[2].posture_distance)
+    kept = prune(outs, PipelineOptions(score_margin=400.0, min_shape_fits=3, max_shape_fits=3))
+    assert [o.pruned for o in kept] == [False, False, True] and kept[2].note == outs[2].note
+    # without a margin every option is fitted
+    every = screen_postures(options, default_template, scan, PipelineOptions(score_margin=None))
+    assert all(o.posture is not None for o in every)
