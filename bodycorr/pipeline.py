@@ -45,7 +45,7 @@ CONFIDENT_MARGINS, UNKNOWN_CONFIDENCE, BAD_FIT_CONFIDENCE = 4.0, 0.5, 0.1
 
 #: Landmark-score margin beyond which an option is not fitted (:attr:`PipelineOptions.score_margin`): the
 #: option that went on to win lay at most 176 below the best-scored one on FAUST remeshed_10k, and the
-#: option with the truest landmarks at most GAP on SCAPE and TOSCA (the shipped model;
+#: option with the truest landmarks at most 11 on SCAPE (70 scans) and 31 on TOSCA (19) (the shipped model;
 #: benchmarks/RESULTS.md, "Ten seconds a scan").
 SCORE_MARGIN = 300.0
 
