@@ -22,6 +22,19 @@ Geodesic distances are Dijkstra distances along the mesh's edges (scipy), as for
 
 :func:`place_crotch` puts the crotch at the front end of the saddle between the legs, the point
 first reached from both heels (see the function).
+
+:func:`place_shoulders` moves each shoulder (acromion) both along the arm and around it. Along:
+the fingertip's path to the shoulder is a nearly fixed fraction of its path on to the top of the
+head (``SHOULDER_FROM_TIP``, CV 2-2.5% on the training population; the ratio is free of the
+body's size and of holes that change its area), averaged with the network shoulder's own
+distance as for the elbows. Around: on the ring of vertices at that distance (the arm's root, a
+closed loop over the shoulder and through the armpit) the network's shoulder is turned half-way
+(``SHOULDER_TURN``) towards the top of the loop, the direction of the body's up seen from the
+loop's centre (:func:`ring_point`). The network's shoulders were off around the arm, front or
+back, by 20-30 mm on real bodies, at random (FAUST: bias under 16 mm on every axis), which a
+fixed rule halves; the rule alone, without the network's, was worse on held-out synthetic
+bodies (the template's acromion is not exactly the top of that loop). Choices and figures in
+``benchmarks/RESULTS.md``.
 """
 from __future__ import annotations
 
@@ -55,6 +68,29 @@ KNEE_BLEND = 0.5
 #: bodies and SCAPE, ``benchmarks/RESULTS.md``).
 CROTCH_RADIUS = 0.10
 CROTCH_TOLERANCE = 0.01
+#: Expected edge-path distance from the middle-finger tip to the shoulder as a fraction of the
+#: fingertip's distance to the top of the head (the same path, on over the shoulder); measured on
+#: the truth of 20 bodies of a seed-1 synthetic population (``bodycorr synth --n 20 --seed 1``,
+#: the training population's seed, not the held-out bodies the choices were made on): 0.633 and
+#: 0.631 for the right and left arm, CV 2.0% and 2.5%.
+SHOULDER_FROM_TIP = 0.632
+#: Weight of the expected distance against the network shoulder's own.
+SHOULDER_BLEND = 0.5
+#: Fraction of the angle around the arm by which the network's shoulder is turned towards the
+#: top of the arm's root (0: keep the network's; 1: the geometric rule alone).
+SHOULDER_TURN = 0.5
+#: Farthest the search from a fingertip goes for the shoulders (m): beyond any adult's path from
+#: the fingertip to the top of the head.
+HEAD_REACH = 2.0
+#: Geodesic radius (m) around the network's joint within which its ring around the limb is taken:
+#: more than half the circumference of an adult's arm root, so the whole loop is in, and too little
+#: to reach another limb's ring at the same distance.
+AROUND_REACH = 0.15
+#: Least fraction of the reference direction that must lie in the ring's plane for the ring to
+#: give a direction (about 17 degrees off the limb's axis); below it only the distance is used.
+MIN_CROSS = 0.3
+#: (shoulder, hand) landmark names per side.
+SHOULDERS = (("r_shoulder", "r_hand"), ("l_shoulder", "l_hand"))
 #: (elbow, hand) landmark names per side.
 ARMS = (("r_elbow", "r_hand"), ("l_elbow", "l_hand"))
 #: (knee, heel) landmark names per side.
@@ -161,4 +197,95 @@ def place_crotch(vertices: np.ndarray, graph: csr_matrix, points: np.ndarray, ve
     saddle = near[both <= both.min() + tolerance]
     best = saddle[np.argmax(v[saddle] @ frame[2])]
     pts[i], vids[i] = v[best], best
+    return pts, vids
+
+
+def _unit(x: np.ndarray) -> np.ndarray | None:
+    n = np.linalg.norm(x)
+    return x / n if n > 1e-12 else None
+
+
+def ring_point(vertices: np.ndarray, ring: np.ndarray, reference: np.ndarray, start: np.ndarray | None = None,
+               weight: float = 1.0, min_cross: float = 0.0) -> int | None:
+    """The vertex of a ring around a limb that lies in ``reference``'s direction from the ring's centre.
+
+    The ring (vertex ids of a closed band around the limb) gives the limb's own cross-section: its
+    centroid is on the limb's axis and its least principal direction is the axis. ``reference``
+    projected on the cross-section's plane gives the direction; the vertex whose direction from the
+    centroid makes the least angle with it is returned (a ray from the axis, so a flat side of the
+    limb does not let the point slide to the side's end as an extreme would). With a ``start``
+    point (the network's joint) and ``weight`` < 1, the direction is that fraction of the way
+    (in angle) from the start's direction to the reference's. None when the ring is too small, or
+    ``reference`` lies within ``arccos(min_cross)`` of the axis.
+    """
+    if len(ring) < 4:
+        return None
+    p = np.asarray(vertices, float)[ring]
+    c = p.mean(axis=0)
+    d = p - c
+    axis = np.linalg.svd(d, full_matrices=False)[2][-1]
+
+    def in_plane(x):
+        x = np.asarray(x, float)
+        return x - np.multiply.outer(x @ axis, axis)
+
+    ref = in_plane(reference)
+    if np.linalg.norm(ref) <= min_cross * np.linalg.norm(reference):
+        return None
+    ref /= np.linalg.norm(ref)
+    if start is not None and weight < 1.0:
+        s = _unit(in_plane(np.asarray(start, float) - c))
+        if s is not None:
+            angle = np.arccos(np.clip(s @ ref, -1.0, 1.0))
+            if angle > 1e-6:
+                ref = (np.sin((1 - weight) * angle) * s + np.sin(weight * angle) * ref) / np.sin(angle)
+    d = in_plane(d)
+    d /= np.linalg.norm(d, axis=1, keepdims=True) + 1e-12
+    return int(ring[np.argmax(d @ ref)])
+
+
+def place_shoulders(vertices: np.ndarray, graph: csr_matrix, points: np.ndarray, vertex_ids: np.ndarray,
+                    from_tip: float = SHOULDER_FROM_TIP, blend: float = SHOULDER_BLEND,
+                    turn: float = SHOULDER_TURN) -> tuple[np.ndarray, np.ndarray]:
+    """Move the shoulders of one option along and around the arm (see the module docstring).
+
+    Parameters
+    ----------
+    vertices : (n, 3) mesh vertices, meters.
+    graph : (n, n) edge-length graph of the mesh (:func:`lmnet.extremes.edge_graph`).
+    points : (14, 3) the option's landmarks (the tips already refined), meters.
+    vertex_ids : (14,) their vertex indices.
+    from_tip : expected fingertip-to-shoulder distance over the fingertip-to-head-top distance.
+    blend : weight of the expected distance against the network shoulder's own.
+    turn : fraction of the angle around the arm towards the top of the arm's root.
+
+    Returns
+    -------
+    points : (14, 3), vertex_ids : (14,) with the shoulders moved (the rest unchanged).
+    """
+    v = np.asarray(vertices, float)
+    pts, vids = np.asarray(points, float).copy(), np.asarray(vertex_ids, np.int64).copy()
+    frame = body_frame(pts)
+    if frame is None:
+        return pts, vids
+    up = frame[1]
+    tips = [vids[LANDMARK_INDEX[t]] for _, t in SHOULDERS]
+    joints = [vids[LANDMARK_INDEX[j]] for j, _ in SHOULDERS]
+    dist = dijkstra(graph, directed=False, indices=tips, limit=HEAD_REACH)
+    near = dijkstra(graph, directed=False, indices=joints, limit=AROUND_REACH)
+    head = vids[LANDMARK_INDEX["head"]]
+    for row, (joint, _) in enumerate(SHOULDERS):
+        i = LANDMARK_INDEX[joint]
+        own, to_head = dist[row, vids[i]], dist[row, head]
+        if not (np.isfinite(own) and np.isfinite(to_head)):
+            continue   # the arm is not joined to the shoulder or the head (a hole across it)
+        target = blend * from_tip * to_head + (1.0 - blend) * own
+        local = np.flatnonzero(np.isfinite(near[row]))
+        ring = local[np.abs(dist[row, local] - target) < RING_HALF_WIDTH]
+        if len(ring) == 0:
+            continue
+        best = ring_point(v, ring, up, start=pts[i], weight=turn, min_cross=MIN_CROSS)
+        if best is None:   # the body's up along the arm's root: the distance alone
+            best = ring[np.argmin(np.linalg.norm(v[ring] - pts[i], axis=1))]
+        pts[i], vids[i] = v[best], best
     return pts, vids

@@ -27,8 +27,9 @@ the MAP is solved once more. Last, when the mesh is at hand (always in :meth:`pr
 (head top, middle-finger tips, toe tips, backs of the heels) are moved to the surface extreme
 their definition names, within a geodesic neighbourhood of the prediction
 (:mod:`lmnet.extremes`), the elbows and knees are moved along the limb to their expected geodesic
-distance from the fingertip and the heel, and the crotch to the front of the saddle between the
-legs (:mod:`lmnet.limbs`); all after the ranking, so the ranking and the
+distance from the fingertip and the heel, the crotch to the front of the saddle between the
+legs, and the shoulders along the arm and half-way around it to the top of the arm's root
+(:mod:`lmnet.limbs`); all after the ranking, so the ranking and the
 automatic choice are those of the network alone. The 8 options are ranked by
 ``score = map_score + chirality_weight * chirality`` where ``chirality`` (see
 :mod:`lmnet.chirality`) tells the body from its mirror image using the surface's orientation.
@@ -52,7 +53,7 @@ from .alignment import generalized_procrustes, icp, procrustes
 from .canonical import FLIPS
 from .chirality import chirality
 from .extremes import ExtremeParams, edge_graph, refine_extremes
-from .limbs import place_crotch, place_elbows, place_knees, surface_scale
+from .limbs import place_crotch, place_elbows, place_knees, place_shoulders, surface_scale
 from .features import FeatureCache, FeatureParams, ScanFeatures, add_queries, compute_features
 from .gaussians import COVARIANCES, ConditionalGaussian, Gaussian, fit_gaussian
 from .graph import graph_from_edges, load_graph
@@ -152,6 +153,10 @@ class LandmarkModel:
         template whose knee landmark sat higher) leave it off.
     crotch : with ``extremes``, also move the crotch to the front end of the saddle between the
         legs (:func:`lmnet.limbs.place_crotch`); geometry only, so model files that do not name it use it too.
+    shoulders : with ``extremes``, also move the shoulders along the arm (their expected share of
+        the fingertip's path to the head top) and around it (half-way to the top of the arm's
+        root) (:func:`lmnet.limbs.place_shoulders`); geometry and one ratio of the synthetic
+        population, so model files that do not name it use it too.
     inference : ``numpy`` (max-sum, fast) or ``pgmpy`` (reference junction tree).
     seed : for the reference-cloud subsample.
     train_features : feature parameters for the training meshes (default: ``features``). A smaller
@@ -176,6 +181,7 @@ class LandmarkModel:
     elbows: bool = True
     knees: bool = True
     crotch: bool = True
+    shoulders: bool = True
     mirror_augment: bool = True
     covariance: str = "fixed"
     inference: str = "numpy"
@@ -347,6 +353,8 @@ class LandmarkModel:
                     pts, vids = place_knees(mesh_v, graph, scale, pts, vids)
                 if self.crotch:
                     pts, vids = place_crotch(mesh_v, graph, pts, vids)
+                if self.shoulders:
+                    pts, vids = place_shoulders(mesh_v, graph, pts, vids)
             options.append(LandmarkOption(points=pts.copy(), score=float(value + self.chirality_weight * chi),
                                           flip=flip.copy(), vertex_ids=vids.copy(),
                                           map_score=float(value), chirality=chi))
@@ -477,6 +485,7 @@ class LandmarkModel:
                 "orient_rounds": self.orient_rounds, "orient_limbs": self.orient_cond_ is not None,
                 "dense_candidates": self.dense_candidates, "refine": self.refine, "refine_options": self.refine_options,
                 "extremes": self.extremes, "elbows": self.elbows, "knees": self.knees, "crotch": self.crotch,
+                "shoulders": self.shoulders,
                 "mirror_augment": self.mirror_augment, "covariance": self.covariance, "seed": self.seed,
                 "info": self.info_,
                 "landmark_order": list(LANDMARK_NAMES)}
@@ -534,6 +543,7 @@ class LandmarkModel:
                 refine_options=header.get("refine_options", 4),
                 extremes=header.get("extremes", True), elbows=header.get("elbows", True),
                 knees=header.get("knees", False), crotch=header.get("crotch", True),
+                shoulders=header.get("shoulders", True),
                 mirror_augment=header["mirror_augment"], covariance=header.get("covariance", "fixed"),
                 seed=header["seed"])
         m.info_ = header.get("info", {})

@@ -20,8 +20,7 @@ KNEES = [LANDMARK_INDEX["r_knee"], LANDMARK_INDEX["l_knee"]]
 HEELS = [LANDMARK_INDEX["r_heel"], LANDMARK_INDEX["l_heel"]]
 #: How far (m, geodesically) the elbows are slid up the arm.
 SLIDE = 0.08
-#: Landmarks no refinement moves: shoulders (the tips, elbows, knees and crotch are placed by geometry).
-UNMOVED = [i for i in OTHERS if i not in ELBOWS + [LANDMARK_INDEX[n] for n in ("r_knee", "l_knee", "crotch")]]
+SHOULDERS = [LANDMARK_INDEX["r_shoulder"], LANDMARK_INDEX["l_shoulder"]]
 #: How far (m, geodesically) each tip is moved back from its true place before refining.
 SHIFT = (0.035, 0.045)
 
@@ -163,14 +162,15 @@ def test_crotch_goes_to_the_saddle_between_the_legs():
 
 
 def test_model_refines_tips_on_held_out_faust(trained, faust, feature_cache):
-    """On held-out FAUST bodies: the tips get better, the elbows and the crotch no worse, the
-    shoulders and the ranking stay."""
+    """On held-out FAUST bodies: the tips get better, the elbows, the crotch and the shoulders no
+    worse, the ranking stays."""
     plain = LandmarkModel(graph=trained.graph, features=trained.features, n_candidates=trained.n_candidates,
                           extremes=False)
     for k in ("mean_", "loc_", "desc_", "edge_", "orient_", "orient_cond_", "ref_cloud_"):
         setattr(plain, k, getattr(trained, k))
     plain._prepare()
     tip_before, tip_after, elbow_before, elbow_after, crotch_before, crotch_after = [], [], [], [], [], []
+    shoulder_before, shoulder_after = [], []
     for name in ("tr_reg_040", "tr_reg_043", "tr_reg_046"):
         item = faust[name]
         scan = item.load_scan()
@@ -179,8 +179,7 @@ def test_model_refines_tips_on_held_out_faust(trained, faust, feature_cache):
         b = trained.predict_features(ft, mesh=(scan.vertices, scan.faces))
         assert [o.score for o in a] == [o.score for o in b]
         assert [tuple(o.flip) for o in a] == [tuple(o.flip) for o in b]
-        for x, y in zip(a, b):
-            assert np.array_equal(x.points[UNMOVED], y.points[UNMOVED])
+        for y in b:
             assert np.array_equal(scan.vertices[y.vertex_ids], y.points)
         # without the mesh, predict_features cannot refine: the network's tips
         c = trained.predict_features(ft)
@@ -191,8 +190,11 @@ def test_model_refines_tips_on_held_out_faust(trained, faust, feature_cache):
         elbow_after.append(np.linalg.norm(b[0].points - item.landmarks_m, axis=1)[ELBOWS])
         crotch_before.append(np.linalg.norm(a[0].points - item.landmarks_m, axis=1)[LANDMARK_INDEX["crotch"]])
         crotch_after.append(np.linalg.norm(b[0].points - item.landmarks_m, axis=1)[LANDMARK_INDEX["crotch"]])
+        shoulder_before.append(np.linalg.norm(a[0].points - item.landmarks_m, axis=1)[SHOULDERS])
+        shoulder_after.append(np.linalg.norm(b[0].points - item.landmarks_m, axis=1)[SHOULDERS])
     assert np.mean(elbow_after) < np.mean(elbow_before) + 0.005, (elbow_before, elbow_after)
     assert np.mean(crotch_after) < np.mean(crotch_before) + 0.005, (crotch_before, crotch_after)
+    assert np.mean(shoulder_after) < np.mean(shoulder_before) + 0.005, (shoulder_before, shoulder_after)
     tip_before, tip_after = np.array(tip_before), np.array(tip_after)
     assert tip_after.mean() < tip_before.mean() - 0.005, (tip_before.mean(0), tip_after.mean(0))
     assert tip_after.mean() < 0.02, tip_after.mean(0)
@@ -200,13 +202,14 @@ def test_model_refines_tips_on_held_out_faust(trained, faust, feature_cache):
 
 def test_refinement_flags_survive_save_and_load(trained, tmp_path):
     off = LandmarkModel(graph=trained.graph, features=trained.features, n_candidates=trained.n_candidates,
-                        extremes=False, elbows=False, knees=False, crotch=False, covariance="fixed")
+                        extremes=False, elbows=False, knees=False, crotch=False, shoulders=False,
+                        covariance="fixed")
     for k in ("mean_", "loc_", "desc_", "edge_", "orient_", "orient_cond_", "ref_cloud_"):
         setattr(off, k, getattr(trained, k))
     off._prepare()
     loaded = LandmarkModel.load(off.save(tmp_path / "off.lmnet.npz"))
-    assert not (loaded.extremes or loaded.elbows or loaded.knees or loaded.crotch)
+    assert not (loaded.extremes or loaded.elbows or loaded.knees or loaded.crotch or loaded.shoulders)
     assert loaded.covariance == "fixed"
     loaded = LandmarkModel.load(trained.save(tmp_path / "on.lmnet.npz"))
-    assert loaded.extremes and loaded.elbows and loaded.knees and loaded.crotch
+    assert loaded.extremes and loaded.elbows and loaded.knees and loaded.crotch and loaded.shoulders
     assert loaded.covariance == trained.covariance

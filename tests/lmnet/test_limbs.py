@@ -1,0 +1,118 @@
+"""Shoulders placed along and around the arm (lmnet.limbs.place_shoulders, ring_point), on a
+generated cylinder, the shipped synthetic demo body and a real FAUST body."""
+import numpy as np
+import pytest
+import trimesh
+from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
+
+from data_schema.landmark_io import read_landmarks
+from data_schema.landmarks import LANDMARK_INDEX
+from data_schema.scan import load_scan
+from lmnet.extremes import edge_graph
+from lmnet.limbs import SHOULDER_FROM_TIP, SHOULDERS, place_shoulders, ring_point
+from lmnet.orientation import body_frame
+
+SHOULDER_IDS = [LANDMARK_INDEX[j] for j, _ in SHOULDERS]
+HAND_IDS = [LANDMARK_INDEX[t] for _, t in SHOULDERS]
+#: How far (degrees) the shoulders are turned around the arm's root, front or back, before placing.
+TURN_DEG = 90.0
+
+
+def _demo_body():
+    from bodycorr.assets import demo_scan_paths
+
+    path, _ = demo_scan_paths()
+    truth, _, _ = read_landmarks(path.parent / "demo_scan.landmarks.json")
+    return load_scan(path), truth
+
+
+def _faust_body():
+    from data_schema.database import shared_database
+
+    item = shared_database("faust_dev/registrations")["tr_reg_047"]
+    return item.load_scan(), item.landmarks_m
+
+
+def test_ring_point_on_a_cylinder():
+    """On a generated cylinder along z: the vertex in the reference direction from the axis, the
+    half-way direction with weight 0.5, and no answer for a reference along the axis."""
+    cyl = trimesh.creation.cylinder(radius=0.05, height=0.3, sections=72)
+    v = np.asarray(cyl.vertices)
+    band = np.flatnonzero(np.abs(v[:, 2] - v[:, 2].max()) < 1e-9)     # one rim: a ring of 72
+    angle = np.degrees(np.arctan2(v[band, 1], v[band, 0]))
+    # the reference need not lie in the ring's plane: only its projection counts
+    got = ring_point(v, band, np.array([0.0, 1.0, 0.7]))
+    assert abs(np.degrees(np.arctan2(v[got, 1], v[got, 0])) - 90.0) < 3.0
+    start = v[band[np.argmin(np.abs(angle - 0.0))]]                    # at 0 degrees
+    got = ring_point(v, band, np.array([0.0, 1.0, 0.0]), start=start, weight=0.5)
+    assert abs(np.degrees(np.arctan2(v[got, 1], v[got, 0])) - 45.0) < 3.0
+    assert ring_point(v, band, np.array([0.0, 0.1, 1.0]), min_cross=0.3) is None
+    assert ring_point(v, band[:3], np.array([1.0, 0.0, 0.0])) is None
+
+
+@pytest.mark.parametrize("body", ["synthetic demo body", "FAUST tr_reg_047"])
+def test_shoulders_turned_around_the_arm_come_back(body, shared_data):
+    """Shoulders turned a quarter turn around the arm's root (to its front, then to its back) come
+    back towards the truth on average, none gets worse, and each stays on the ring at the averaged
+    distance from the fingertip; only the shoulders move. (The top of the arm's loop is not exactly
+    the acromion on every body, the demo body's is 60 degrees off, so the gain is asked on average.)"""
+    scan, truth = _demo_body() if body.startswith("synthetic") else _faust_body()
+    v = scan.vertices
+    graph = edge_graph(v, scan.faces)
+    _, vid = cKDTree(v).query(truth)
+    dist = dijkstra(graph, directed=False, indices=vid[HAND_IDS])
+    head = vid[LANDMARK_INDEX["head"]]
+    own = dist[[0, 1], vid[SHOULDER_IDS]]
+    # the ratio holds on this body to within 5% (it is what places the shoulder along the arm)
+    assert np.all(np.abs(own / dist[:, head] - SHOULDER_FROM_TIP) < 0.05 * SHOULDER_FROM_TIP), own / dist[:, head]
+    front = body_frame(truth)[2]
+    before, after = [], []
+    for sign in (1.0, -1.0):
+        moved = vid.copy()
+        for row, s in enumerate(SHOULDER_IDS):
+            near = dijkstra(graph, directed=False, indices=vid[s], limit=0.15)
+            ring = np.flatnonzero(np.isfinite(near) & (np.abs(dist[row] - own[row]) < 0.005))
+            c = v[ring].mean(axis=0)
+            axis = np.linalg.svd(v[ring] - c, full_matrices=False)[2][-1]
+            r0 = truth[s] - c
+            r0 -= axis * (r0 @ axis)
+            side = np.cross(axis, r0)
+            side *= sign * np.sign(side @ front)
+            want = c + np.cos(np.radians(TURN_DEG)) * r0 + np.sin(np.radians(TURN_DEG)) * side
+            moved[s] = ring[np.argmin(np.linalg.norm(v[ring] - want, axis=1))]
+        start = v[moved]
+        pts, ids = place_shoulders(v, graph, start, moved)
+        others = [i for i in range(14) if i not in SHOULDER_IDS]
+        assert np.array_equal(ids[others], moved[others])
+        assert np.array_equal(v[ids], pts)
+        for row, s in enumerate(SHOULDER_IDS):
+            target = 0.5 * (SHOULDER_FROM_TIP * dist[row, head] + dist[row, moved[s]])
+            assert abs(dist[row, ids[s]] - target) < 0.005              # on the ring at the averaged distance
+        before.append(np.linalg.norm(start - truth, axis=1)[SHOULDER_IDS])
+        after.append(np.linalg.norm(pts - truth, axis=1)[SHOULDER_IDS])
+    before, after = np.array(before), np.array(after)
+    assert np.all(before > 0.04), before                                # the perturbation is real
+    assert np.all(after < before + 0.005), (before, after)
+    assert after.mean() < 0.9 * before.mean(), (before, after)
+
+
+def test_shoulders_stay_without_a_frame_or_a_path():
+    """Degenerate landmarks (no body frame) or a head not joined to the arms leave the shoulders."""
+    scan, truth = _demo_body()
+    v = scan.vertices
+    graph = edge_graph(v, scan.faces)
+    _, vid = cKDTree(v).query(truth)
+    flat = v[vid].copy()
+    flat[LANDMARK_INDEX["head"]] = flat[LANDMARK_INDEX["crotch"]]
+    pts, ids = place_shoulders(v, graph, flat, vid)
+    assert np.array_equal(ids, vid)
+    # a separate blob carrying the head landmark: no path from the fingertips to it
+    blob = trimesh.creation.icosphere(subdivisions=2, radius=0.05)
+    off = len(v)
+    v2 = np.vstack([v, np.asarray(blob.vertices) + truth[LANDMARK_INDEX["head"]] + [0.0, 0.3, 0.0]])
+    f2 = np.vstack([scan.faces, np.asarray(blob.faces) + off])
+    start = vid.copy()
+    start[LANDMARK_INDEX["head"]] = off
+    pts, ids = place_shoulders(v2, edge_graph(v2, f2), v2[start], start)
+    assert np.array_equal(ids, start)
