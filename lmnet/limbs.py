@@ -31,10 +31,10 @@ distance as for the elbows. Around: on the ring of vertices at that distance (th
 closed loop over the shoulder and through the armpit) the network's shoulder is turned half-way
 (``SHOULDER_TURN``) towards the top of the loop, the direction of the body's up seen from the
 loop's centre (:func:`ring_point`). The network's shoulders were off around the arm, front or
-back, by 20-30 mm on real bodies, at random (FAUST: bias under 16 mm on every axis), which a
-fixed rule halves; the rule alone, without the network's, was worse on held-out synthetic
-bodies (the template's acromion is not exactly the top of that loop). Choices and figures in
-``benchmarks/RESULTS.md``.
+back, by 20-30 mm on real bodies, at random (FAUST: bias under 16 mm on every axis); both steps
+together take 5-9 mm off FAUST's shoulders and 14-17 mm off SCAPE's. The loop's top alone,
+without the network's, was worse on held-out synthetic bodies (the template's acromion is not
+exactly the top of that loop). Choices and figures in ``benchmarks/RESULTS.md``.
 """
 from __future__ import annotations
 
@@ -83,8 +83,9 @@ SHOULDER_TURN = 0.5
 #: the fingertip to the top of the head.
 HEAD_REACH = 2.0
 #: Geodesic radius (m) around the network's joint within which its ring around the limb is taken:
-#: more than half the circumference of an adult's arm root, so the whole loop is in, and too little
-#: to reach another limb's ring at the same distance.
+#: the part of the arm root's loop (35-45 cm round on an adult) around the network's shoulder,
+#: short of any other body part at the same distance from the fingertip (chosen with the rest of
+#: the rule, not tuned on its own).
 AROUND_REACH = 0.15
 #: Least fraction of the reference direction that must lie in the ring's plane for the ring to
 #: give a direction (about 17 degrees off the limb's axis); below it only the distance is used.
@@ -215,8 +216,21 @@ def ring_point(vertices: np.ndarray, ring: np.ndarray, reference: np.ndarray, st
     centroid makes the least angle with it is returned (a ray from the axis, so a flat side of the
     limb does not let the point slide to the side's end as an extreme would). With a ``start``
     point (the network's joint) and ``weight`` < 1, the direction is that fraction of the way
-    (in angle) from the start's direction to the reference's. None when the ring is too small, or
-    ``reference`` lies within ``arccos(min_cross)`` of the axis.
+    (in angle) from the start's direction to the reference's.
+
+    Parameters
+    ----------
+    vertices : (n, 3) mesh vertices, meters.
+    ring : (k,) vertex ids of the ring.
+    reference : (3,) direction (need not be a unit vector or lie in the ring's plane).
+    start : (3,) the point to turn from (the network's joint), or None.
+    weight : fraction of the angle from ``start`` to ``reference`` (1: the reference's direction).
+    min_cross : least norm of ``reference``'s part in the ring's plane, relative to its own norm.
+
+    Returns
+    -------
+    The chosen vertex id, or None when the ring has fewer than 4 vertices or ``reference`` lies
+    within ``arccos(min_cross)`` of the ring's axis.
     """
     if len(ring) < 4:
         return None
