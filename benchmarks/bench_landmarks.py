@@ -2,9 +2,8 @@
 
 Times ``load_scan`` + ``LandmarkModel.predict`` (geodesics, canonical form, descriptors, 8 options
 with exact MAP, the oriented-normal pass, the sub-sample refinement, the tips moved to their surface
-extremes, the elbows and knees placed along the limb, the crotch between the legs and the shoulders along
-and around the arm) on FAUST remeshed_10k
-scans, one at a time, and prints the figures.
+extremes, the elbows and knees placed along the limb, the crotch between the legs and the shoulders
+along and around the arm) on FAUST remeshed_10k scans, one at a time, and prints the figures.
 
     python benchmarks/bench_landmarks.py [--model MODEL] [--n 5]
 
