@@ -90,6 +90,11 @@ AROUND_REACH = 0.15
 #: Least fraction of the reference direction that must lie in the ring's plane for the ring to
 #: give a direction (about 17 degrees off the limb's axis); below it only the distance is used.
 MIN_CROSS = 0.3
+#: A fingertip this close (m, edge path) to a rim of the mesh (an open edge) may be the stump of a
+#: cut arm, not a fingertip (a hand cut at the wrist leaves its "tip" up to ~6 cm from the rim,
+#: ``bodycorr.partial``): its path to the head is then short by the missing hand and the ratio does
+#: not hold, so that arm's shoulder keeps its own distance.
+TIP_RIM_REACH = 0.08
 #: (shoulder, hand) landmark names per side.
 SHOULDERS = (("r_shoulder", "r_hand"), ("l_shoulder", "l_hand"))
 #: (elbow, hand) landmark names per side.
@@ -259,8 +264,8 @@ def ring_point(vertices: np.ndarray, ring: np.ndarray, reference: np.ndarray, st
 
 
 def place_shoulders(vertices: np.ndarray, graph: csr_matrix, points: np.ndarray, vertex_ids: np.ndarray,
-                    from_tip: float = SHOULDER_FROM_TIP, blend: float = SHOULDER_BLEND,
-                    turn: float = SHOULDER_TURN) -> tuple[np.ndarray, np.ndarray]:
+                    rims: np.ndarray | None = None, from_tip: float = SHOULDER_FROM_TIP,
+                    blend: float = SHOULDER_BLEND, turn: float = SHOULDER_TURN) -> tuple[np.ndarray, np.ndarray]:
     """Move the shoulders of one option along and around the arm (see the module docstring).
 
     Parameters
@@ -269,6 +274,9 @@ def place_shoulders(vertices: np.ndarray, graph: csr_matrix, points: np.ndarray,
     graph : (n, n) edge-length graph of the mesh (:func:`lmnet.extremes.edge_graph`).
     points : (14, 3) the option's landmarks (the tips already refined), meters.
     vertex_ids : (14,) their vertex indices.
+    rims : vertex ids on the mesh's open edges (:func:`data_schema.mesh.open_edges`), or None for a
+        closed mesh; an arm whose fingertip lies within :data:`TIP_RIM_REACH` of one is not placed
+        along the arm (only around it).
     from_tip : expected fingertip-to-shoulder distance over the fingertip-to-head-top distance.
     blend : weight of the expected distance against the network shoulder's own.
     turn : fraction of the angle around the arm towards the top of the arm's root.
@@ -293,7 +301,8 @@ def place_shoulders(vertices: np.ndarray, graph: csr_matrix, points: np.ndarray,
         own, to_head = dist[row, vids[i]], dist[row, head]
         if not (np.isfinite(own) and np.isfinite(to_head)):
             continue   # the arm is not joined to the shoulder or the head (a hole across it)
-        target = blend * from_tip * to_head + (1.0 - blend) * own
+        cut = rims is not None and len(rims) > 0 and dist[row, rims].min() < TIP_RIM_REACH
+        target = own if cut else blend * from_tip * to_head + (1.0 - blend) * own
         local = np.flatnonzero(np.isfinite(near[row]))
         ring = local[np.abs(dist[row, local] - target) < RING_HALF_WIDTH]
         if len(ring) == 0:

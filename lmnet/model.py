@@ -48,6 +48,7 @@ from data_schema.atomic import atomic_path
 from data_schema.errors import CorruptFileError, InputError, SchemaError
 from data_schema.npz_files import reading_npz
 from data_schema.landmarks import LANDMARK_NAMES, MIRROR_PERMUTATION, N_LANDMARKS
+from data_schema.mesh import open_edges
 
 from .alignment import generalized_procrustes, icp, procrustes
 from .canonical import FLIPS
@@ -328,6 +329,7 @@ class LandmarkModel:
             mesh_v = np.asarray(mesh[0], float)
             graph = edge_graph(mesh_v, mesh[1])
             scale = surface_scale(mesh_v, mesh[1])
+            rims = np.unique(open_edges(mesh[1])) if self.shoulders else None
         options = []
         for rank, k in enumerate(ranked):
             flip, x, chosen, value = first[k]
@@ -354,7 +356,7 @@ class LandmarkModel:
                 if self.crotch:
                     pts, vids = place_crotch(mesh_v, graph, pts, vids)
                 if self.shoulders:
-                    pts, vids = place_shoulders(mesh_v, graph, pts, vids)
+                    pts, vids = place_shoulders(mesh_v, graph, pts, vids, rims)
             options.append(LandmarkOption(points=pts.copy(), score=float(value + self.chirality_weight * chi),
                                           flip=flip.copy(), vertex_ids=vids.copy(),
                                           map_score=float(value), chirality=chi))

@@ -116,3 +116,34 @@ def test_shoulders_stay_without_a_frame_or_a_path():
     start[LANDMARK_INDEX["head"]] = off
     pts, ids = place_shoulders(v2, edge_graph(v2, f2), v2[start], start)
     assert np.array_equal(ids, start)
+
+
+def test_a_cut_hand_keeps_its_shoulder_distance(shared_data):
+    """FAUST tr_reg_047 with the right hand cut off (every face within 12 cm of the fingertip gone):
+    the "fingertip" is then the stump's rim and its path to the head is short by the hand, so with
+    the mesh's rims given the right shoulder keeps its own distance from it (only turned around the
+    arm), while the left arm is placed as on the whole body."""
+    from data_schema.mesh import open_edges
+
+    scan, truth = _faust_body()
+    v = scan.vertices
+    graph = edge_graph(v, scan.faces)
+    _, vid = cKDTree(v).query(truth)
+    r_hand = LANDMARK_INDEX["r_hand"]
+    gone = dijkstra(graph, directed=False, indices=vid[r_hand], limit=0.12) < 0.12
+    faces = scan.faces[~gone[scan.faces].any(axis=1)]
+    cut_graph = edge_graph(v, faces)
+    rims = np.unique(open_edges(faces))
+    # the stump's end: the rim vertex nearest to the lost fingertip among those still joined to the
+    # body (fingers cut loose leave small islands with their own rims)
+    body = np.isfinite(dijkstra(cut_graph, directed=False, indices=vid[SHOULDER_IDS[0]]))
+    stump = rims[body[rims]]
+    start = vid.copy()
+    start[r_hand] = stump[np.argmin(np.linalg.norm(v[stump] - truth[r_hand], axis=1))]
+    with_rims, ids = place_shoulders(v, cut_graph, v[start], start, rims)
+    without, ids_without = place_shoulders(v, cut_graph, v[start], start)
+    d = dijkstra(cut_graph, directed=False, indices=start[r_hand], limit=2.0)
+    rs, ls = SHOULDER_IDS
+    assert abs(d[ids[rs]] - d[start[rs]]) < 0.005                      # the right arm: its own distance
+    assert abs(d[ids_without[rs]] - d[start[rs]]) > 0.005              # without the rims it moves along (9 mm)
+    assert ids[ls] == ids_without[ls]                                   # the left arm is untouched by the cut
