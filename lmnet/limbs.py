@@ -265,7 +265,8 @@ def ring_point(vertices: np.ndarray, ring: np.ndarray, reference: np.ndarray, st
 
 def place_shoulders(vertices: np.ndarray, graph: csr_matrix, points: np.ndarray, vertex_ids: np.ndarray,
                     rims: np.ndarray | None = None, from_tip: float = SHOULDER_FROM_TIP,
-                    blend: float = SHOULDER_BLEND, turn: float = SHOULDER_TURN) -> tuple[np.ndarray, np.ndarray]:
+                    blend: float = SHOULDER_BLEND, turn: float = SHOULDER_TURN,
+                    paths: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Move the shoulders of one option along and around the arm (see the module docstring).
 
     Parameters
@@ -280,6 +281,9 @@ def place_shoulders(vertices: np.ndarray, graph: csr_matrix, points: np.ndarray,
     from_tip : expected fingertip-to-shoulder distance over the fingertip-to-head-top distance.
     blend : weight of the expected distance against the network shoulder's own.
     turn : fraction of the angle around the arm towards the top of the arm's root.
+    paths : a dict kept across the options of one mesh (vertex id -> its edge-path distances up to
+        :data:`HEAD_REACH`): the options mostly share their refined fingertips, and on a 100k-vertex
+        scan these searches are most of the step's cost. None: not kept.
 
     Returns
     -------
@@ -291,9 +295,14 @@ def place_shoulders(vertices: np.ndarray, graph: csr_matrix, points: np.ndarray,
     if frame is None:
         return pts, vids
     up = frame[1]
-    tips = [vids[LANDMARK_INDEX[t]] for _, t in SHOULDERS]
+    tips = [int(vids[LANDMARK_INDEX[t]]) for _, t in SHOULDERS]
     joints = [vids[LANDMARK_INDEX[j]] for j, _ in SHOULDERS]
-    dist = dijkstra(graph, directed=False, indices=tips, limit=HEAD_REACH)
+    paths = {} if paths is None else paths
+    todo = [t for t in dict.fromkeys(tips) if t not in paths]
+    if todo:
+        for t, row in zip(todo, dijkstra(graph, directed=False, indices=todo, limit=HEAD_REACH)):
+            paths[t] = row
+    dist = np.stack([paths[t] for t in tips])
     near = dijkstra(graph, directed=False, indices=joints, limit=AROUND_REACH)
     head = vids[LANDMARK_INDEX["head"]]
     for row, (joint, _) in enumerate(SHOULDERS):

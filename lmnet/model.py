@@ -330,6 +330,7 @@ class LandmarkModel:
             graph = edge_graph(mesh_v, mesh[1])
             scale = surface_scale(mesh_v, mesh[1])
             rims = np.unique(open_edges(mesh[1])) if self.shoulders else None
+            paths: dict = {}      # fingertip -> path lengths, shared by the options (place_shoulders)
         options = []
         for rank, k in enumerate(ranked):
             flip, x, chosen, value = first[k]
@@ -356,7 +357,7 @@ class LandmarkModel:
                 if self.crotch:
                     pts, vids = place_crotch(mesh_v, graph, pts, vids)
                 if self.shoulders:
-                    pts, vids = place_shoulders(mesh_v, graph, pts, vids, rims)
+                    pts, vids = place_shoulders(mesh_v, graph, pts, vids, rims, paths=paths)
             options.append(LandmarkOption(points=pts.copy(), score=float(value + self.chirality_weight * chi),
                                           flip=flip.copy(), vertex_ids=vids.copy(),
                                           map_score=float(value), chirality=chi))
