@@ -63,7 +63,9 @@ def test_the_fit_follows_the_scan_where_it_has_data(hand_cut, default_template):
 
     far = rest & ~np.isin(bone, [BONE_NAMES.index("r_forearm"), BONE_NAMES.index("r_upper_arm")])
     d = np.linalg.norm(res.fitted_vertices[far] - whole.fitted_vertices[far], axis=1)
-    assert np.median(d) < 0.005 and d.mean() < 0.01, (np.median(d), d.mean())
+    # (median 4.8 mm before the shoulder step; 5.0 mm with it: the whole arm's shoulder moves along the arm,
+    # the cut arm's keeps the network's place, and the posture fits part by that much everywhere)
+    assert np.median(d) < 0.006 and d.mean() < 0.01, (np.median(d), d.mean())
 
 
 def test_the_viewer_shows_the_regions_without_data(hand_cut, tmp_path):
