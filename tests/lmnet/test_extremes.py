@@ -5,12 +5,11 @@ import pytest
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
-from data_schema.landmark_io import read_landmarks
 from data_schema.landmarks import LANDMARK_INDEX
-from data_schema.scan import load_scan
 from lmnet import LandmarkModel
 from lmnet.extremes import EXTREME_LANDMARKS, edge_graph, extreme_direction, refine_extremes
 from lmnet.limbs import ELBOW_FROM_TIP, KNEE_FROM_HEEL, place_crotch, place_elbows, place_knees, surface_scale
+from lmnet_bodies import demo_body, faust_body
 
 TIPS = [LANDMARK_INDEX[n] for n in EXTREME_LANDMARKS]
 OTHERS = [i for i in range(14) if i not in TIPS]
@@ -23,22 +22,6 @@ SLIDE = 0.08
 SHOULDERS = [LANDMARK_INDEX["r_shoulder"], LANDMARK_INDEX["l_shoulder"]]
 #: How far (m, geodesically) each tip is moved back from its true place before refining.
 SHIFT = (0.035, 0.045)
-
-
-def _demo_body():
-    """The shipped synthetic demo body (made by bodycorr's generator) and its known landmarks."""
-    from bodycorr.assets import demo_scan_paths
-
-    path, _ = demo_scan_paths()
-    truth, _, _ = read_landmarks(path.parent / "demo_scan.landmarks.json")
-    return load_scan(path), truth
-
-
-def _faust_body():
-    from data_schema.database import shared_database
-
-    item = shared_database("faust_dev/registrations")["tr_reg_047"]
-    return item.load_scan(), item.landmarks_m
 
 
 def _pulled_back(vertices, graph, truth):
@@ -55,7 +38,7 @@ def _pulled_back(vertices, graph, truth):
 
 @pytest.mark.parametrize("body", ["synthetic demo body", "FAUST tr_reg_047"])
 def test_tips_return_to_the_surface_extremes(body, shared_data):
-    scan, truth = _demo_body() if body.startswith("synthetic") else _faust_body()
+    scan, truth = demo_body() if body.startswith("synthetic") else faust_body()
     graph = edge_graph(scan.vertices, scan.faces)
     start, start_ids = _pulled_back(scan.vertices, graph, truth)
     pts, ids = refine_extremes(scan.vertices, graph, start, start_ids)
@@ -77,7 +60,7 @@ def test_neighbourhood_is_geodesic(shared_data):
     refined hand stays on the finger (a Euclidean ball would jump onto the blob)."""
     import trimesh
 
-    scan, truth = _faust_body()
+    scan, truth = faust_body()
     hand = LANDMARK_INDEX["r_hand"]
     _, vid = cKDTree(scan.vertices).query(truth)
     tip = scan.vertices[vid[hand]]
@@ -108,7 +91,7 @@ def test_joints_slid_along_the_limb_come_back(body, limb, keep, shared_data):
     knee case there), so only a tenth of the shift is asked back for the knees."""
     joints, tips, constant, place = ((ELBOWS, HANDS, ELBOW_FROM_TIP, place_elbows) if limb == "arm"
                                      else (KNEES, HEELS, KNEE_FROM_HEEL, place_knees))
-    scan, truth = _demo_body() if body.startswith("synthetic") else _faust_body()
+    scan, truth = demo_body() if body.startswith("synthetic") else faust_body()
     graph = edge_graph(scan.vertices, scan.faces)
     scale = surface_scale(scan.vertices, scan.faces)
     _, vid = cKDTree(scan.vertices).query(truth)
@@ -139,7 +122,7 @@ def test_crotch_goes_to_the_saddle_between_the_legs():
     generator's rule, the front end of the perineum); only the crotch moves."""
     from lmnet.orientation import body_frame
 
-    scan, truth = _demo_body()
+    scan, truth = demo_body()
     v = scan.vertices
     graph = edge_graph(v, scan.faces)
     _, vid = cKDTree(v).query(truth)

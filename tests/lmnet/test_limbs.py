@@ -6,32 +6,16 @@ import trimesh
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
-from data_schema.landmark_io import read_landmarks
 from data_schema.landmarks import LANDMARK_INDEX
-from data_schema.scan import load_scan
 from lmnet.extremes import edge_graph
 from lmnet.limbs import SHOULDER_FROM_TIP, SHOULDERS, place_shoulders, ring_point
 from lmnet.orientation import body_frame
+from lmnet_bodies import demo_body, faust_body
 
 SHOULDER_IDS = [LANDMARK_INDEX[j] for j, _ in SHOULDERS]
 HAND_IDS = [LANDMARK_INDEX[t] for _, t in SHOULDERS]
 #: How far (degrees) the shoulders are turned around the arm's root, front or back, before placing.
 TURN_DEG = 90.0
-
-
-def _demo_body():
-    from bodycorr.assets import demo_scan_paths
-
-    path, _ = demo_scan_paths()
-    truth, _, _ = read_landmarks(path.parent / "demo_scan.landmarks.json")
-    return load_scan(path), truth
-
-
-def _faust_body():
-    from data_schema.database import shared_database
-
-    item = shared_database("faust_dev/registrations")["tr_reg_047"]
-    return item.load_scan(), item.landmarks_m
 
 
 def test_ring_point_on_a_cylinder():
@@ -57,7 +41,7 @@ def test_shoulders_turned_around_the_arm_come_back(body, shared_data):
     back towards the truth on average, none gets worse, and each stays on the ring at the averaged
     distance from the fingertip; only the shoulders move. (The top of the arm's loop is not exactly
     the acromion on every body, the demo body's is 60 degrees off, so the gain is asked on average.)"""
-    scan, truth = _demo_body() if body.startswith("synthetic") else _faust_body()
+    scan, truth = demo_body() if body.startswith("synthetic") else faust_body()
     v = scan.vertices
     graph = edge_graph(v, scan.faces)
     _, vid = cKDTree(v).query(truth)
@@ -99,7 +83,7 @@ def test_shoulders_turned_around_the_arm_come_back(body, shared_data):
 
 def test_shoulders_stay_without_a_frame_or_a_path():
     """Degenerate landmarks (no body frame) or a head not joined to the arms leave the shoulders."""
-    scan, truth = _demo_body()
+    scan, truth = demo_body()
     v = scan.vertices
     graph = edge_graph(v, scan.faces)
     _, vid = cKDTree(v).query(truth)
@@ -125,7 +109,7 @@ def test_a_cut_hand_keeps_its_shoulder_distance(shared_data):
     arm), while the left arm is placed as on the whole body."""
     from data_schema.mesh import open_edges
 
-    scan, truth = _faust_body()
+    scan, truth = faust_body()
     v = scan.vertices
     graph = edge_graph(v, scan.faces)
     _, vid = cKDTree(v).query(truth)
