@@ -92,12 +92,15 @@ def missing_landmarks(vertices: np.ndarray, faces: np.ndarray, landmarks: np.nda
     return tuple(n for n in LANDMARK_NAMES if n in missing)
 
 
-def tip_weights(tip: float, other: float, missing=(), trim: bool = False) -> np.ndarray:
+def tip_weights(tip: float, other: float, missing=(), trim: bool = False, confidence=None) -> np.ndarray:
     """(14,) weights: ``tip`` for :data:`TIPS`, ``other`` for the rest; a ``missing`` landmark
     (at a rim of the scan, :func:`missing_landmarks`: not where the body part is, only
-    where the scan of it ends) gets ``other``, or 0 in a ``trim`` fit."""
+    where the scan of it ends) gets ``other``, or 0 in a ``trim`` fit. ``confidence``: (6,) in [0, 1]
+    per tip (:func:`bodycorr.tips.tip_confidence`; None: all 1): a tip weighs
+    ``other + confidence * (tip - other)``, so an unsure one pulls as an ordinary landmark."""
     w = np.full(len(LANDMARK_INDEX), float(other))
-    w[[LANDMARK_INDEX[n] for n in TIPS]] = tip
+    c = np.ones(len(TIPS)) if confidence is None else np.clip(np.asarray(confidence, float), 0.0, 1.0)
+    w[[LANDMARK_INDEX[n] for n in TIPS]] = other + c * (tip - other)
     w[[LANDMARK_INDEX[n] for n in missing]] = 0.0 if trim else other
     return w
 

@@ -26,8 +26,9 @@ from data_schema.errors import InputError, NotHumanError
 from data_schema.landmarks import front_direction
 from data_schema.scan import Scan, load_scan
 from data_schema.template import Template
+from lmnet.extremes import edge_graph
 
-from . import partial
+from . import partial, tips
 from .human import check_human  # the human check shared by every command (kept importable from here)
 from .limbs import crossed_limbs
 from .partial import tip_weights
@@ -36,7 +37,8 @@ log = logging.getLogger(__name__)
 
 
 #: The landmarks the model predicts to a few millimetres (FAUST, 50 scans: hands 3.4 / 4.0 mm, heels 3.5 /
-#: 4.3, toes 1.9 / 1.7, where the joints lie 24-43 mm off): they may pull on the fit harder than the rest.
+#: 4.3, toes 1.9 / 1.7, where the joints lie 24-43 mm off): they may pull on the fit harder than the rest,
+#: each as far as the scan supports it (:func:`bodycorr.tips.tip_confidence`; SCAPE's hands lie 22 mm off).
 TIP_LANDMARKS = partial.TIPS
 #: Confidence: full at this many mirror margins between the choice and its best rival facing another way;
 #: without any rival fitted, or with a shape distance above ``flag_distance``, at most these.
@@ -89,6 +91,9 @@ class PipelineOptions:
     tip_weight : weight of each tip landmark (:data:`TIP_LANDMARKS`) in the posture-and-shape stage's
         E_lnd, where the other landmarks keep ``fitting.posture_shape.LANDMARK_WEIGHT``.
     tip_gamma : weight of the tip landmarks in the dense stage (0: no landmark term there).
+    tip_check : scale each tip's ``tip_weight`` and ``tip_gamma`` by its confidence on this scan
+        (:func:`bodycorr.tips.tip_confidence`: an unsure tip pulls as an ordinary landmark); off: every
+        tip at full weight (on SCAPE and TOSCA that pulled the fit off the scans' imprecise tips).
     posture, posture_shape, shape : extra keyword arguments for ``fitting.fit_posture`` (over
         :data:`SCREENING_POSTURE`) / ``fitting.fit_posture_shape`` / ``fitting.fit_shape``.
     """
@@ -112,6 +117,7 @@ class PipelineOptions:
     repair_tolerance: float = 1.25
     tip_weight: float = 3.0
     tip_gamma: float = 10.0
+    tip_check: bool = True
     posture: dict = field(default_factory=dict)
     posture_shape: dict = field(default_factory=dict)
     shape: dict = field(default_factory=dict)
@@ -140,6 +146,7 @@ class OptionOutcome:
     seconds: float = 0.0
     missing: tuple = ()             # names of the predicted landmarks the scan lacks (bodycorr.partial)
     no_data: np.ndarray | None = None  # (n,) bool: fitted vertices without scan data under them
+    tip_confidence: np.ndarray | None = None  # (6,) per tip of TIP_LANDMARKS (bodycorr.tips); None: all 1
 
     @property
     def start_vertices(self) -> np.ndarray:
@@ -164,7 +171,12 @@ class OptionOutcome:
             "pruned": bool(self.pruned),
             "note": self.note,
             "seconds": round(float(self.seconds), 3),
+            "tip_confidence": _tip_dict(self.tip_confidence),
         }
+
+
+def _tip_dict(confidence) -> dict | None:
+    return None if confidence is None else {n: round(float(c), 3) for n, c in zip(TIP_LANDMARKS, confidence)}
 
 
 @dataclass(frozen=True, eq=False)
@@ -239,6 +251,7 @@ class PipelineResult:
             "landmarks_missing": list(b.missing),
             "no_data": self.no_data_summary(),
             "posture_shape": None if b.posture_shape is None else b.posture_shape.summary(),
+            "tip_confidence": _tip_dict(b.tip_confidence),
             "confidence": float(self.confidence),
             "flagged": self.flagged,
             "flags": list(self.flags),
@@ -339,6 +352,9 @@ def correspond(scan, template: Template | None = None, model=None,
         outcomes = prune_refined(outcomes, survivors, opts)
         survivors = [i for i in survivors if not outcomes[i].pruned]
         with _stage(timings, "posture_shape"):
+            graph = None
+            for i in survivors:  # the scan's edge graph once for all options
+                outcomes[i], graph = with_tip_confidence(outcomes[i], scan, opts, graph)
             for i in _progress(survivors, progress, desc="posture+shape", unit="option", leave=False):
                 outcomes[i] = fit_posture_shape_stage(outcomes[i], template, space, scan, opts)
         # the dense fit of the options whose posture-and-shape fit lies closest to the scan (surface
@@ -453,15 +469,27 @@ def symmetric_surface_distance(vertices: np.ndarray, faces: np.ndarray, scan: Sc
     return 0.5 * sum(fitting.surface_distances(vertices, faces, scan.vertices, scan.faces, keep))
 
 
+def with_tip_confidence(o: OptionOutcome, scan: Scan, opts: PipelineOptions, graph=None):
+    """The option with its ``tip_confidence`` (:func:`bodycorr.tips.tip_confidence`, when
+    ``opts.tip_check``), and the scan's edge graph for the next option: ``(outcome, graph)``."""
+    if not opts.tip_check or o.tip_confidence is not None:
+        return o, graph
+    if graph is None:
+        graph = edge_graph(scan.vertices, scan.faces)
+    return replace(o, tip_confidence=tips.tip_confidence(scan.vertices, scan.faces, o.predicted, graph)), graph
+
+
 def fit_posture_shape_stage(o: OptionOutcome, template: Template, space, scan: Scan,
                             opts: PipelineOptions) -> OptionOutcome:
     """The posture-and-shape stage of one option (skipped without a shape space); sets its
     ``screen_distance`` (the surface distance the options are ranked by)."""
     ts = time.perf_counter()
+    o, _ = with_tip_confidence(o, scan, opts)
     ps = None
     start = o.posture.vertices
     if space is not None and opts.shape_space:
-        w = tip_weights(opts.tip_weight, fitting.posture_shape.LANDMARK_WEIGHT, o.missing, opts.trim_rims)
+        w = tip_weights(opts.tip_weight, fitting.posture_shape.LANDMARK_WEIGHT, o.missing, opts.trim_rims,
+                        o.tip_confidence)
         kw = {"landmark_weight": w, "trim": opts.trim_rims, **opts.posture_shape}
         ps = fitting.fit_posture_shape(template, space, scan, o.predicted, posture=o.posture, **kw)
         start = ps.vertices
@@ -473,11 +501,12 @@ def fit_posture_shape_stage(o: OptionOutcome, template: Template, space, scan: S
 def fit_dense_stage(o: OptionOutcome, template: Template, scan: Scan, opts: PipelineOptions) -> OptionOutcome:
     """The dense fit of one option from its posture-and-shape fit, with its quality measures."""
     ts = time.perf_counter()
+    o, _ = with_tip_confidence(o, scan, opts)
     start = o.start_vertices
     kw = {"trim": opts.trim_rims, **opts.shape}
     if opts.tip_gamma > 0 and "landmarks" not in kw:
         kw.update(landmark_ids=template.landmark_ids, landmarks=o.predicted,
-                  gamma=tip_weights(opts.tip_gamma, 0.0, o.missing, opts.trim_rims))
+                  gamma=tip_weights(opts.tip_gamma, 0.0, o.missing, opts.trim_rims, o.tip_confidence))
     shape = fitting.fit_shape(start, template.faces, scan, **kw)
     no_data = partial.no_data_vertices(shape.vertices, scan.vertices, scan.faces, template, o.missing)
     keep = ~no_data  # a partial scan: the fit -> scan measures count the vertices with data under them
