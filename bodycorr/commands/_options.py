@@ -115,8 +115,11 @@ def job_options(args, extra: dict, fixed: tuple[str, ...] = ()) -> dict:
     fields = {f.name for f in dataclasses.fields(opts)}
     mine = {k: v for k, v in extra.items() if k in fields}
     rest = {k: v for k, v in extra.items() if k not in fields}
+    # a field that may be None (e.g. score_margin: no pruning by the ranking) takes null
+    optional = {f.name for f in dataclasses.fields(opts) if "None" in str(f.type)}
     for k, v in mine.items():
-        check_value(k, v, getattr(opts, k))
+        if not (v is None and k in optional):
+            check_value(k, v, getattr(opts, k))
     stage_options(mine)
     try:
         opts = dataclasses.replace(opts, **mine)

@@ -8,6 +8,7 @@ import pytest
 
 from bodycorr.assets import demo_scan_paths
 from bodycorr.cli import build_parser, main
+from data_schema.errors import InputError
 
 DEMO_SCAN = demo_scan_paths()[0]
 DEMO_LANDMARKS = DEMO_SCAN.with_name("demo_scan.landmarks.json")
@@ -71,6 +72,12 @@ def test_option_on_evaluate_reaches_every_scan_of_the_pipeline():
                                       "--option", "tip_gamma=3", "--option", 'shape={"max_rounds": 6}'])
     opts = pipeline_settings(args)
     assert opts.tip_gamma == 3 and opts.max_options == 4 and opts.shape == {"max_rounds": 6}
+    # a setting that may be None takes null (score_margin: every option fitted); others do not
+    args = build_parser().parse_args(["evaluate", "shared:scape", "--out", "o", "--option", "score_margin=null"])
+    assert pipeline_settings(args).score_margin is None
+    args = build_parser().parse_args(["evaluate", "shared:scape", "--out", "o", "--option", "tip_gamma=null"])
+    with pytest.raises(InputError, match="expected float"):
+        pipeline_settings(args)
 
 
 @pytest.mark.parametrize("command, option, message", [
