@@ -359,9 +359,10 @@ def correspond(scan, template: Template | None = None, model=None,
         outcomes = prune_refined(outcomes, survivors, opts)
         survivors = [i for i in survivors if not outcomes[i].pruned]
         with _stage(timings, "posture_shape"):
-            graph = None
-            for i in survivors:  # the scan's edge graph once for all options
-                outcomes[i], graph = with_tip_confidence(outcomes[i], scan, opts, graph)
+            if opts.tip_check and survivors:
+                graph = edge_graph(scan.vertices, scan.faces)  # the scan's edge graph once for all options
+                for i in survivors:
+                    outcomes[i] = with_tip_confidence(outcomes[i], scan, opts, graph)
             for i in _progress(survivors, progress, desc="posture+shape", unit="option", leave=False):
                 outcomes[i] = fit_posture_shape_stage(outcomes[i], template, space, scan, opts)
         # the dense fit of the options whose posture-and-shape fit lies closest to the scan (surface
@@ -485,14 +486,12 @@ def symmetric_surface_distance(vertices: np.ndarray, faces: np.ndarray, scan: Sc
     return 0.5 * sum(fitting.surface_distances(vertices, faces, scan.vertices, scan.faces, keep))
 
 
-def with_tip_confidence(o: OptionOutcome, scan: Scan, opts: PipelineOptions, graph=None):
+def with_tip_confidence(o: OptionOutcome, scan: Scan, opts: PipelineOptions, graph=None) -> OptionOutcome:
     """The option with its ``tip_confidence`` (:func:`bodycorr.tips.tip_confidence`, when
-    ``opts.tip_check``), and the scan's edge graph for the next option: ``(outcome, graph)``."""
+    ``opts.tip_check`` and not yet set); ``graph``: the scan's edge graph if already built."""
     if not opts.tip_check or o.tip_confidence is not None:
-        return o, graph
-    if graph is None:
-        graph = edge_graph(scan.vertices, scan.faces)
-    return replace(o, tip_confidence=tips.tip_confidence(scan.vertices, scan.faces, o.predicted, graph)), graph
+        return o
+    return replace(o, tip_confidence=tips.tip_confidence(scan.vertices, scan.faces, o.predicted, graph))
 
 
 def fit_posture_shape_stage(o: OptionOutcome, template: Template, space, scan: Scan,
@@ -500,7 +499,7 @@ def fit_posture_shape_stage(o: OptionOutcome, template: Template, space, scan: S
     """The posture-and-shape stage of one option (skipped without a shape space); sets its
     ``screen_distance`` (the surface distance the options are ranked by)."""
     ts = time.perf_counter()
-    o, _ = with_tip_confidence(o, scan, opts)
+    o = with_tip_confidence(o, scan, opts)
     ps = None
     start = o.posture.vertices
     if space is not None and opts.shape_space:
@@ -517,7 +516,7 @@ def fit_posture_shape_stage(o: OptionOutcome, template: Template, space, scan: S
 def fit_dense_stage(o: OptionOutcome, template: Template, scan: Scan, opts: PipelineOptions) -> OptionOutcome:
     """The dense fit of one option from its posture-and-shape fit, with its quality measures."""
     ts = time.perf_counter()
-    o, _ = with_tip_confidence(o, scan, opts)
+    o = with_tip_confidence(o, scan, opts)
     start = o.start_vertices
     kw = {"trim": opts.trim_rims, **opts.shape}
     if opts.tip_gamma > 0 and "landmarks" not in kw:
