@@ -277,9 +277,9 @@ def test_the_shipped_definitions_are_valid_and_name_only_joints_and_landmarks():
     assert '"vertex"' not in default_definitions_path().read_text()
 
 
-def test_the_neck_tape_follows_the_leaning_neck_and_the_hip_is_the_largest_girth(default_template, rest_truth):
-    """The shipped neck girth is taken perpendicular to the forward-leaning neck (the tape lower at the
-    front, under the jaw, than at the nape), of a neck's size; the hip girth is the largest horizontal
+def test_the_neck_tape_is_tilted_under_the_jaw_and_the_hip_is_the_largest_girth(default_template, rest_truth):
+    """The shipped neck girth is taken on a plane tilted forward (the tape lower at the front, under the
+    jaw, than at the nape), of a neck's size; the hip girth is the largest horizontal
     girth of its range over the buttocks."""
     from bodycorr.measurements import definitions
     from bodycorr.measurements.rest import RestBody
