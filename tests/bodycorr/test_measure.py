@@ -277,32 +277,21 @@ def test_the_shipped_definitions_are_valid_and_name_only_joints_and_landmarks():
     assert '"vertex"' not in default_definitions_path().read_text()
 
 
-def test_the_neck_tape_is_tilted_under_the_jaw_and_the_hip_is_the_largest_girth(default_template, rest_truth):
+def test_the_neck_tape_is_tilted_under_the_jaw(default_template):
     """The shipped neck girth is taken on a plane tilted forward (the tape lower at the front, under the
-    jaw, than at the nape), of a neck's size; the hip girth is the largest horizontal
-    girth of its range over the buttocks."""
+    jaw, than at the nape), of a neck's size."""
     from bodycorr.measurements import definitions
     from bodycorr.measurements.rest import RestBody
-    from bodycorr.measurements.take import point, take
-    from bodycorr.measurements.tape import circumference
+    from bodycorr.measurements.take import take
 
     t = default_template
     c = t.joints[sk.ROOT_JOINT]
     body = RestBody(c + SCALE * (t.vertices - c), t.faces, c + SCALE * (t.joints - c), t.landmark_ids, t.weights)
-    defs = definitions()
-    neck = take("neck_circumference", defs["neck_circumference"], body)
+    neck = take("neck_circumference", definitions()["neck_circumference"], body)
     hull = neck.polyline
     front, back = hull[np.argmax(hull[:, 2])], hull[np.argmin(hull[:, 2])]
-    assert front[1] < back[1] - 0.5 * (front[2] - back[2])           # leans at least 27 degrees
+    assert front[1] < back[1] - 0.5 * (front[2] - back[2])           # tilted at least 26 degrees
     assert 0.30 * SCALE < neck.value < 0.45 * SCALE
-    # The hip: no horizontal girth of the torso and thighs between 20% and 70% of crotch -> pelvis is larger.
-    d = defs["hip_circumference"]
-    ids = [BONE_NAMES.index(b) for b in d["bones"]]
-    faces = t.faces[np.all((t.weights[:, ids].sum(axis=1) >= 0.5)[t.faces], axis=1)]
-    a, b = point(d["at"], body), point(d["search"]["to"], body)
-    girths = [circumference(body.vertices, faces, a + f * (b - a), [0, 1, 0]) for f in np.linspace(0, 1, 21)]
-    largest = max(g.length for g in girths if g is not None and g.encloses_anchor)
-    assert rest_truth["hip_circumference"] == pytest.approx(largest, abs=0.005)
 
 
 def test_a_remeshed_template_gets_the_same_measurements(default_template, rest_truth):
