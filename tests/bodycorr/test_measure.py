@@ -277,6 +277,23 @@ def test_the_shipped_definitions_are_valid_and_name_only_joints_and_landmarks():
     assert '"vertex"' not in default_definitions_path().read_text()
 
 
+def test_the_neck_tape_is_tilted_under_the_jaw(default_template):
+    """The shipped neck girth is taken on a plane tilted forward (the tape lower at the front, under the
+    jaw, than at the nape), of a neck's size."""
+    from bodycorr.measurements import definitions
+    from bodycorr.measurements.rest import RestBody
+    from bodycorr.measurements.take import take
+
+    t = default_template
+    c = t.joints[sk.ROOT_JOINT]
+    body = RestBody(c + SCALE * (t.vertices - c), t.faces, c + SCALE * (t.joints - c), t.landmark_ids, t.weights)
+    neck = take("neck_circumference", definitions()["neck_circumference"], body)
+    hull = neck.polyline
+    front, back = hull[np.argmax(hull[:, 2])], hull[np.argmin(hull[:, 2])]
+    assert front[1] < back[1] - 0.5 * (front[2] - back[2])           # tilted at least 26 degrees
+    assert 0.30 * SCALE < neck.value < 0.45 * SCALE
+
+
 def test_a_remeshed_template_gets_the_same_measurements(default_template, rest_truth):
     """Definitions carried to a template built by ``bodycorr template --edge-length``: its rest body
     measures like the default one (a coarser mesh: within 1.5 cm)."""
