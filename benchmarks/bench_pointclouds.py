@@ -7,11 +7,16 @@ For every scan of FAUST ``remeshed_10k`` (subjects x poses chosen on the command
 * ``noisy``: the vertices with 1 mm Gaussian noise per coordinate and 20% of them dropped at random
   (seeded per scan), as a PLY point cloud;
 * ``rotated``: the mesh turned by a random rotation (uniform, seeded per scan), its ground truth with it;
-* partial meshes (``--variants forearm,hole,feet``): the right arm below the elbow removed (vertices
-  within 6 cm of the elbow -> hand segment past the elbow, and within 10 cm of the hand), a 10 cm hole in the
-back (vertices within 5 cm of the
-  back point behind the torso's middle), the feet cut (vertices below the higher ankle: 8 cm above the
-  heel landmark, each foot within 25 cm of its heel); errors on the remaining ground-truth vertices.
+* partial meshes (``--variants forearm,hole,feet``): the right arm below the elbow removed, a 10 cm hole in
+  the back (vertices within 5 cm of the back point behind the torso's middle), the feet cut at the ankles;
+  errors on the remaining ground-truth vertices. The forearm and the feet are body parts defined once on
+  the FAUST registration's topology (:func:`region_mask`, on ``REFERENCE_SCAN``, standing with the arms
+  away from the body): the right forearm and hand (vertices past the elbow within 6 cm of the forearm's
+  axis, or within 10 cm of the hand, that the surface joins to the hand) and each foot (vertices less than
+  8 cm above its heel landmark, the surface joining them to that heel). A remeshed scan's first 6890
+  vertices are the registration's, so the same part is cut in every pose (a rule applied in the scan's
+  own pose also cut the standing leg's shin and the raised knee in pose 7, and the other hand when the
+  hands touch); its further vertices go with the registration vertex nearest along its edges.
 
 Each goes through :func:`bodycorr.pipeline.correspond` (shipped template and landmark model). The
 inter-subject correspondence error follows ``../shared/data/README.md`` (same pose, other subject; the
@@ -52,8 +57,17 @@ ANKLE_ABOVE_HEEL_M = 0.08
 FOOT_REACH_M = 0.25
 
 
-def removed_vertices(variant: str, v: np.ndarray, lm: np.ndarray) -> np.ndarray:
-    """Mask of the vertices a partial variant removes; ``lm`` the (14, 3) ground-truth landmarks."""
+REFERENCE_SCAN = "tr_reg_000"
+#: the landmarks a body-part region must contain (its connected pieces that hold none are left alone)
+REGION_SEEDS = {"forearm": ("r_hand",), "feet": ("r_heel", "l_heel")}
+
+
+def near_rule(variant: str, v: np.ndarray, lm: np.ndarray) -> np.ndarray:
+    """Mask of the vertices near a part, by distances in the body's own pose; ``lm`` the (14, 3) landmarks.
+
+    Only the hole is cut by this rule as it stands (its 5 cm ball at the back holds nothing else in any
+    FAUST pose); the forearm and the feet go through :func:`region_mask`.
+    """
     from data_schema.landmarks import LANDMARK_NAMES, front_direction
 
     at = {n: lm[i] for i, n in enumerate(LANDMARK_NAMES)}
@@ -78,6 +92,57 @@ def removed_vertices(variant: str, v: np.ndarray, lm: np.ndarray) -> np.ndarray:
     raise ValueError(variant)
 
 
+def region_mask(variant: str, v: np.ndarray, faces: np.ndarray, lm_ids: np.ndarray) -> np.ndarray:
+    """(6890,) mask of a body part on the FAUST registration (``v``, ``faces``: ``REFERENCE_SCAN``).
+
+    :func:`near_rule` on the reference body, kept only where the surface (the registration's edges among
+    the selected vertices) joins it to the part's landmark (``REGION_SEEDS``).
+    """
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    from data_schema.landmarks import LANDMARK_NAMES
+
+    near = near_rule(variant, v, v[lm_ids])
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    e = e[near[e[:, 0]] & near[e[:, 1]]]
+    graph = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(len(v), len(v)))
+    _, label = connected_components(graph, directed=False)
+    seeds = [lm_ids[LANDMARK_NAMES.index(n)] for n in REGION_SEEDS[variant]]
+    return near & np.isin(label, label[seeds])
+
+
+def spread_to_remesh(region: np.ndarray, v: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Mask over a remeshed scan's vertices: its first 6890 take ``region``; each other vertex that of
+    the registration vertex nearest along the scan's edges (so a part never jumps across a gap)."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import dijkstra
+
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    w = np.linalg.norm(v[e[:, 0]] - v[e[:, 1]], axis=1)
+    graph = sp.coo_matrix((w, (e[:, 0], e[:, 1])), shape=(len(v), len(v))).tocsr()
+    _, _, source = dijkstra(graph, directed=False, indices=np.arange(N_GT), min_only=True,
+                            return_predecessors=True)
+    out = np.zeros(len(v), bool)
+    out[:N_GT] = region
+    extra = np.arange(N_GT, len(v))
+    reached = source[extra] >= 0
+    out[extra[reached]] = region[source[extra[reached]]]
+    return out
+
+
+def removed_vertices(variant: str, v: np.ndarray, lm: np.ndarray, faces: np.ndarray | None = None,
+                     region: np.ndarray | None = None) -> np.ndarray:
+    """Mask of the vertices of a remeshed scan (``v``, ``faces``) a partial variant removes.
+
+    ``lm`` the (14, 3) ground-truth landmarks; ``region`` the variant's :func:`region_mask` (forearm,
+    feet).
+    """
+    if variant == "hole":
+        return near_rule(variant, v, lm)
+    return spread_to_remesh(region, v, faces)
+
+
 def random_rotation(seed: int) -> np.ndarray:
     """A rotation (3, 3) drawn uniformly (seeded): the ``rotated`` variant's."""
     from scipy.spatial.transform import Rotation
@@ -85,8 +150,9 @@ def random_rotation(seed: int) -> np.ndarray:
     return Rotation.random(random_state=seed).as_matrix()
 
 
-def make_input(variant: str, mesh_path: Path, folder: Path, seed: int, lm: np.ndarray):
-    """(file to load, file index -> FAUST vertex id or -1) for one variant."""
+def make_input(variant: str, mesh_path: Path, folder: Path, seed: int, lm: np.ndarray,
+               regions: dict | None = None):
+    """(file to load, file index -> FAUST vertex id or -1) for one variant; ``regions``: variant -> mask."""
     import trimesh
 
     m = trimesh.load(mesh_path, process=False, maintain_order=True)
@@ -99,7 +165,7 @@ def make_input(variant: str, mesh_path: Path, folder: Path, seed: int, lm: np.nd
         trimesh.Trimesh(v @ random_rotation(seed).T, np.asarray(m.faces), process=False).export(out)
         return out, ids
     if variant in PARTIAL:
-        gone = removed_vertices(variant, v, lm)
+        gone = removed_vertices(variant, v, lm, np.asarray(m.faces), (regions or {}).get(variant))
         faces = np.asarray(m.faces)[~np.any(gone[m.faces], axis=1)]
         keep = np.flatnonzero(~gone)
         remap = -np.ones(len(v), np.int64)
@@ -139,6 +205,9 @@ def main(argv=None) -> int:
     lm_ids, _ = read_vertex_id_table(data / "landmarks.json")
     subjects = [int(s) for s in args.subjects.split(",")]
     poses = [int(p) for p in args.poses.split(",")]
+    ref = trimesh.load(data / "registrations" / f"{REFERENCE_SCAN}.ply", process=False, maintain_order=True)
+    regions = {k: region_mask(k, np.asarray(ref.vertices, float), np.asarray(ref.faces), lm_ids)
+               for k in REGION_SEEDS}
     out = {"scans": {}, "summary": {}}
     with tempfile.TemporaryDirectory() as tmp:
         for variant in args.variants.split(","):
@@ -148,7 +217,8 @@ def main(argv=None) -> int:
                     name = f"tr_reg_{10 * s + p:03d}"
                     path = data / "remeshed_10k" / f"{name}.ply"
                     clean = np.asarray(trimesh.load(path, process=False, maintain_order=True).vertices, float)
-                    src, ids = make_input(variant, path, Path(tmp), seed=10 * s + p, lm=clean[lm_ids])
+                    src, ids = make_input(variant, path, Path(tmp), seed=10 * s + p, lm=clean[lm_ids],
+                                          regions=regions)
                     t = time.process_time()
                     scan = load_scan(src)
                     res = correspond(scan, template, model)
