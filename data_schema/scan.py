@@ -1,7 +1,7 @@
 """Scans: loading, validation and repair of triangle meshes of human bodies.
 
 :func:`load_scan` reads the files of :data:`SCAN_SUFFIXES` (PLY, OBJ, OFF, STL, glTF/GLB meshes; PLY,
-OBJ and XYZ point clouds, whose surface is reconstructed by :mod:`data_schema.reconstruct`) and returns
+OBJ, XYZ and PCD point clouds, whose surface is reconstructed by :mod:`data_schema.reconstruct`) and returns
 a :class:`Scan` in **meters**, in the file's own frame, with what was repaired listed in
 ``Scan.report``. Anything it cannot repair raises an :class:`~data_schema.errors.InputError` subclass
 with a one-line message.
@@ -289,7 +289,7 @@ def load_scan(path: str | Path, units: str = "auto") -> Scan:
 
     Parameters
     ----------
-    path : a .ply, .obj, .off or .stl triangle mesh.
+    path : a file of :data:`SCAN_SUFFIXES` (:data:`SCAN_FORMATS_TEXT`).
     units : 'auto' (detected from the body's extent), or 'm', 'cm', 'mm', 'in'.
 
     Returns

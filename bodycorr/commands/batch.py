@@ -6,15 +6,16 @@ import logging
 from pathlib import Path
 
 from data_schema.errors import InputError
+from data_schema.scan import SCAN_SUFFIXES
 
 from ._options import add_option_argument, job_options, parse_options
 
 NAME = "batch"
 HELP = "run correspond on many scans (folders, globs), resumable, in parallel or on a Dask cluster"
 ORDER = 30
-DESCRIPTION = """\
+DESCRIPTION = f"""\
 Run the whole correspondence pipeline on every scan given (files, folders searched recursively for
-.ply/.obj/.off/.stl/.glb/.gltf/.xyz, or glob patterns) and write, per scan, OUT/<id>/ with the outputs of
+{'/'.join(SCAN_SUFFIXES)}, or glob patterns) and write, per scan, OUT/<id>/ with the outputs of
 'bodycorr correspond' (ids are the file stems, made unique with their folder names). Failed scans get
 OUT/<id>/error.log instead, with the reason (and the traceback of unexpected errors); a crash, an
 out-of-memory kill or a timeout in one scan never stops the others. OUT/manifest.json lists every

@@ -54,12 +54,14 @@ def test_a_body_of_impossible_size_is_one_line_and_exit_2(faust, tmp_path, capsy
 
 
 def test_help_names_the_accepted_inputs(capsys):
+    from data_schema.scan import SCAN_SUFFIXES
+
     for cmd in ("correspond", "landmarks", "fit", "batch"):
         with pytest.raises(SystemExit):
             cli_main([cmd, "--help"])
         text = " ".join(capsys.readouterr().out.split())
-        words = (".ply", ".obj", ".stl", ".glb", ".gltf", ".xyz") if cmd == "batch" else (
-            "PLY", "OBJ", "STL", "GLB", "glTF", "XYZ", "point cloud")
+        words = SCAN_SUFFIXES if cmd == "batch" else (
+            "PLY", "OBJ", "OFF", "STL", "GLB", "glTF", "XYZ", "PCD", "point cloud")
         for word in words:
             assert word in text, (cmd, word)
 
