@@ -27,6 +27,7 @@ predicted landmarks are not mirrored and the mean of its pair errors is under 5 
 Usage::
 
     python benchmarks/bench_pointclouds.py --subjects 0,1,2,3,4 --poses 1 --json out.json
+    python benchmarks/bench_pointclouds.py --poses 7 --variants feet --option trim_rims=true
 """
 from __future__ import annotations
 
@@ -189,13 +190,16 @@ def main(argv=None) -> int:
     ap.add_argument("--poses", default="1")
     ap.add_argument("--variants", default=",".join(VARIANTS))
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                    help="a PipelineOptions field, as bodycorr correspond's --option (e.g. trim_rims=true)")
     args = ap.parse_args(argv)
 
     import trimesh
 
     from bodycorr.assets import default_template
     from bodycorr.evaluation import is_mirrored, pair_correspondence_error
-    from bodycorr.pipeline import correspond
+    from bodycorr.commands._options import parse_options
+    from bodycorr.pipeline import PipelineOptions, correspond
     from data_schema.landmark_io import read_vertex_id_table
     from data_schema.scan import load_scan
     from bodycorr.model_assets import load_model
@@ -208,7 +212,8 @@ def main(argv=None) -> int:
     ref = trimesh.load(data / "registrations" / f"{REFERENCE_SCAN}.ply", process=False, maintain_order=True)
     regions = {k: region_mask(k, np.asarray(ref.vertices, float), np.asarray(ref.faces), lm_ids)
                for k in REGION_SEEDS}
-    out = {"scans": {}, "summary": {}}
+    options = PipelineOptions(**parse_options(args.option))
+    out = {"scans": {}, "summary": {}, "options": args.option}
     with tempfile.TemporaryDirectory() as tmp:
         for variant in args.variants.split(","):
             fits, gts, alive, rows = {}, {}, {}, {}
@@ -221,7 +226,7 @@ def main(argv=None) -> int:
                                           regions=regions)
                     t = time.process_time()
                     scan = load_scan(src)
-                    res = correspond(scan, template, model)
+                    res = correspond(scan, template, model, options=options)
                     cpu = time.process_time() - t
                     fits[(s, p)] = res.fitted_vertices
                     turn = random_rotation(10 * s + p) if variant == "rotated" else np.eye(3)
@@ -239,7 +244,7 @@ def main(argv=None) -> int:
                                     "no_data": (res.no_data_summary()["fraction"]
                                                 if hasattr(res, "no_data_summary") else None)}
                     print(variant, name, f"{cpu:.0f} s", rows[(s, p)]["mirrored"], res.flags, flush=True)
-            pair_means, all_e = {}, []
+            pair_means, all_e, by_pose = {}, [], {}
             for a, b in permutations(fits, 2):
                 if a[1] != b[1]:
                     continue
@@ -247,6 +252,7 @@ def main(argv=None) -> int:
                 e = pair_correspondence_error(fits[a], fits[b], template.faces, gts[a][both], gts[b][both])
                 pair_means.setdefault(a, []).append(float(e.mean()))
                 all_e.append(e)
+                by_pose.setdefault(a[1], []).append(e)
             e = np.concatenate(all_e)
             for key, row in rows.items():
                 row["pair_mean_cm"] = 100 * float(np.mean(pair_means[key]))
@@ -256,7 +262,10 @@ def main(argv=None) -> int:
                 "inter_mean_cm": 100 * float(e.mean()), "under_5cm": float(np.mean(e < 0.05)),
                 "under_10cm": float(np.mean(e < 0.10)), "ordered_pairs": len(all_e),
                 "success": float(np.mean([r["success"] for r in rows.values()])), "scans": len(rows),
-                "cpu_s_mean": float(np.mean([r["cpu_s"] for r in rows.values()]))}
+                "cpu_s_mean": float(np.mean([r["cpu_s"] for r in rows.values()])),
+                "by_pose": {str(p): {"inter_mean_cm": 100 * float(np.concatenate(es).mean()),
+                                     "success": float(np.mean([r["success"] for k, r in rows.items() if k[1] == p]))}
+                            for p, es in sorted(by_pose.items())}}
             print(variant, json.dumps(out["summary"][variant]), flush=True)
     if args.json:
         args.json.write_text(json.dumps(out, indent=1))
