@@ -11,7 +11,10 @@ arm by 32 mm on average on FAUST, while its position around the arm (its front/b
 worse than anything the geometry alone gives (a lateral-extreme rule across the limb, as the
 template's landmark rule, was tried and left the elbows as they were on held-out synthetic bodies).
 The lateral knee is likewise at a nearly fixed distance from the back of the heel
-(``KNEE_FROM_HEEL``, 4%).
+(``KNEE_FROM_HEEL``, 4%). Neither holds when the tip is the end of a stump (a scan cut at the
+wrist or the ankle: the "tip" lies on or near the cut's rim, short of the true one by what was
+cut): such a limb keeps the network's joint (``rims``, :data:`TIP_RIM_REACH`; on FAUST bodies
+with the feet cut at the ankles the rule put the knees 7 cm up the thighs).
 
 :func:`place_along` therefore keeps the network's choice around the limb and corrects it along
 the limb: the joint moves to the vertex nearest (in space) to the network's joint among those
@@ -109,8 +112,8 @@ def surface_scale(vertices: np.ndarray, faces: np.ndarray) -> float:
 
 
 def place_along(vertices: np.ndarray, graph: csr_matrix, scale: float, points: np.ndarray,
-                vertex_ids: np.ndarray, limbs, from_tip: float, blend: float
-                ) -> tuple[np.ndarray, np.ndarray]:
+                vertex_ids: np.ndarray, limbs, from_tip: float, blend: float,
+                rims: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Move joint landmarks of one option along their limbs (see the module docstring).
 
     Parameters
@@ -123,6 +126,10 @@ def place_along(vertices: np.ndarray, graph: csr_matrix, scale: float, points: n
     limbs : ``(joint, tip)`` landmark-name pairs (:data:`ARMS`, :data:`LEGS`).
     from_tip : expected tip-to-joint edge-path distance over ``scale``.
     blend : weight of the expected distance against the network joint's own.
+    rims : vertex ids on the mesh's open edges (:func:`data_schema.mesh.open_edges`), or None for a
+        closed mesh; a limb whose tip lies within :data:`TIP_RIM_REACH` of one may end at a cut
+        (a foot cut at the ankle leaves its "heel" on the stump, 8 cm above the true one), so its
+        joint stays where the network put it.
 
     Returns
     -------
@@ -137,6 +144,8 @@ def place_along(vertices: np.ndarray, graph: csr_matrix, scale: float, points: n
         own = dist[row, vids[i]]
         if not np.isfinite(own):
             continue   # the joint is not on the tip's component: nothing to measure along
+        if rims is not None and len(rims) > 0 and dist[row, rims].min() < TIP_RIM_REACH:
+            continue   # the tip may be a stump's end: the expected distance from it does not hold
         target = blend * from_tip * scale + (1.0 - blend) * own
         ring = np.flatnonzero(np.abs(dist[row] - target) < RING_HALF_WIDTH)
         if len(ring) == 0:
@@ -147,17 +156,17 @@ def place_along(vertices: np.ndarray, graph: csr_matrix, scale: float, points: n
 
 
 def place_elbows(vertices: np.ndarray, graph: csr_matrix, scale: float, points: np.ndarray,
-                 vertex_ids: np.ndarray, from_tip: float = ELBOW_FROM_TIP, blend: float = ELBOW_BLEND
-                 ) -> tuple[np.ndarray, np.ndarray]:
+                 vertex_ids: np.ndarray, from_tip: float = ELBOW_FROM_TIP, blend: float = ELBOW_BLEND,
+                 rims: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The elbows moved along the arm from the fingertip (:func:`place_along` with :data:`ARMS`)."""
-    return place_along(vertices, graph, scale, points, vertex_ids, ARMS, from_tip, blend)
+    return place_along(vertices, graph, scale, points, vertex_ids, ARMS, from_tip, blend, rims)
 
 
 def place_knees(vertices: np.ndarray, graph: csr_matrix, scale: float, points: np.ndarray,
-                vertex_ids: np.ndarray, from_heel: float = KNEE_FROM_HEEL, blend: float = KNEE_BLEND
-                ) -> tuple[np.ndarray, np.ndarray]:
+                vertex_ids: np.ndarray, from_heel: float = KNEE_FROM_HEEL, blend: float = KNEE_BLEND,
+                rims: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The knees moved along the leg from the back of the heel (:func:`place_along` with :data:`LEGS`)."""
-    return place_along(vertices, graph, scale, points, vertex_ids, LEGS, from_heel, blend)
+    return place_along(vertices, graph, scale, points, vertex_ids, LEGS, from_heel, blend, rims)
 
 
 def place_crotch(vertices: np.ndarray, graph: csr_matrix, points: np.ndarray, vertex_ids: np.ndarray,

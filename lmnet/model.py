@@ -329,7 +329,7 @@ class LandmarkModel:
             mesh_v = np.asarray(mesh[0], float)
             graph = edge_graph(mesh_v, mesh[1])
             scale = surface_scale(mesh_v, mesh[1])
-            rims = np.unique(open_edges(mesh[1])) if self.shoulders else None
+            rims = np.unique(open_edges(mesh[1]))   # a limb ending at a cut keeps its network joints
             paths: dict = {}      # fingertip -> path lengths, shared by the options (place_shoulders)
         options = []
         for rank, k in enumerate(ranked):
@@ -351,9 +351,9 @@ class LandmarkModel:
             if self.extremes and mesh is not None:
                 pts, vids = refine_extremes(mesh_v, graph, pts, vids, ExtremeParams())
                 if self.elbows:
-                    pts, vids = place_elbows(mesh_v, graph, scale, pts, vids)
+                    pts, vids = place_elbows(mesh_v, graph, scale, pts, vids, rims=rims)
                 if self.knees:
-                    pts, vids = place_knees(mesh_v, graph, scale, pts, vids)
+                    pts, vids = place_knees(mesh_v, graph, scale, pts, vids, rims=rims)
                 if self.crotch:
                     pts, vids = place_crotch(mesh_v, graph, pts, vids)
                 if self.shoulders:

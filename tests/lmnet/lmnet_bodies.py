@@ -13,9 +13,9 @@ def demo_body():
     return load_scan(path), truth
 
 
-def faust_body():
-    """FAUST registration tr_reg_047 and its landmarks (meters)."""
+def faust_body(name: str = "tr_reg_047"):
+    """A FAUST registration (default tr_reg_047) and its landmarks (meters)."""
     from data_schema.database import shared_database
 
-    item = shared_database("faust_dev/registrations")["tr_reg_047"]
+    item = shared_database("faust_dev/registrations")[name]
     return item.load_scan(), item.landmarks_m

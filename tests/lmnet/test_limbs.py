@@ -131,3 +131,35 @@ def test_a_cut_hand_keeps_its_shoulder_distance(shared_data):
     assert abs(d[ids[rs]] - d[start[rs]]) < 0.005                      # the right arm: its own distance
     assert abs(d[ids_without[rs]] - d[start[rs]]) > 0.005              # without the rims it moves along (9 mm)
     assert ids[ls] == ids_without[ls]                                   # the left arm is untouched by the cut
+
+
+def test_a_foot_cut_at_the_ankle_keeps_its_knee(shared_data):
+    """FAUST tr_reg_041 (standing) with both feet cut off (every vertex less than 8 cm above its heel
+    and within 25 cm of it): the "heel" is then on the stump, 8 cm above the true one, and the
+    knee's expected path from it no longer holds. With the mesh's rims given the knees stay where
+    they were (here: at the truth); without them they move off it (4-5 cm here)."""
+    from data_schema.mesh import open_edges
+    from lmnet.limbs import LEGS, place_knees, surface_scale
+
+    scan, truth = faust_body("tr_reg_041")
+    v = scan.vertices
+    frame = body_frame(truth)
+    _, vid = cKDTree(v).query(truth)
+    gone = np.zeros(len(v), bool)
+    for _, heel in LEGS:
+        h = truth[LANDMARK_INDEX[heel]]
+        gone |= ((v - h) @ frame[1] < 0.08) & (np.linalg.norm(v - h, axis=1) < 0.25)
+    faces = scan.faces[~gone[scan.faces].any(axis=1)]
+    cut_graph = edge_graph(v, faces)
+    rims = np.unique(open_edges(faces))
+    start = vid.copy()
+    for _, heel in LEGS:   # the model puts a cut-off heel on the stump's rim, at the back
+        j = LANDMARK_INDEX[heel]
+        start[j] = rims[np.argmin(np.linalg.norm(v[rims] - truth[j], axis=1))]
+    scale = surface_scale(v, faces)
+    _, ids = place_knees(v, cut_graph, scale, v[start], start, rims=rims)
+    _, ids_without = place_knees(v, cut_graph, scale, v[start], start)
+    for knee, _ in LEGS:
+        k = LANDMARK_INDEX[knee]
+        assert ids[k] == start[k]                                               # kept at the truth
+        assert np.linalg.norm(v[ids_without[k]] - truth[k]) > 0.02              # moved off it
