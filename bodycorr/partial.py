@@ -19,8 +19,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from data_schema.landmarks import LANDMARK_INDEX, LANDMARK_NAMES
-from data_schema.skeleton import BONE_NAMES
+from data_schema.landmarks import LANDMARK_INDEX, LANDMARK_NAMES, front_direction
+from data_schema.skeleton import BONE_NAMES, JOINT_NAMES
 from fitting.surface import SurfaceQuery, open_edges
 
 #: The perimeter from which a rim (a closed loop of open edges) can stand where a body part is missing:
@@ -92,6 +92,87 @@ def missing_landmarks(vertices: np.ndarray, faces: np.ndarray, landmarks: np.nda
     return tuple(n for n in LANDMARK_NAMES if n in missing)
 
 
+#: A cut shin is extended (:func:`extended_heels`) only when it points this close to the body's down
+#: (cosine; 45 degrees): the template's rest offset from knee to heel carries over to a standing leg, not
+#: to a raised one (FAUST pose 7's raised shin: the heel 7-12 cm off, no better than the stump's end).
+SHIN_DOWN_COS = 0.7
+#: The feet: (heel, toe, knee) landmark names per side.
+FEET = (("r_heel", "r_toe", "r_knee"), ("l_heel", "l_toe", "l_knee"))
+
+
+def extended_heels(points: np.ndarray, missing, vertices: np.ndarray, loops: list, template
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Fit targets for a scan whose feet are cut: each missing heel moved from the stump's end to where
+    the template's heel lies from its knee, its missing toe left out.
+
+    The model puts a cut-off heel on the stump's end, so fitted there it pulls the template's heel up to
+    the cut and shortens the shin by what was cut (nothing else below the knee holds the shin's length).
+    The template's knee-to-heel offset (rest pose) is carried into the scan in the shin's frame: its axis
+    from the knee to the ankle joint (template) / to the centre of the rim nearest to the predicted heel
+    (scan: the cut's section of the shin), turned about it to face the body's front; scaled by the
+    shorter thigh's ratio (crotch-to-knee distances, scan over template). A heel is moved only when its
+    knee and the crotch are not missing, the shin points down (:data:`SHIN_DOWN_COS`) and the moved heel
+    lies beyond the rim along the shin.
+
+    Parameters
+    ----------
+    points : (14, 3) the option's predicted landmarks, meters.
+    missing : names of its missing landmarks (:func:`missing_landmarks`).
+    vertices : (n, 3) the scan's vertices, meters.
+    loops : the scan's :func:`rims`.
+    template : the template (rest landmarks and joints).
+
+    Returns
+    -------
+    targets : (14, 3) the landmarks to fit (a copy of ``points``, the heels moved).
+    factor : (14,) weight factor: 0 for the toe of a moved heel, 1 otherwise.
+    """
+    targets = np.array(points, float)
+    factor = np.ones(len(LANDMARK_NAMES))
+    large = [ids for ids, perimeter in loops if perimeter >= LARGE_RIM_M]
+    if not large or "crotch" in missing:
+        return targets, factor
+    rest = np.asarray(template.vertices, float)[template.landmark_ids]
+    joints = np.asarray(template.joints, float)
+    centres = np.array([np.asarray(vertices, float)[ids].mean(axis=0) for ids in large])
+    crotch = LANDMARK_INDEX["crotch"]
+    # The body's scale from the shorter thigh: the crotch (medial) to the knee (lateral) grows when a
+    # thigh is raised or spread (FAUST pose 7: by 15-20%), and hardly shrinks.
+    knees = [LANDMARK_INDEX[k] for _, _, k in FEET if k not in missing]
+    if not knees:
+        return targets, factor
+    scale = min(np.linalg.norm(targets[k] - targets[crotch]) / np.linalg.norm(rest[k] - rest[crotch]) for k in knees)
+    down = targets[crotch] - targets[LANDMARK_INDEX["head"]]
+    down /= max(np.linalg.norm(down), 1e-12)
+    for heel, toe, knee in FEET:
+        h, t, k = LANDMARK_INDEX[heel], LANDMARK_INDEX[toe], LANDMARK_INDEX[knee]
+        if heel not in missing or knee in missing:
+            continue
+        c = centres[np.argmin(np.linalg.norm(centres - targets[h], axis=1))]
+        ankle = joints[JOINT_NAMES.index(knee[0] + "_ankle")]
+        rest_frame = _shin_frame(ankle - rest[k], front_direction(rest))
+        frame = _shin_frame(c - targets[k], front_direction(targets))
+        if rest_frame is None or frame is None or frame[0] @ down < SHIN_DOWN_COS:
+            continue   # a raised or folded shin: the rest pose's offset would not carry over
+        moved = targets[k] + scale * (frame.T @ (rest_frame @ (rest[h] - rest[k])))
+        if (moved - targets[k]) @ frame[0] <= (c - targets[k]) @ frame[0]:
+            continue   # the rim lies beyond where the heel would be: not a foot cut off
+        targets[h] = moved
+        if toe in missing:
+            factor[t] = 0.0
+    return targets, factor
+
+
+def _shin_frame(axis: np.ndarray, front: np.ndarray) -> np.ndarray | None:
+    """(3, 3) rows: the unit shin axis, the body's front made normal to it, their cross product."""
+    a = axis / max(np.linalg.norm(axis), 1e-12)
+    f = front - (front @ a) * a
+    if np.linalg.norm(f) < 1e-6 or np.linalg.norm(axis) < 1e-6:
+        return None
+    f /= np.linalg.norm(f)
+    return np.stack([a, f, np.cross(a, f)])
+
+
 def tip_weights(tip: float, other: float, missing=(), trim: bool = False, confidence=None) -> np.ndarray:
     """(14,) weights: ``tip`` for :data:`TIPS`, ``other`` for the rest; a ``missing`` landmark
     (at a rim of the scan, :func:`missing_landmarks`: not where the body part is, only
@@ -112,9 +193,11 @@ def presence(missing) -> np.ndarray:
     return w
 
 
-def posture_settings(settings: dict, missing, trim: bool) -> dict:
+def posture_settings(settings: dict, missing, trim: bool, factor=None) -> dict:
     """``fitting.fit_posture`` keywords ``settings``, with ``trim`` the trimmed data term and the missing
-    landmarks' weights set to 0."""
+    landmarks' weights set to 0; ``factor`` (14,) scales the landmarks' weights (None: as they are)."""
+    if factor is not None:
+        settings = {**settings, "landmark_weight": factor * np.asarray(settings.get("landmark_weight", 1.0), float)}
     if not trim:
         return settings
     weight = presence(missing) * settings.get("landmark_weight", 1.0)
@@ -166,6 +249,7 @@ def no_data_regions(mask: np.ndarray, weights: np.ndarray) -> dict[str, float]:
     return dict(sorted(share.items(), key=lambda kv: -kv[1]))
 
 
-__all__ = ["rims", "missing_landmarks", "tip_weights", "presence", "posture_settings", "left_out", "no_data_vertices",
+__all__ = ["rims", "missing_landmarks", "extended_heels", "tip_weights", "presence", "posture_settings", "left_out",
+           "no_data_vertices",
            "missing_regions", "no_data_regions",
            "LARGE_RIM_M", "AT_RIM_M", "TIP_AT_RIM_M", "TIPS", "NO_DATA_M", "MISSING_REGION_M"]

@@ -88,6 +88,7 @@ class PipelineOptions:
         option ranking. Off by default: on FAUST bodies with a forearm or the feet cut off it kept the
         template's shape there but put the remaining surface 0.3-1.0 cm farther from the truth (the pull
         onto a cut tells the fit where the limb ends; benchmarks/RESULTS.md, "Scans as they come").
+    extend_cut_heels : fit a cut foot's missing heel where its shin would end (:func:`bodycorr.partial.extended_heels`).
     mirror_margin : the chosen option must beat the best differently-oriented option by this
         relative margin of shape distance, else the result is flagged as an ambiguous mirror choice.
     repair_crossed_limbs : when a posture fit crosses a pair of limbs (the knees, or elbows, in the
@@ -119,6 +120,7 @@ class PipelineOptions:
     flag_flipped: float = 0.05
     flag_no_data: float = 0.02
     trim_rims: bool = False
+    extend_cut_heels: bool = False
     mirror_margin: float = 0.05
     repair_crossed_limbs: bool = True
     repair_tolerance: float = 1.25
@@ -154,6 +156,8 @@ class OptionOutcome:
     missing: tuple = ()             # names of the predicted landmarks the scan lacks (bodycorr.partial)
     no_data: np.ndarray | None = None  # (n,) bool: fitted vertices without scan data under them
     tip_confidence: np.ndarray | None = None  # (6,) per tip of TIP_LANDMARKS (bodycorr.tips); None: all 1
+    targets: np.ndarray | None = None  # (14, 3) the landmarks the posture stages fit (None: ``predicted``)
+    target_factor: np.ndarray | None = None  # (14,) their weight factors (None: all 1)
 
     @property
     def start_vertices(self) -> np.ndarray:
@@ -406,12 +410,12 @@ def screen_postures(predicted: list, template: Template, scan: Scan, opts: Pipel
                      f"below the best option's {best_score:.0f}"))
             continue
         ts = time.perf_counter()
-        posture, missing = _fit_posture_partial(template, scan, opt.points, settings, opts, loops)
+        posture, missing, targets, factor = _fit_posture_partial(template, scan, opt.points, settings, opts, loops)
         o = OptionOutcome(index=k, flip=tuple(opt.flip), landmark_score=float(opt.score),
                           predicted=np.asarray(opt.points, float),
                           landmarks=np.asarray(posture.vertices)[template.landmark_ids], posture=posture,
                           posture_distance=_posture_distance(posture, template, scan, missing, opts),
-                          seconds=time.perf_counter() - ts, missing=missing)
+                          seconds=time.perf_counter() - ts, missing=missing, targets=targets, target_factor=factor)
         if opts.repair_crossed_limbs:
             o = repair_crossed_limbs(o, template, scan, opts, settings)
         outcomes.append(o)
@@ -428,10 +432,15 @@ def _posture_distance(posture, template: Template, scan: Scan, missing, opts: Pi
 def _fit_posture_partial(template: Template, scan: Scan, points: np.ndarray, settings: dict,
                          opts: PipelineOptions, loops=None):
     """``fitting.fit_posture`` and the landmarks the scan lacks (:func:`bodycorr.partial.missing_landmarks`;
-    left out of the fit with ``opts.trim_rims``): ``(posture, missing names)``."""
+    left out of the fit with ``opts.trim_rims``): ``(posture, missing names, targets, factor)``, the last two
+    None unless ``opts.extend_cut_heels`` (:func:`bodycorr.partial.extended_heels`)."""
+    loops = partial.rims(scan.vertices, scan.faces) if loops is None else loops
     missing = partial.missing_landmarks(scan.vertices, scan.faces, points, loops)
-    posture = fitting.fit_posture(template, scan, points, **partial.posture_settings(settings, missing, opts.trim_rims))
-    return posture, missing
+    targets, factor = (partial.extended_heels(points, missing, scan.vertices, loops, template)
+                       if opts.extend_cut_heels and missing else (None, None))
+    settings = partial.posture_settings(settings, missing, opts.trim_rims, factor)
+    posture = fitting.fit_posture(template, scan, points if targets is None else targets, **settings)
+    return posture, missing, targets, factor
 
 
 def refine_posture(o: OptionOutcome, template: Template, scan: Scan, opts: PipelineOptions) -> OptionOutcome:
@@ -439,8 +448,8 @@ def refine_posture(o: OptionOutcome, template: Template, scan: Scan, opts: Pipel
     option, from its (possibly repaired) landmarks: the posture-and-shape stage started from the
     screening fit instead ends 0.1 cm worse in correspondence (benchmarks/RESULTS.md)."""
     ts = time.perf_counter()
-    settings = partial.posture_settings(opts.posture, o.missing, opts.trim_rims)
-    posture = fitting.fit_posture(template, scan, o.predicted, **settings)
+    settings = partial.posture_settings(opts.posture, o.missing, opts.trim_rims, o.target_factor)
+    posture = fitting.fit_posture(template, scan, o.predicted if o.targets is None else o.targets, **settings)
     return replace(o, posture=posture, landmarks=np.asarray(posture.vertices)[template.landmark_ids],
                    posture_distance=_posture_distance(posture, template, scan, o.missing, opts),
                    seconds=o.seconds + time.perf_counter() - ts)
@@ -504,9 +513,10 @@ def fit_posture_shape_stage(o: OptionOutcome, template: Template, space, scan: S
     start = o.posture.vertices
     if space is not None and opts.shape_space:
         w = tip_weights(opts.tip_weight, fitting.posture_shape.LANDMARK_WEIGHT, o.missing, opts.trim_rims,
-                        o.tip_confidence)
+                        o.tip_confidence) * (1.0 if o.target_factor is None else o.target_factor)
         kw = {"landmark_weight": w, "trim": opts.trim_rims, **opts.posture_shape}
-        ps = fitting.fit_posture_shape(template, space, scan, o.predicted, posture=o.posture, **kw)
+        ps = fitting.fit_posture_shape(template, space, scan, o.predicted if o.targets is None else o.targets,
+                                       posture=o.posture, **kw)
         start = ps.vertices
     keep = ~partial.left_out(template, o.missing, opts.trim_rims)
     d = symmetric_surface_distance(start, template.faces, scan, keep)
@@ -546,7 +556,8 @@ def repair_crossed_limbs(o: OptionOutcome, template: Template, scan: Scan, opts:
     for a, b in pairs:
         ia, ib = LANDMARK_INDEX[a], LANDMARK_INDEX[b]
         pts[[ia, ib]] = pts[[ib, ia]]
-    posture, missing = _fit_posture_partial(template, scan, pts, opts.posture if settings is None else settings, opts)
+    posture, missing, targets, factor = _fit_posture_partial(template, scan, pts,
+                                                             opts.posture if settings is None else settings, opts)
     d = _posture_distance(posture, template, scan, missing, opts)
     names = ", ".join(f"{a}/{b}" for a, b in pairs)
     # Crossed limbs are not a human posture, so the uncrossed refit is kept unless it fits clearly
@@ -555,8 +566,8 @@ def repair_crossed_limbs(o: OptionOutcome, template: Template, scan: Scan, opts:
         log.info("option %d: limbs crossed; exchanged %s (posture distance %.1f -> %.1f mm)",
                  o.index, names, 1000 * o.posture_distance, 1000 * d)
         return replace(o, predicted=pts, landmarks=np.asarray(posture.vertices)[template.landmark_ids],
-                       posture=posture, posture_distance=d, missing=missing,
-                       seconds=o.seconds + time.perf_counter() - ts,
+                       posture=posture, posture_distance=d, missing=missing, targets=targets,
+                       target_factor=factor, seconds=o.seconds + time.perf_counter() - ts,
                        note=f"repaired: the posture crossed limbs; labels {names} exchanged")
     return replace(o, seconds=o.seconds + time.perf_counter() - ts,
                    note=f"posture crosses limbs ({names}); exchanging the labels did not help")

@@ -113,3 +113,38 @@ def test_a_missing_tip_loses_its_extra_weight():
     w = tip_weights(3.0, 0.1, ("r_hand",))
     assert w[r] == 0.1 and w[lh] == 3.0 and w[LANDMARK_INDEX["head"]] == 0.1
     assert tip_weights(3.0, 0.1, ("r_hand",), trim=True)[r] == 0.0
+
+
+def test_a_cut_feet_heel_is_extended_to_where_the_shin_ends(faust_body, default_template):
+    """FAUST tr_reg_001 with the feet cut 8 cm above the heels, its heels put on the stumps' ends (as the
+    landmark model does), the other landmarks true: the heel targets move from the stumps back down to
+    within a few centimetres of the true heels, the toes are left out, the rest stays."""
+    from bodycorr.partial import extended_heels, missing_landmarks, rims
+
+    scan, truth = faust_body
+    at = {n: truth[i] for n, i in LANDMARK_INDEX.items()}
+    up = 0.5 * (at["r_shoulder"] + at["l_shoulder"]) - at["crotch"]
+    up /= np.linalg.norm(up)
+    gone = np.zeros(len(scan.vertices), bool)
+    for heel in ("r_heel", "l_heel"):
+        h = truth[LANDMARK_INDEX[heel]]
+        gone |= ((scan.vertices - h) @ up < ANKLE_ABOVE_HEEL_M) & (np.linalg.norm(scan.vertices - h, axis=1) < 0.25)
+    partial = _cut(scan, gone)
+    loops = rims(partial.vertices, partial.faces)
+    on_cut = np.unique(np.concatenate([ids for ids, perimeter in loops if perimeter > 0.15]))
+    points = truth.copy()
+    for name in ("r_heel", "l_heel", "r_toe", "l_toe"):   # on the stump's end, as predicted
+        i = LANDMARK_INDEX[name]
+        points[i] = partial.vertices[on_cut[np.argmin(np.linalg.norm(partial.vertices[on_cut] - truth[i], axis=1))]]
+    missing = missing_landmarks(partial.vertices, partial.faces, points, loops)
+    assert set(missing) == {"r_heel", "r_toe", "l_heel", "l_toe"}, missing
+    targets, factor = extended_heels(points, missing, partial.vertices, loops, default_template)
+    for heel, toe in (("r_heel", "r_toe"), ("l_heel", "l_toe")):
+        h = LANDMARK_INDEX[heel]
+        before, after = (np.linalg.norm(p[h] - truth[h]) for p in (points, targets))
+        assert after < 0.04 and after < 0.5 * before, (heel, before, after)
+        assert factor[LANDMARK_INDEX[toe]] == 0.0
+    kept = [i for n, i in LANDMARK_INDEX.items() if n not in ("r_heel", "l_heel")]
+    assert np.array_equal(targets[kept], points[kept]) and factor[kept[:8]].min() == 1.0
+    whole, ones = extended_heels(truth, (), scan.vertices, rims(scan.vertices, scan.faces), default_template)
+    assert np.array_equal(whole, truth) and ones.min() == 1.0
