@@ -92,27 +92,29 @@ def missing_landmarks(vertices: np.ndarray, faces: np.ndarray, landmarks: np.nda
     return tuple(n for n in LANDMARK_NAMES if n in missing)
 
 
-#: A cut shin is extended (:func:`extended_heels`) only when it points this close to the body's down
-#: (cosine; 45 degrees): the template's rest offset from knee to heel carries over to a standing leg, not
-#: to a raised one (FAUST pose 7's raised shin: the heel 7-12 cm off, no better than the stump's end).
-SHIN_DOWN_COS = 0.7
+#: A leg without its foot gets :func:`cut_leg_targets` only when it points this close to the body's down
+#: (cosine; 45 degrees): the template's rest proportions carry over to a standing leg, not to a raised
+#: one (FAUST pose 7's raised leg: the heel 7-12 cm off, no better than the stump's end).
+LEG_DOWN_COS = 0.7
 #: The feet: (heel, toe, knee) landmark names per side.
 FEET = (("r_heel", "r_toe", "r_knee"), ("l_heel", "l_toe", "l_knee"))
 
 
-def extended_heels(points: np.ndarray, missing, vertices: np.ndarray, loops: list, template
-                   ) -> tuple[np.ndarray, np.ndarray]:
-    """Fit targets for a scan whose feet are cut: each missing heel moved from the stump's end to where
-    the template's heel lies from its knee, its missing toe left out.
+def cut_leg_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: list, template
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Fit targets for a scan whose feet are cut off: the knee and the heel of each standing leg without
+    its foot put where the template's proportions put them, the missing toe left out.
 
-    The model puts a cut-off heel on the stump's end, so fitted there it pulls the template's heel up to
-    the cut and shortens the shin by what was cut (nothing else below the knee holds the shin's length).
-    The template's knee-to-heel offset (rest pose) is carried into the scan in the shin's frame: its axis
-    from the knee to the ankle joint (template) / to the centre of the rim nearest to the predicted heel
-    (scan: the cut's section of the shin), turned about it to face the body's front; scaled by the
-    shorter thigh's ratio (crotch-to-knee distances, scan over template). A heel is moved only when its
-    knee and the crotch are not missing, the shin points down (:data:`SHIN_DOWN_COS`) and the moved heel
-    lies beyond the rim along the shin.
+    The landmark model has never seen a leg without its foot: it puts the heel on the stump's end (fitted
+    there it pulls the template's heel up to the cut and shortens the shin by what was cut) and the knee
+    6-10 cm up the thigh (FAUST, feet cut 8 cm above the heels). Taking the cut for the ankle, along the
+    leg's axis from the crotch to the centre of the rim nearest to the predicted heel the knee goes to the
+    template's share of that length (its knee's share of the crotch-to-ankle-joint distance, rest pose);
+    from there the heel goes by the template's knee-to-heel offset, carried in the shin's frame (axis to
+    the ankle joint / to the rim's centre, turned to face the body's front) and scaled by the legs'
+    lengths (crotch to rim over crotch to ankle joint). A leg is handled only when its heel is missing,
+    its knee, the crotch and the head are not, the leg points down (:data:`LEG_DOWN_COS`) and the moved
+    heel lies beyond the rim along the shin.
 
     Parameters
     ----------
@@ -124,40 +126,42 @@ def extended_heels(points: np.ndarray, missing, vertices: np.ndarray, loops: lis
 
     Returns
     -------
-    targets : (14, 3) the landmarks to fit (a copy of ``points``, the heels moved).
-    factor : (14,) weight factor: 0 for the toe of a moved heel, 1 otherwise.
+    targets : (14, 3) the landmarks to fit (a copy of ``points``, knees and heels moved).
+    factor : (14,) weight factor: 0 for the missing toe of a moved leg, 1 otherwise.
     """
     targets = np.array(points, float)
     factor = np.ones(len(LANDMARK_NAMES))
     large = [ids for ids, perimeter in loops if perimeter >= LARGE_RIM_M]
-    if not large or "crotch" in missing:
+    if not large or "crotch" in missing or "head" in missing:
         return targets, factor
     rest = np.asarray(template.vertices, float)[template.landmark_ids]
     joints = np.asarray(template.joints, float)
     centres = np.array([np.asarray(vertices, float)[ids].mean(axis=0) for ids in large])
-    crotch = LANDMARK_INDEX["crotch"]
-    # The body's scale from the shorter thigh: the crotch (medial) to the knee (lateral) grows when a
-    # thigh is raised or spread (FAUST pose 7: by 15-20%), and hardly shrinks.
-    knees = [LANDMARK_INDEX[k] for _, _, k in FEET if k not in missing]
-    if not knees:
-        return targets, factor
-    scale = min(np.linalg.norm(targets[k] - targets[crotch]) / np.linalg.norm(rest[k] - rest[crotch]) for k in knees)
-    down = targets[crotch] - targets[LANDMARK_INDEX["head"]]
+    cr = targets[LANDMARK_INDEX["crotch"]]
+    rest_cr = rest[LANDMARK_INDEX["crotch"]]
+    down = cr - targets[LANDMARK_INDEX["head"]]
     down /= max(np.linalg.norm(down), 1e-12)
     for heel, toe, knee in FEET:
         h, t, k = LANDMARK_INDEX[heel], LANDMARK_INDEX[toe], LANDMARK_INDEX[knee]
         if heel not in missing or knee in missing:
             continue
         c = centres[np.argmin(np.linalg.norm(centres - targets[h], axis=1))]
+        leg = np.linalg.norm(c - cr)
         ankle = joints[JOINT_NAMES.index(knee[0] + "_ankle")]
+        rest_leg = np.linalg.norm(ankle - rest_cr)
+        if leg < 1e-6 or (c - cr) @ down < LEG_DOWN_COS * leg:
+            continue   # a raised or folded leg: the rest pose's proportions would not carry over
+        axis = (c - cr) / leg
+        share = (rest[k] - rest_cr) @ (ankle - rest_cr) / rest_leg ** 2
+        knee_at = targets[k] + (share * leg - (targets[k] - cr) @ axis) * axis
         rest_frame = _shin_frame(ankle - rest[k], front_direction(rest))
-        frame = _shin_frame(c - targets[k], front_direction(targets))
-        if rest_frame is None or frame is None or frame[0] @ down < SHIN_DOWN_COS:
-            continue   # a raised or folded shin: the rest pose's offset would not carry over
-        moved = targets[k] + scale * (frame.T @ (rest_frame @ (rest[h] - rest[k])))
-        if (moved - targets[k]) @ frame[0] <= (c - targets[k]) @ frame[0]:
+        frame = _shin_frame(c - knee_at, front_direction(targets))
+        if rest_frame is None or frame is None:
+            continue
+        moved = knee_at + (leg / rest_leg) * (frame.T @ (rest_frame @ (rest[h] - rest[k])))
+        if (moved - knee_at) @ frame[0] <= (c - knee_at) @ frame[0]:
             continue   # the rim lies beyond where the heel would be: not a foot cut off
-        targets[h] = moved
+        targets[k], targets[h] = knee_at, moved
         if toe in missing:
             factor[t] = 0.0
     return targets, factor
@@ -249,7 +253,7 @@ def no_data_regions(mask: np.ndarray, weights: np.ndarray) -> dict[str, float]:
     return dict(sorted(share.items(), key=lambda kv: -kv[1]))
 
 
-__all__ = ["rims", "missing_landmarks", "extended_heels", "tip_weights", "presence", "posture_settings", "left_out",
+__all__ = ["rims", "missing_landmarks", "cut_leg_targets", "tip_weights", "presence", "posture_settings", "left_out",
            "no_data_vertices",
            "missing_regions", "no_data_regions",
            "LARGE_RIM_M", "AT_RIM_M", "TIP_AT_RIM_M", "TIPS", "NO_DATA_M", "MISSING_REGION_M"]

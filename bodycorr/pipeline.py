@@ -88,7 +88,7 @@ class PipelineOptions:
         option ranking. Off by default: on FAUST bodies with a forearm or the feet cut off it kept the
         template's shape there but put the remaining surface 0.3-1.0 cm farther from the truth (the pull
         onto a cut tells the fit where the limb ends; benchmarks/RESULTS.md, "Scans as they come").
-    extend_cut_heels : fit a cut foot's missing heel where its shin would end (:func:`bodycorr.partial.extended_heels`).
+    cut_legs : a leg without its foot fitted by the template's proportions (:func:`bodycorr.partial.cut_leg_targets`).
     mirror_margin : the chosen option must beat the best differently-oriented option by this
         relative margin of shape distance, else the result is flagged as an ambiguous mirror choice.
     repair_crossed_limbs : when a posture fit crosses a pair of limbs (the knees, or elbows, in the
@@ -120,7 +120,7 @@ class PipelineOptions:
     flag_flipped: float = 0.05
     flag_no_data: float = 0.02
     trim_rims: bool = False
-    extend_cut_heels: bool = False
+    cut_legs: bool = False
     mirror_margin: float = 0.05
     repair_crossed_limbs: bool = True
     repair_tolerance: float = 1.25
@@ -433,11 +433,11 @@ def _fit_posture_partial(template: Template, scan: Scan, points: np.ndarray, set
                          opts: PipelineOptions, loops=None):
     """``fitting.fit_posture`` and the landmarks the scan lacks (:func:`bodycorr.partial.missing_landmarks`;
     left out of the fit with ``opts.trim_rims``): ``(posture, missing names, targets, factor)``, the last two
-    None unless ``opts.extend_cut_heels`` (:func:`bodycorr.partial.extended_heels`)."""
+    None unless ``opts.cut_legs`` (:func:`bodycorr.partial.cut_leg_targets`)."""
     loops = partial.rims(scan.vertices, scan.faces) if loops is None else loops
     missing = partial.missing_landmarks(scan.vertices, scan.faces, points, loops)
-    targets, factor = (partial.extended_heels(points, missing, scan.vertices, loops, template)
-                       if opts.extend_cut_heels and missing else (None, None))
+    targets, factor = (partial.cut_leg_targets(points, missing, scan.vertices, loops, template)
+                       if opts.cut_legs and missing else (None, None))
     settings = partial.posture_settings(settings, missing, opts.trim_rims, factor)
     posture = fitting.fit_posture(template, scan, points if targets is None else targets, **settings)
     return posture, missing, targets, factor

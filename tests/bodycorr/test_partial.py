@@ -115,11 +115,12 @@ def test_a_missing_tip_loses_its_extra_weight():
     assert tip_weights(3.0, 0.1, ("r_hand",), trim=True)[r] == 0.0
 
 
-def test_a_cut_feet_heel_is_extended_to_where_the_shin_ends(faust_body, default_template):
+def test_legs_cut_at_the_ankles_get_knees_and_heels_by_the_template(faust_body, default_template):
     """FAUST tr_reg_001 with the feet cut 8 cm above the heels, its heels put on the stumps' ends (as the
-    landmark model does), the other landmarks true: the heel targets move from the stumps back down to
-    within a few centimetres of the true heels, the toes are left out, the rest stays."""
-    from bodycorr.partial import extended_heels, missing_landmarks, rims
+    landmark model does), the knees 7 cm up the thighs (as the model does), the other landmarks true:
+    the knee targets come back to within 4 cm of the true knees, the heel targets from the stumps to
+    within 5 cm of the true heels, the toes are left out, the rest stays."""
+    from bodycorr.partial import cut_leg_targets, missing_landmarks, rims
 
     scan, truth = faust_body
     at = {n: truth[i] for n, i in LANDMARK_INDEX.items()}
@@ -133,18 +134,21 @@ def test_a_cut_feet_heel_is_extended_to_where_the_shin_ends(faust_body, default_
     loops = rims(partial.vertices, partial.faces)
     on_cut = np.unique(np.concatenate([ids for ids, perimeter in loops if perimeter > 0.15]))
     points = truth.copy()
+    for knee in ("r_knee", "l_knee"):
+        points[LANDMARK_INDEX[knee]] += 0.07 * up
     for name in ("r_heel", "l_heel", "r_toe", "l_toe"):   # on the stump's end, as predicted
         i = LANDMARK_INDEX[name]
         points[i] = partial.vertices[on_cut[np.argmin(np.linalg.norm(partial.vertices[on_cut] - truth[i], axis=1))]]
     missing = missing_landmarks(partial.vertices, partial.faces, points, loops)
     assert set(missing) == {"r_heel", "r_toe", "l_heel", "l_toe"}, missing
-    targets, factor = extended_heels(points, missing, partial.vertices, loops, default_template)
-    for heel, toe in (("r_heel", "r_toe"), ("l_heel", "l_toe")):
-        h = LANDMARK_INDEX[heel]
+    targets, factor = cut_leg_targets(points, missing, partial.vertices, loops, default_template)
+    for heel, toe, knee in (("r_heel", "r_toe", "r_knee"), ("l_heel", "l_toe", "l_knee")):
+        h, k = LANDMARK_INDEX[heel], LANDMARK_INDEX[knee]
         before, after = (np.linalg.norm(p[h] - truth[h]) for p in (points, targets))
-        assert after < 0.04 and after < 0.5 * before, (heel, before, after)
+        assert after < 0.05 and after < 0.6 * before, (heel, before, after)
+        assert np.linalg.norm(targets[k] - truth[k]) < 0.04, knee
         assert factor[LANDMARK_INDEX[toe]] == 0.0
-    kept = [i for n, i in LANDMARK_INDEX.items() if n not in ("r_heel", "l_heel")]
+    kept = [i for n, i in LANDMARK_INDEX.items() if n not in ("r_heel", "l_heel", "r_knee", "l_knee")]
     assert np.array_equal(targets[kept], points[kept]) and factor[kept[:8]].min() == 1.0
-    whole, ones = extended_heels(truth, (), scan.vertices, rims(scan.vertices, scan.faces), default_template)
+    whole, ones = cut_leg_targets(truth, (), scan.vertices, rims(scan.vertices, scan.faces), default_template)
     assert np.array_equal(whole, truth) and ones.min() == 1.0
