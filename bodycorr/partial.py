@@ -12,6 +12,10 @@ term of :mod:`fitting`, the missing landmarks left out: :func:`posture_settings`
 It is not the default: on FAUST bodies cut that way the pull onto the cut, and the landmark on it, tell
 the fit where the limb ends, and without them the remaining surface fitted worse. By default a missing
 tip only loses the extra weight of a precise one (:func:`tip_weights`).
+
+A standing leg whose foot is cut off is fitted with its knee and heel where the template's proportions
+put them from the crotch and the cut (:func:`cut_leg_targets`, ``PipelineOptions.cut_legs``): the model
+puts such a knee 6-10 cm up the thigh and the heel on the stump.
 """
 from __future__ import annotations
 

@@ -88,7 +88,7 @@ class PipelineOptions:
         option ranking. Off by default: on FAUST bodies with a forearm or the feet cut off it kept the
         template's shape there but put the remaining surface 0.3-1.0 cm farther from the truth (the pull
         onto a cut tells the fit where the limb ends; benchmarks/RESULTS.md, "Scans as they come").
-    cut_legs : a leg without its foot fitted by the template's proportions (:func:`bodycorr.partial.cut_leg_targets`).
+    cut_legs : fit a standing leg without its foot by the template's shape (:func:`bodycorr.partial.cut_leg_targets`).
     mirror_margin : the chosen option must beat the best differently-oriented option by this
         relative margin of shape distance, else the result is flagged as an ambiguous mirror choice.
     repair_crossed_limbs : when a posture fit crosses a pair of limbs (the knees, or elbows, in the
@@ -120,7 +120,7 @@ class PipelineOptions:
     flag_flipped: float = 0.05
     flag_no_data: float = 0.02
     trim_rims: bool = False
-    cut_legs: bool = False
+    cut_legs: bool = True
     mirror_margin: float = 0.05
     repair_crossed_limbs: bool = True
     repair_tolerance: float = 1.25
