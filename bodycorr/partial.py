@@ -12,6 +12,10 @@ term of :mod:`fitting`, the missing landmarks left out: :func:`posture_settings`
 It is not the default: on FAUST bodies cut that way the pull onto the cut, and the landmark on it, tell
 the fit where the limb ends, and without them the remaining surface fitted worse. By default a missing
 tip only loses the extra weight of a precise one (:func:`tip_weights`).
+
+A standing leg whose foot is cut off is fitted with its knee and heel where the template's proportions
+put them from the crotch and the cut (:func:`cut_leg_targets`, ``PipelineOptions.cut_legs``): the model
+puts such a knee 6-10 cm up the thigh and the heel on the stump.
 """
 from __future__ import annotations
 
@@ -19,8 +23,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from data_schema.landmarks import LANDMARK_INDEX, LANDMARK_NAMES
-from data_schema.skeleton import BONE_NAMES
+from data_schema.landmarks import LANDMARK_INDEX, LANDMARK_NAMES, front_direction
+from data_schema.skeleton import BONE_NAMES, JOINT_NAMES
 from fitting.surface import SurfaceQuery, open_edges
 
 #: The perimeter from which a rim (a closed loop of open edges) can stand where a body part is missing:
@@ -92,6 +96,91 @@ def missing_landmarks(vertices: np.ndarray, faces: np.ndarray, landmarks: np.nda
     return tuple(n for n in LANDMARK_NAMES if n in missing)
 
 
+#: A leg without its foot gets :func:`cut_leg_targets` only when it points this close to the body's down
+#: (cosine; 45 degrees): the template's rest proportions carry over to a standing leg, not to a raised
+#: one (FAUST pose 7's raised leg: the heel 7-12 cm off, no better than the stump's end).
+LEG_DOWN_COS = 0.7
+#: The feet: (heel, toe, knee) landmark names per side.
+FEET = (("r_heel", "r_toe", "r_knee"), ("l_heel", "l_toe", "l_knee"))
+
+
+def cut_leg_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: list, template
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Fit targets for a scan whose feet are cut off: the knee and the heel of each standing leg without
+    its foot put where the template's proportions put them, the missing toe left out.
+
+    The landmark model has never seen a leg without its foot: it puts the heel on the stump's end (fitted
+    there it pulls the template's heel up to the cut and shortens the shin by what was cut) and the knee
+    6-10 cm up the thigh (FAUST, feet cut 8 cm above the heels). Taking the cut for the ankle, along the
+    leg's axis from the crotch to the centre of the rim nearest to the predicted heel the knee goes to the
+    template's share of that length (its knee's share of the crotch-to-ankle-joint distance, rest pose);
+    from there the heel goes by the template's knee-to-heel offset, carried in the shin's frame (axis to
+    the ankle joint / to the rim's centre, turned to face the body's front) and scaled by the legs'
+    lengths (crotch to rim over crotch to ankle joint). A leg is handled only when its heel is missing,
+    its knee, the crotch and the head are not, the leg points down (:data:`LEG_DOWN_COS`) and the moved
+    heel lies beyond the rim along the shin.
+
+    Parameters
+    ----------
+    points : (14, 3) the option's predicted landmarks, meters.
+    missing : names of its missing landmarks (:func:`missing_landmarks`).
+    vertices : (n, 3) the scan's vertices, meters.
+    loops : the scan's :func:`rims`.
+    template : the template (rest landmarks and joints).
+
+    Returns
+    -------
+    targets : (14, 3) the landmarks to fit (a copy of ``points``, knees and heels moved).
+    factor : (14,) weight factor: 0 for the missing toe of a moved leg, 1 otherwise.
+    """
+    targets = np.array(points, float)
+    factor = np.ones(len(LANDMARK_NAMES))
+    large = [ids for ids, perimeter in loops if perimeter >= LARGE_RIM_M]
+    if not large or "crotch" in missing or "head" in missing:
+        return targets, factor
+    rest = np.asarray(template.vertices, float)[template.landmark_ids]
+    joints = np.asarray(template.joints, float)
+    centres = np.array([np.asarray(vertices, float)[ids].mean(axis=0) for ids in large])
+    cr = targets[LANDMARK_INDEX["crotch"]]
+    rest_cr = rest[LANDMARK_INDEX["crotch"]]
+    down = cr - targets[LANDMARK_INDEX["head"]]
+    down /= max(np.linalg.norm(down), 1e-12)
+    for heel, toe, knee in FEET:
+        h, t, k = LANDMARK_INDEX[heel], LANDMARK_INDEX[toe], LANDMARK_INDEX[knee]
+        if heel not in missing or knee in missing:
+            continue
+        c = centres[np.argmin(np.linalg.norm(centres - targets[h], axis=1))]
+        leg = np.linalg.norm(c - cr)
+        ankle = joints[JOINT_NAMES.index(knee[0] + "_ankle")]
+        rest_leg = np.linalg.norm(ankle - rest_cr)
+        if leg < 1e-6 or (c - cr) @ down < LEG_DOWN_COS * leg:
+            continue   # a raised or folded leg: the rest pose's proportions would not carry over
+        axis = (c - cr) / leg
+        share = (rest[k] - rest_cr) @ (ankle - rest_cr) / rest_leg ** 2
+        knee_at = targets[k] + (share * leg - (targets[k] - cr) @ axis) * axis
+        rest_frame = _shin_frame(ankle - rest[k], front_direction(rest))
+        frame = _shin_frame(c - knee_at, front_direction(targets))
+        if rest_frame is None or frame is None:
+            continue
+        moved = knee_at + (leg / rest_leg) * (frame.T @ (rest_frame @ (rest[h] - rest[k])))
+        if (moved - knee_at) @ frame[0] <= (c - knee_at) @ frame[0]:
+            continue   # the rim lies beyond where the heel would be: not a foot cut off
+        targets[k], targets[h] = knee_at, moved
+        if toe in missing:
+            factor[t] = 0.0
+    return targets, factor
+
+
+def _shin_frame(axis: np.ndarray, front: np.ndarray) -> np.ndarray | None:
+    """(3, 3) rows: the unit shin axis, the body's front made normal to it, their cross product."""
+    a = axis / max(np.linalg.norm(axis), 1e-12)
+    f = front - (front @ a) * a
+    if np.linalg.norm(f) < 1e-6 or np.linalg.norm(axis) < 1e-6:
+        return None
+    f /= np.linalg.norm(f)
+    return np.stack([a, f, np.cross(a, f)])
+
+
 def tip_weights(tip: float, other: float, missing=(), trim: bool = False, confidence=None) -> np.ndarray:
     """(14,) weights: ``tip`` for :data:`TIPS`, ``other`` for the rest; a ``missing`` landmark
     (at a rim of the scan, :func:`missing_landmarks`: not where the body part is, only
@@ -112,9 +201,11 @@ def presence(missing) -> np.ndarray:
     return w
 
 
-def posture_settings(settings: dict, missing, trim: bool) -> dict:
+def posture_settings(settings: dict, missing, trim: bool, factor=None) -> dict:
     """``fitting.fit_posture`` keywords ``settings``, with ``trim`` the trimmed data term and the missing
-    landmarks' weights set to 0."""
+    landmarks' weights set to 0; ``factor`` (14,) scales the landmarks' weights (None: as they are)."""
+    if factor is not None:
+        settings = {**settings, "landmark_weight": factor * np.asarray(settings.get("landmark_weight", 1.0), float)}
     if not trim:
         return settings
     weight = presence(missing) * settings.get("landmark_weight", 1.0)
@@ -166,6 +257,7 @@ def no_data_regions(mask: np.ndarray, weights: np.ndarray) -> dict[str, float]:
     return dict(sorted(share.items(), key=lambda kv: -kv[1]))
 
 
-__all__ = ["rims", "missing_landmarks", "tip_weights", "presence", "posture_settings", "left_out", "no_data_vertices",
+__all__ = ["rims", "missing_landmarks", "cut_leg_targets", "tip_weights", "presence", "posture_settings", "left_out",
+           "no_data_vertices",
            "missing_regions", "no_data_regions",
            "LARGE_RIM_M", "AT_RIM_M", "TIP_AT_RIM_M", "TIPS", "NO_DATA_M", "MISSING_REGION_M"]
