@@ -16,6 +16,7 @@ time of the stages after the posture fit.
 Usage::
 
     python benchmarks/bench_faithful.py --set faust [--limit 50] [--poses 3,7] [--json out.json]
+    python benchmarks/bench_faithful.py --set faust --runs faithful   # today's fit only
     python benchmarks/bench_faithful.py --set scape --limit 10
     python benchmarks/bench_faithful.py --set tosca --limit 7
 """
@@ -78,6 +79,8 @@ def main(argv=None):
     ap.add_argument("--set", default="faust", choices=("faust", "scape", "tosca"))
     ap.add_argument("--limit", type=int, default=50)
     ap.add_argument("--poses", help="FAUST poses only, e.g. 3,7")
+    ap.add_argument("--runs", default="previous,faithful",
+                    help="which dense stages to run, comma-separated (default both)")
     ap.add_argument("--json")
     args = ap.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -85,7 +88,9 @@ def main(argv=None):
 
     template, space = default_template(), default_shape_space()
     data = shared_data()
-    runs = {"previous": {}, "faithful": {}}
+    runs = {name: {} for name in args.runs.split(",")}
+    if not runs or set(runs) - {"previous", "faithful"}:
+        ap.error("--runs takes previous and/or faithful")
     gts, rows = {}, []
     from tqdm import tqdm
     for f, ids, gt_count in tqdm(files_of(args.set, data, args.limit, args.poses), desc=args.set):
