@@ -32,6 +32,7 @@ from data_schema.scan import vertex_normals
 
 from . import skeleton as sk
 from ._nlopt import minimize
+from .head import search_head
 from .energies import NORMAL_GATE_DEGREES, normal_gate, skinned_points_energy
 from .posture import (_E_SCALE, DEFAULT_LIMITS, PostureFit, PostureLimits, _as_landmarks, _PostureProblem,
                       MIN_GATED_POINTS, head_angle,
@@ -74,11 +75,14 @@ class PostureShapeFit:
     energies: list                # energy (m^2 per point, surface terms) after each round
     timings: dict
     nevals: int
+    head: dict | None = None      # the head search's outcome (:func:`fitting.head.search_head`)
 
     def summary(self) -> dict:
         return {"coefficients": [round(float(b), 4) for b in self.coefficients], "height_m": round(self.height, 4),
                 "head_angle_deg": round(self.head_angle, 2), "active_constraints": list(self.active_constraints),
                 "rounds": len(self.energies), "nevals": int(self.nevals),
+                **({"head_turn_deg": self.head["turn_deg"] if self.head["kept"] else [0.0, 0.0, 0.0]}
+                   if self.head else {}),
                 "seconds": round(float(self.timings.get("total", 0.0)), 3)}
 
 
@@ -130,7 +134,8 @@ def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | No
                       landmark_weight=LANDMARK_WEIGHT, cover_weight: float = COVER_WEIGHT,
                       rounds: int = ROUNDS, maxeval: int = MAXEVAL, max_points: int = MAX_POINTS,
                       normal_angle: float = NORMAL_GATE_DEGREES, regularizer: float = POSTURE_REGULARIZER,
-                      algorithm: str = "AUGLAG:LD_LBFGS", trim: bool = False) -> PostureShapeFit:
+                      algorithm: str = "AUGLAG:LD_LBFGS", trim: bool = False,
+                      head_search: bool = True) -> PostureShapeFit:
     """Fit skeleton and shape coefficients together (see the module docstring).
 
     Each round re-queries the closest points, then minimises the same energy over the skeleton
@@ -154,6 +159,8 @@ def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | No
         landmark known to be precise may pull harder) and of the scan -> template term.
     rounds, maxeval : rounds of closest-point targets and NLopt evaluations per round.
     max_points : template (and scan) points per surface term.
+    head_search : after the rounds, turn the head bone to where the head lies closest to the scan
+        (:func:`fitting.head.search_head`): the closest points leave a turned head turned.
     trim : drop template points whose closest scan point lies on the rim of a hole or cut (no data
         there; :func:`fitting.shape.data_terms`).
     """
@@ -237,6 +244,12 @@ def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | No
         if prev is not None and abs(prev - e) <= ROUND_TOL * prev:
             break
         prev = e
+    head = None
+    if head_search:
+        _, V, J, _ = model.posed(np.concatenate([x, beta]))
+        max_angle = limits.max_head_angle if limits.forbid_head_backward else None
+        x, head = search_head(x, V, J, model.weights, faces, sv, sn, tree=getattr(scan, "kdtree", None),
+                              max_angle=max_angle)
     z = np.concatenate([x, beta])
     posed, V, J, G = model.posed(z)
     h, _ = model.rest_height(beta)
@@ -254,7 +267,7 @@ def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | No
     return PostureShapeFit(params=x, coefficients=beta, vertices=posed, rest_vertices=V, rest_joints=J,
                            joints=sk.posed_joints(x, J, G), height=height, head_angle=ang,
                            active_constraints=tuple(active), energies=energies,
-                           timings={"total": time.perf_counter() - t_start}, nevals=nevals)
+                           timings={"total": time.perf_counter() - t_start}, nevals=nevals, head=head)
 
 
 __all__ = ["PostureShapeFit", "ShapedSkeleton", "fit_posture_shape", "COEFFICIENT_BOUND", "SHAPE_PRIOR"]
