@@ -26,7 +26,8 @@ HEAD_POINTS = 800
 TRUNCATION = 0.01
 #: A template point pairs with its nearest scan vertex only if their normals differ by < 90 degrees.
 NORMAL_GATE_COS = 0.0
-#: The coarse sweeps (degrees about the head's own up, side and front axes), then the fine step:
+#: The coarse sweeps (degrees about the head's own up, side and front axes), then the fine step, which
+#: only refines a turn the coarse steps found (alone it nodded most FAUST heads by 5 degrees, for worse):
 #: 77 + 7 + 6 head scores, ~0.1 s.
 YAW_SWEEP = np.arange(-50.0, 50.1, 10.0)
 TILT_SWEEP = np.arange(-30.0, 30.1, 10.0)
@@ -118,6 +119,8 @@ def search_head(params: np.ndarray, rest_vertices: np.ndarray, rest_joints: np.n
     fine = (-FINE_STEP, FINE_STEP)
     grid = [(yaw, 0.0, roll) for yaw in YAW_SWEEP for roll in TILT_SWEEP]
     for stage in (grid, "pitch", fine):
+        if stage is fine and not best.any():
+            break   # the coarse steps found no better turn: a 5-degree nod alone is within the score's noise
         base = best.copy()
         if stage == "pitch":
             stage = [(base[0], a, base[2]) for a in TILT_SWEEP]
