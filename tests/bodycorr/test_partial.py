@@ -82,13 +82,9 @@ def test_the_viewer_shows_the_regions_without_data(hand_cut, tmp_path):
     assert any(r[0] == "no_data.regions" and "r_" in r[1] for r in scene["figures"])
 
 
-def test_feet_cut_at_the_ankles_lose_their_heels_and_toes(faust_body):
-    """The landmark model still puts heels and toes on a body without feet (on the cut); they are
-    reported missing, the rest are not."""
-    from bodycorr.model_assets import default_model
-    from bodycorr.partial import missing_landmarks
-
-    scan, truth = faust_body
+def _feet_cut(scan, truth):
+    """The scan without its feet (vertices less than ANKLE_ABOVE_HEEL_M above a true heel, within 25 cm of
+    it) and the body's up direction (crotch -> mid-shoulders)."""
     at = {n: truth[i] for n, i in LANDMARK_INDEX.items()}
     up = 0.5 * (at["r_shoulder"] + at["l_shoulder"]) - at["crotch"]
     up /= np.linalg.norm(up)
@@ -96,7 +92,17 @@ def test_feet_cut_at_the_ankles_lose_their_heels_and_toes(faust_body):
     for heel in ("r_heel", "l_heel"):
         h = truth[LANDMARK_INDEX[heel]]
         gone |= ((scan.vertices - h) @ up < ANKLE_ABOVE_HEEL_M) & (np.linalg.norm(scan.vertices - h, axis=1) < 0.25)
-    partial = _cut(scan, gone)
+    return _cut(scan, gone), up
+
+
+def test_feet_cut_at_the_ankles_lose_their_heels_and_toes(faust_body):
+    """The landmark model still puts heels and toes on a body without feet (on the cut); they are
+    reported missing, the rest are not."""
+    from bodycorr.model_assets import default_model
+    from bodycorr.partial import missing_landmarks
+
+    scan, truth = faust_body
+    partial, _ = _feet_cut(scan, truth)
     best = list(default_model().predict(partial))[0]
     missing = missing_landmarks(partial.vertices, partial.faces, best.points)
     assert set(missing) == {"r_heel", "r_toe", "l_heel", "l_toe"}, missing
@@ -123,14 +129,7 @@ def test_legs_cut_at_the_ankles_get_knees_and_heels_by_the_template(faust_body, 
     from bodycorr.partial import cut_leg_targets, missing_landmarks, rims
 
     scan, truth = faust_body
-    at = {n: truth[i] for n, i in LANDMARK_INDEX.items()}
-    up = 0.5 * (at["r_shoulder"] + at["l_shoulder"]) - at["crotch"]
-    up /= np.linalg.norm(up)
-    gone = np.zeros(len(scan.vertices), bool)
-    for heel in ("r_heel", "l_heel"):
-        h = truth[LANDMARK_INDEX[heel]]
-        gone |= ((scan.vertices - h) @ up < ANKLE_ABOVE_HEEL_M) & (np.linalg.norm(scan.vertices - h, axis=1) < 0.25)
-    partial = _cut(scan, gone)
+    partial, up = _feet_cut(scan, truth)
     loops = rims(partial.vertices, partial.faces)
     on_cut = np.unique(np.concatenate([ids for ids, perimeter in loops if perimeter > 0.15]))
     points = truth.copy()
