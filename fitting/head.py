@@ -4,11 +4,11 @@ Only one landmark (the head top) holds the head, and a head is nearly round: tur
 about its own axis it still lies close to the scan everywhere except at the face, so the
 closest-point fits (:func:`fitting.fit_posture`, :func:`fitting.fit_posture_shape`) stop in that
 local minimum, and the dense stage then wraps the template's face around the scan's cheek (FAUST
-pose 7, hands on the head: the fitted head 14-33 degrees off; ``benchmarks/RESULTS.md``, "The head's
-orientation"). :func:`search_head` tries rotations of the head bone about the neck joint, coarse to
-fine one axis at a time, and keeps the one whose head lies closest to the scan by a truncated
-distance (a wrong turn is then measured by the face alone, not by the hair-to-hand gaps that far
-points would add).
+pose 7, hands on the head: the fitted head 14-33 degrees off; ``benchmarks/RESULTS.md``, "A faithful
+fit" -> "Session 9 (lead, 2026-12-22): the head's turn, searched"). :func:`search_head` tries
+rotations of the head bone about the neck joint (yaw and roll on a grid, then the nod, then a finer
+step) and keeps the one whose head lies closest to the scan by a truncated distance (a wrong turn is
+then measured by the face alone, not by the hair-to-hand gaps that far points would add).
 """
 from __future__ import annotations
 
