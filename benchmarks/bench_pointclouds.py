@@ -28,6 +28,11 @@ Usage::
 
     python benchmarks/bench_pointclouds.py --subjects 0,1,2,3,4 --poses 1 --json out.json
     python benchmarks/bench_pointclouds.py --poses 7 --variants feet --option trim_rims=true
+    python benchmarks/bench_pointclouds.py --subjects 0,1,2,3,4 --poses 0,1,2,3,4,5,6,7,8,9 --fits runs/
+
+``--fits DIR`` keeps every finished scan's fit (``DIR/VARIANT/NAME.npz``) and takes it from there on the
+next run: a long run that is stopped loses nothing, and runs over other poses (one process per core)
+write into the same folder; a last run over all poses then summarises them together.
 """
 from __future__ import annotations
 
@@ -190,6 +195,8 @@ def main(argv=None) -> int:
     ap.add_argument("--poses", default="1")
     ap.add_argument("--variants", default=",".join(VARIANTS))
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--fits", type=Path, metavar="DIR",
+                    help="keep each finished scan's fit here and reuse it on the next run (see above)")
     ap.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                     help="a PipelineOptions field, as bodycorr correspond's --option (e.g. trim_rims=true)")
     args = ap.parse_args(argv)
@@ -222,6 +229,14 @@ def main(argv=None) -> int:
                     name = f"tr_reg_{10 * s + p:03d}"
                     path = data / "remeshed_10k" / f"{name}.ply"
                     clean = np.asarray(trimesh.load(path, process=False, maintain_order=True).vertices, float)
+                    turn = random_rotation(10 * s + p) if variant == "rotated" else np.eye(3)
+                    gts[(s, p)] = clean[:N_GT] @ turn.T
+                    kept = args.fits / variant / f"{name}.npz" if args.fits else None
+                    if kept is not None and kept.exists():
+                        with np.load(kept) as z:
+                            fits[(s, p)], alive[(s, p)] = z["fitted"], z["alive"]
+                        rows[(s, p)] = json.loads((kept.with_suffix(".json")).read_text())
+                        continue
                     src, ids = make_input(variant, path, Path(tmp), seed=10 * s + p, lm=clean[lm_ids],
                                           regions=regions)
                     t = time.process_time()
@@ -229,8 +244,6 @@ def main(argv=None) -> int:
                     res = correspond(scan, template, model, options=options)
                     cpu = time.process_time() - t
                     fits[(s, p)] = res.fitted_vertices
-                    turn = random_rotation(10 * s + p) if variant == "rotated" else np.eye(3)
-                    gts[(s, p)] = clean[:N_GT] @ turn.T
                     mask = np.zeros(N_GT, bool)
                     mask[ids[ids >= 0]] = True
                     alive[(s, p)] = mask
@@ -244,6 +257,10 @@ def main(argv=None) -> int:
                                     "no_data": (res.no_data_summary()["fraction"]
                                                 if hasattr(res, "no_data_summary") else None)}
                     print(variant, name, f"{cpu:.0f} s", rows[(s, p)]["mirrored"], res.flags, flush=True)
+                    if kept is not None:
+                        kept.parent.mkdir(parents=True, exist_ok=True)
+                        np.savez(kept, fitted=fits[(s, p)], alive=mask)
+                        kept.with_suffix(".json").write_text(json.dumps(rows[(s, p)]))
             pair_means, all_e, by_pose = {}, [], {}
             for a, b in permutations(fits, 2):
                 if a[1] != b[1]:
@@ -264,11 +281,12 @@ def main(argv=None) -> int:
                 "success": float(np.mean([r["success"] for r in rows.values()])), "scans": len(rows),
                 "cpu_s_mean": float(np.mean([r["cpu_s"] for r in rows.values()])),
                 "by_pose": {str(p): {"inter_mean_cm": 100 * float(np.concatenate(es).mean()),
+                                     "errors": int(sum(len(x) for x in es)),
                                      "success": float(np.mean([r["success"] for k, r in rows.items() if k[1] == p]))}
                             for p, es in sorted(by_pose.items())}}
             print(variant, json.dumps(out["summary"][variant]), flush=True)
-    if args.json:
-        args.json.write_text(json.dumps(out, indent=1))
+            if args.json:  # after every variant: a stopped run keeps the variants it finished
+                args.json.write_text(json.dumps(out, indent=1))
     return 0
 
 
