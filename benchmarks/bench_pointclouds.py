@@ -9,7 +9,10 @@ For every scan of FAUST ``remeshed_10k`` (subjects x poses chosen on the command
 * ``rotated``: the mesh turned by a random rotation (uniform, seeded per scan), its ground truth with it;
 * partial meshes (``--variants forearm,hole,feet``): the right arm below the elbow removed, a 10 cm hole in
   the back (vertices within 5 cm of the back point behind the torso's middle), the feet cut at the ankles;
-  errors on the remaining ground-truth vertices. The forearm and the feet are body parts defined once on
+  errors on the remaining ground-truth vertices;
+* ``front`` (one side missing): what one depth camera 2.5 m in front of the body sees, i.e. the
+  vertices facing it and not hidden behind a nearer part (a ray test), about half of the surface;
+  errors on the ground-truth vertices seen. The forearm and the feet are body parts defined once on
   the FAUST registration's topology (:func:`region_mask`, on ``REFERENCE_SCAN``, standing with the arms
   away from the body): the right forearm and hand (vertices past the elbow within 6 cm of the forearm's
   axis, or within 10 cm of the hand, that the surface joins to the hand) and each foot (vertices less than
@@ -55,7 +58,9 @@ N_GT = 6890
 NOISE_M = 0.001
 DROP = 0.2
 VARIANTS = ("mesh", "points", "noisy", "rotated")
-PARTIAL = ("forearm", "hole", "feet")
+PARTIAL = ("forearm", "hole", "feet", "front")
+#: The ``front`` variant's camera: this far in front of the body's centroid (meters).
+CAMERA_DISTANCE_M = 2.5
 HOLE_RADIUS_M = 0.05
 FOREARM_RADIUS_M = 0.06
 HAND_REACH_M = 0.10
@@ -146,7 +151,18 @@ def removed_vertices(variant: str, v: np.ndarray, lm: np.ndarray, faces: np.ndar
     """
     if variant == "hole":
         return near_rule(variant, v, lm)
+    if variant == "front":
+        return ~seen_from_front(v, faces, lm)
     return spread_to_remesh(region, v, faces)
+
+
+def seen_from_front(v: np.ndarray, faces: np.ndarray, lm: np.ndarray) -> np.ndarray:
+    """Mask of the vertices a camera :data:`CAMERA_DISTANCE_M` in front of the body's centroid sees
+    (``lm``: its (14, 3) true landmarks give the front)."""
+    from data_schema.landmarks import front_direction
+    from data_schema.single_view import seen_from
+
+    return seen_from(v, faces, v.mean(axis=0) + CAMERA_DISTANCE_M * front_direction(lm))
 
 
 def random_rotation(seed: int) -> np.ndarray:

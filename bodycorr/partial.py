@@ -13,11 +13,18 @@ It is not the default: on FAUST bodies cut that way the pull onto the cut, and t
 the fit where the limb ends, and without them the remaining surface fitted worse. By default a missing
 tip only loses the extra weight of a precise one (:func:`tip_weights`).
 
+A body seen from one side only (a single view, ``Scan.meta["single_view"]``) gets its landmarks on the
+body :mod:`data_schema.single_view` completed behind it (:func:`landmark_options`) and is fitted with
+the trimmed data term (:func:`options_for`): the visible side holds the fit, the hidden side follows
+the shape space; its silhouette is no cut, so no landmark is missing at it (:func:`scan_rims`).
+
 A standing leg whose foot is cut off is fitted with its knee and heel where the template's proportions
 put them from the crotch and the cut (:func:`cut_leg_targets`, ``PipelineOptions.cut_legs``): the model
 puts such a knee 6-10 cm up the thigh and the heel on the stump.
 """
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -67,6 +74,41 @@ def rims(vertices: np.ndarray, faces: np.ndarray) -> list[tuple[np.ndarray, floa
         mine = edge_label == lab
         out.append((np.unique(e[mine].ravel()), float(length[mine].sum())))
     return out
+
+
+def scan_rims(scan) -> list[tuple[np.ndarray, float]]:
+    """The :func:`rims` of a :class:`~data_schema.scan.Scan` that can stand where the body lacks a part:
+    none on a single view, whose rims are its silhouette and the outlines of parts hidden behind
+    nearer ones (hands on the hips hide the hips), not cuts."""
+    return [] if scan.meta.get("single_view") is not None else rims(scan.vertices, scan.faces)
+
+
+def landmark_options(model, scan) -> list:
+    """The landmark model's options (``lmnet.LandmarkOption``, best first) for a scan.
+
+    A single view's are predicted on its completed body (the network's features are a closed body's:
+    on the visible side alone it put the head top on the chin), each vertex id on the made-up side
+    moved to the scan's vertex nearest the landmark; the points stay where the model put them.
+    """
+    from data_schema.scan import Scan, vertex_normals
+
+    body = scan.meta.get("single_view")
+    if body is None:
+        return list(model.predict(scan))
+    whole = Scan(vertices=body["vertices"], faces=body["faces"], units=scan.units, path=scan.path,
+                 normals=vertex_normals(body["vertices"], body["faces"]))
+    n = scan.n_vertices
+    return [replace(o, vertex_ids=np.where(np.asarray(o.vertex_ids) < n, o.vertex_ids,
+                                           scan.kdtree.query(np.asarray(o.points, float))[1]))
+            for o in model.predict(whole)]
+
+
+def options_for(scan, opts):
+    """The pipeline options for this scan: a single view is fitted with the trimmed data term
+    (``trim_rims``), since its hidden side has no data."""
+    if scan.meta.get("single_view") is not None and not opts.trim_rims:
+        return replace(opts, trim_rims=True)
+    return opts
 
 
 def missing_landmarks(vertices: np.ndarray, faces: np.ndarray, landmarks: np.ndarray,
@@ -257,7 +299,8 @@ def no_data_regions(mask: np.ndarray, weights: np.ndarray) -> dict[str, float]:
     return dict(sorted(share.items(), key=lambda kv: -kv[1]))
 
 
-__all__ = ["rims", "missing_landmarks", "cut_leg_targets", "tip_weights", "presence", "posture_settings", "left_out",
+__all__ = ["rims", "scan_rims", "landmark_options", "options_for",
+           "missing_landmarks", "cut_leg_targets", "tip_weights", "presence", "posture_settings", "left_out",
            "no_data_vertices",
            "missing_regions", "no_data_regions",
            "LARGE_RIM_M", "AT_RIM_M", "TIP_AT_RIM_M", "TIPS", "NO_DATA_M", "MISSING_REGION_M"]

@@ -345,7 +345,7 @@ def correspond(scan, template: Template | None = None, model=None,
 
     scan = as_scan(scan, units)
     check_human(scan)
-    opts = options or PipelineOptions()
+    opts = partial.options_for(scan, options or PipelineOptions())
     template = template or default_template()
     space = shape_space if shape_space is not None else shape_space_for(template)
     model = model or default_model()
@@ -385,7 +385,7 @@ def correspond(scan, template: Template | None = None, model=None,
 
 def predict_options(scan: Scan, model, opts: PipelineOptions) -> list:
     """The landmark model's options, best-ranked first, at most ``opts.max_options``."""
-    predicted = list(model.predict(scan))[: max(1, opts.max_options)]
+    predicted = partial.landmark_options(model, scan)[: max(1, opts.max_options)]
     if not predicted:
         raise NotHumanError("no landmark option could be predicted", path=scan.path,
                             hint="is this a scan of one whole human body?")
@@ -397,7 +397,7 @@ def screen_postures(predicted: list, template: Template, scan: Scan, opts: Pipel
     """A screening posture fit (:data:`SCREENING_POSTURE` updated by ``opts.posture``) of every option,
     with crossed limbs repaired; each outcome's ``posture_distance`` ranks it for :func:`prune`."""
     settings = {**SCREENING_POSTURE, **opts.posture}
-    loops = partial.rims(scan.vertices, scan.faces)  # once for the scan, not per option
+    loops = partial.scan_rims(scan)  # once for the scan, not per option
     best_score = max(float(opt.score) for opt in predicted)
     outcomes = []
     for k, opt in enumerate(_progress(predicted, progress, desc="posture", unit="option", leave=False)):
@@ -434,7 +434,7 @@ def _fit_posture_partial(template: Template, scan: Scan, points: np.ndarray, set
     """``fitting.fit_posture`` and the landmarks the scan lacks (:func:`bodycorr.partial.missing_landmarks`;
     left out of the fit with ``opts.trim_rims``): ``(posture, missing names, targets, factor)``, the last two
     None unless ``opts.cut_legs`` (:func:`bodycorr.partial.cut_leg_targets`)."""
-    loops = partial.rims(scan.vertices, scan.faces) if loops is None else loops
+    loops = partial.scan_rims(scan) if loops is None else loops
     missing = partial.missing_landmarks(scan.vertices, scan.faces, points, loops)
     targets, factor = (partial.cut_leg_targets(points, missing, scan.vertices, loops, template)
                        if opts.cut_legs and missing else (None, None))

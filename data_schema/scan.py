@@ -19,6 +19,7 @@ from scipy.spatial import cKDTree
 from .errors import (CorruptFileError, EmptyMeshError, InputError, MissingFileError, NonFiniteError,
                      PointCloudError, UnitsError, UnsupportedFormatError)
 from .mesh import face_normals, open_edges, signed_volume, triangle_areas
+from .single_view import ONE_SIDED_SHARE, complete_single_view, one_sidedness
 from .units import HUMAN_EXTENT_M, UNIT_SCALE, detect_units, normalize_units
 
 log = logging.getLogger(__name__)
@@ -45,6 +46,9 @@ class Scan:
         vertex (``meta["reconstructed"]`` is then True).
     path : the file it came from ('' for arrays).
     report : what was repaired or noticed, one sentence each.
+    meta : ``"reconstructed"`` / ``"input_points"`` for a point cloud's surface; ``"single_view"`` for a
+        body seen from one side (:mod:`data_schema.single_view`): ``{"vertices", "faces", "invented"}``,
+        the body completed behind it, whose first ``n`` vertices are these.
     """
 
     vertices: np.ndarray
@@ -489,11 +493,21 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
     if flipped:
         report.append(flipped)
     # Open boundaries: scans have holes (armpits, soles: up to 1.8 times the body's extent in all on
-    # the synthetic bodies, 0.3 on FAUST/SCAPE/TOSCA); far more is a file that lost faces.
+    # the synthetic bodies, 0.3 on FAUST/SCAPE/TOSCA); far more is a file that lost faces, or a body
+    # seen from one side only.
     border = open_edges(f)
     extent = float(np.ptp(v, axis=0).max())
     open_ratio = float(np.linalg.norm(v[border[:, 0]] - v[border[:, 1]], axis=1).sum()) / extent if extent else 0.0
-    if open_ratio > MAX_OPEN_BOUNDARY:
+    single_view = None
+    if open_ratio > MAX_OPEN_BOUNDARY and one_sidedness(v, f)[0] >= ONE_SIDED_SHARE:
+        cv, cf, _, invented = complete_single_view(v, f, vertex_normals(v, f), np.unique(border))
+        cf, _ = _orient_outward(cv, cf)
+        f = cf[: len(f)]    # the visible side's faces, wound as the closed body's: outward
+        single_view = {"vertices": cv, "faces": cf, "invented": invented}
+        report.append("the scan shows one side of the body only (a single view): its landmarks are predicted on the "
+                      "body completed by mirroring the visible side through its silhouette "
+                      f"({int(invented.sum())} vertices made up), and the fit follows the visible side only")
+    elif open_ratio > MAX_OPEN_BOUNDARY:
         report.append(f"warning: the surface has open edges {open_ratio:.0f} times its extent long: "
                       "the file may be truncated or the scan badly incomplete")
     normals = vertex_normals(v, f)
@@ -501,7 +515,8 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
         log.info("%s: %s", name, line)
     return Scan(vertices=np.ascontiguousarray(v), faces=np.ascontiguousarray(f), normals=normals, units=u,
                 source_ids=source_ids, path=path, report=tuple(report),
-                meta={"reconstructed": True, "input_points": n_points} if nearest_point is not None else {})
+                meta={**({"reconstructed": True, "input_points": n_points} if nearest_point is not None else {}),
+                      **({"single_view": single_view} if single_view is not None else {})})
 
 
 def _orient_outward(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, str]:

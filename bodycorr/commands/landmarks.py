@@ -37,6 +37,7 @@ def run(args) -> int:
     from data_schema.scan import load_scan
 
     from ..human import check_human
+    from ..partial import landmark_options
     from ..model_assets import load_model
 
     check_output_file(args.out)  # before the prediction, not after it
@@ -48,7 +49,7 @@ def run(args) -> int:
     warnings = [line[len("warning: "):] for line in scan.report if line.startswith("warning: ")]
     for line in warnings:
         log.warning("%s: %s", args.scan, line)
-    options = model.predict(scan)
+    options = landmark_options(model, scan)   # a single view's on its completed body
     best = options[0]
     write_landmarks(args.out, scan.to_file_units(best.points), scan.units,
                     options=[o.to_json(scan.scale) for o in options],

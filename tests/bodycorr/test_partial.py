@@ -1,6 +1,7 @@
 """Partial scans through the whole pipeline: FAUST bodies with a hand or the feet cut off. The missing
 landmarks are reported as missing (not invented), the fit follows the scan where it has data, and the
-report and the viewer show where it had none."""
+report and the viewer show where it had none. A body seen from one side only gets its landmarks on the
+body completed behind it."""
 from __future__ import annotations
 
 import numpy as np
@@ -151,3 +152,23 @@ def test_legs_cut_at_the_ankles_get_knees_and_heels_by_the_template(faust_body, 
     assert np.array_equal(targets[kept], points[kept]) and factor[kept[:8]].min() == 1.0
     whole, ones = cut_leg_targets(truth, (), scan.vertices, rims(scan.vertices, scan.faces), default_template)
     assert np.array_equal(whole, truth) and ones.min() == 1.0
+
+
+def test_a_front_view_gets_its_landmarks_from_the_completed_body(faust_body):
+    from bodycorr.model_assets import load_model
+    from bodycorr.partial import landmark_options, scan_rims
+    from data_schema.landmarks import front_direction
+    from data_schema.single_view import seen_from
+
+    scan, truth = faust_body
+    seen = seen_from(scan.vertices, scan.faces, scan.vertices.mean(axis=0) + 2.5 * front_direction(truth))
+    view = _cut(scan, ~seen)
+    assert "single_view" in view.meta and scan_rims(view) == []   # its silhouette is no cut
+    model = load_model(None)
+    best = landmark_options(model, view)[0]
+    # every vertex id is one of the scan's (the made-up side's moved to the nearest seen vertex)
+    assert np.all((best.vertex_ids >= 0) & (best.vertex_ids < view.n_vertices))
+    alone = list(model.predict(view))[0]    # on the visible side alone (before the completion)
+    err, err_alone = (np.linalg.norm(o.points - truth, axis=1) for o in (best, alone))
+    assert err.mean() < 0.5 * err_alone.mean(), (err.mean(), err_alone.mean())
+    assert err[LANDMARK_INDEX["head"]] < 0.03 and err[LANDMARK_INDEX["crotch"]] < 0.08, err
