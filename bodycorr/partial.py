@@ -52,6 +52,8 @@ FOOT_REACH_M = 0.15
 #: A fitted vertex has no data when its closest scan point lies on a rim at least this far away, or
 #: when it lies this close to a missing landmark on the rest template (a hand is ~19 cm long, a foot ~25).
 NO_DATA_M = 0.005
+#: A single view's landmark this far (meters) from its visible side stands on the made-up side.
+HIDDEN_M = 0.02
 MISSING_REGION_M = 0.08
 
 
@@ -105,10 +107,23 @@ def landmark_options(model, scan) -> list:
 
 def options_for(scan, opts):
     """The pipeline options for this scan: a single view is fitted with the trimmed data term
-    (``trim_rims``), since its hidden side has no data."""
-    if scan.meta.get("single_view") is not None and not opts.trim_rims:
-        return replace(opts, trim_rims=True)
-    return opts
+    (``trim_rims``), since its hidden side has no data, the dense stage told which side faces the
+    camera (``facing``), and without ``cut_legs`` (its feet are there, only hidden in part)."""
+    body = scan.meta.get("single_view")
+    if body is None:
+        return opts
+    return replace(opts, trim_rims=True, cut_legs=False, shape={"facing": [float(c) for c in body["camera"]], **opts.shape})
+
+
+def scan_missing_landmarks(scan, landmarks: np.ndarray, loops: list | None = None) -> tuple[str, ...]:
+    """:func:`missing_landmarks`, and on a single view also the landmarks farther than
+    :data:`HIDDEN_M` from the visible side: the model placed them on the made-up side (the back of the
+    knees and heels), where nothing tells where they are."""
+    missing = set(missing_landmarks(scan.vertices, scan.faces, landmarks, loops))
+    if scan.meta.get("single_view") is not None:
+        gap = scan.kdtree.query(np.asarray(landmarks, float))[0]
+        missing |= {n for n, d in zip(LANDMARK_NAMES, gap) if d > HIDDEN_M}
+    return tuple(n for n in LANDMARK_NAMES if n in missing)
 
 
 def missing_landmarks(vertices: np.ndarray, faces: np.ndarray, landmarks: np.ndarray,
@@ -300,7 +315,7 @@ def no_data_regions(mask: np.ndarray, weights: np.ndarray) -> dict[str, float]:
 
 
 __all__ = ["rims", "scan_rims", "landmark_options", "options_for",
-           "missing_landmarks", "cut_leg_targets", "tip_weights", "presence", "posture_settings", "left_out",
+           "missing_landmarks", "scan_missing_landmarks", "cut_leg_targets", "tip_weights", "presence", "posture_settings", "left_out",
            "no_data_vertices",
            "missing_regions", "no_data_regions",
            "LARGE_RIM_M", "AT_RIM_M", "TIP_AT_RIM_M", "TIPS", "NO_DATA_M", "MISSING_REGION_M"]

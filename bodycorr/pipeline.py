@@ -435,7 +435,7 @@ def _fit_posture_partial(template: Template, scan: Scan, points: np.ndarray, set
     left out of the fit with ``opts.trim_rims``): ``(posture, missing names, targets, factor)``, the last two
     None unless ``opts.cut_legs`` (:func:`bodycorr.partial.cut_leg_targets`)."""
     loops = partial.scan_rims(scan) if loops is None else loops
-    missing = partial.missing_landmarks(scan.vertices, scan.faces, points, loops)
+    missing = partial.scan_missing_landmarks(scan, points, loops)
     targets, factor = (partial.cut_leg_targets(points, missing, scan.vertices, loops, template)
                        if opts.cut_legs and missing else (None, None))
     settings = partial.posture_settings(settings, missing, opts.trim_rims, factor)

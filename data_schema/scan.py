@@ -48,7 +48,8 @@ class Scan:
     report : what was repaired or noticed, one sentence each.
     meta : ``"reconstructed"`` / ``"input_points"`` for a point cloud's surface; ``"single_view"`` for a
         body seen from one side (:mod:`data_schema.single_view`): ``{"vertices", "faces", "invented"}``,
-        the body completed behind it, whose first ``n`` vertices are these.
+        the body completed behind it, whose first ``n`` vertices are these, and ``"camera"``, the unit
+        direction (3,) towards the camera.
     """
 
     vertices: np.ndarray
@@ -246,6 +247,10 @@ DEGENERATE_FACE_SHARE = 1e-12
 MIN_SURFACE_SHARE = 2e-5
 #: A second component above this share of the body's area is reported (it may be a second body).
 SECOND_BODY_SHARE = 0.25
+#: A single view whose removed components hold more than this share of its area has lost a body part
+#: (a camera in front of FAUST bodies: the head cut off by the chin's shadow, 8% of the area; the
+#: specks of a whole scan: under 0.3%).
+DETACHED_PART_SHARE = 0.02
 #: Lines of a PLY header read for its element counts (a real header has a dozen or two).
 MAX_PLY_HEADER_LINES = 200
 #: Characters of a non-UTF-8 OBJ or OFF looked at, and the share of control characters among them
@@ -450,6 +455,7 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
     face_label = label[f[:, 0]]
     area = triangle_areas(v, f)
     used_labels = np.unique(face_label)
+    share = 0.0
     if len(used_labels) > 1:
         comp_area = np.bincount(face_label, weights=area, minlength=ncomp)
         keep = int(np.argmax(comp_area))
@@ -503,10 +509,14 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
         cv, cf, _, invented = complete_single_view(v, f, vertex_normals(v, f), np.unique(border))
         cf, _ = _orient_outward(cv, cf)
         f = cf[: len(f)]    # the visible side's faces, wound as the closed body's: outward
-        single_view = {"vertices": cv, "faces": cf, "invented": invented}
+        # the seen side's faces, wound outward, face the camera on the whole
+        single_view = {"vertices": cv, "faces": cf, "invented": invented, "camera": one_sidedness(v, f)[1]}
         report.append("the scan shows one side of the body only (a single view): its landmarks are predicted on the "
                       "body completed by mirroring the visible side through its silhouette "
                       f"({int(invented.sum())} vertices made up), and the fit follows the visible side only")
+        if share > DETACHED_PART_SHARE:
+            report.append(f"warning: {100 * share:.0f}% of the seen surface is not joined to the body (a part seen apart "
+                          "from it, such as the head above a chin that hides the neck) and was left out")
     elif open_ratio > MAX_OPEN_BOUNDARY:
         report.append(f"warning: the surface has open edges {open_ratio:.0f} times its extent long: "
                       "the file may be truncated or the scan badly incomplete")

@@ -317,7 +317,7 @@ TARGETS = ("surface", "point", "plane")
 def data_terms(cur: np.ndarray, cur_normals: np.ndarray, faces: np.ndarray, scan_query: SurfaceQuery,
                scan_vertices: np.ndarray, scan_normals: np.ndarray, target: str, alpha: float,
                alpha_scan: float, cos_gate: float, w_area=1.0, trim: bool = False,
-               pulling: np.ndarray | None = None) -> tuple[list, float]:
+               pulling: np.ndarray | None = None, facing: np.ndarray | None = None) -> tuple[list, float]:
     """The data terms of one round (both directions) and the fraction of template vertices gated in.
 
     ``pulling``: the scan vertices of the scan -> template term (indices; None: all of them).
@@ -325,6 +325,10 @@ def data_terms(cur: np.ndarray, cur_normals: np.ndarray, faces: np.ndarray, scan
     ``trim``: the trimmed data term: a template vertex whose closest scan point lies on the rim of a
     hole or cut (an open edge) has no data there, so it does not pull (it follows its neighbours
     through the smoothness terms instead of being dragged onto the rim).
+
+    ``facing``: a single view's direction to the camera (3,): template points whose normal faces away
+    from it are on the hidden side and have no data in either direction (the back of the shoulders
+    otherwise passes the normal gate against the seen top of the shoulders and is pulled onto it).
 
     ``target="surface"``: each template vertex pulled to the closest point of the scan's surface, and
     each scan vertex pulls the closest point of the template's surface (a point inside a face: its
@@ -339,6 +343,8 @@ def data_terms(cur: np.ndarray, cur_normals: np.ndarray, faces: np.ndarray, scan
         g = (np.einsum("ij,ij->i", cur_normals, hit.normals) >= cos_gate).astype(float)
         if trim:
             g[hit.on_boundary] = 0.0
+        if facing is not None:
+            g[cur_normals @ facing < 0.0] = 0.0
         terms.append((np.arange(n), None, alpha * g * w_area, hit.points))
     else:
         _, nn = scan_query.tree.query(cur)
@@ -346,6 +352,8 @@ def data_terms(cur: np.ndarray, cur_normals: np.ndarray, faces: np.ndarray, scan
         g = (np.einsum("ij,ij->i", cur_normals, sn) >= cos_gate).astype(float)
         if trim:
             g[scan_query.open_vertices[nn]] = 0.0
+        if facing is not None:
+            g[cur_normals @ facing < 0.0] = 0.0
         tgt = scan_vertices[nn]
         if target == "plane":
             tgt = cur - sn * np.einsum("ij,ij->i", cur - tgt, sn)[:, None]
@@ -357,10 +365,14 @@ def data_terms(cur: np.ndarray, cur_normals: np.ndarray, faces: np.ndarray, scan
         if target == "surface":
             back = SurfaceQuery(cur, faces, cur_normals).closest(scan_vertices)
             gb = (np.einsum("ij,ij->i", back.normals, scan_normals) >= cos_gate).astype(float)
+            if facing is not None:
+                gb[back.normals @ facing < 0.0] = 0.0
             terms.append((faces[back.faces], back.bary, w_back * gb, scan_vertices))
         else:
             _, back = cKDTree(cur).query(scan_vertices)
             gb = (np.einsum("ij,ij->i", cur_normals[back], scan_normals) >= cos_gate).astype(float)
+            if facing is not None:
+                gb[cur_normals[back] @ facing < 0.0] = 0.0
             btgt = scan_vertices
             if target == "plane":
                 btgt = cur[back] - scan_normals * np.einsum("ij,ij->i", cur[back] - scan_vertices,
@@ -394,7 +406,8 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
               alpha_scan: float = 1.0, method: str = "direct", lbfgs_maxeval: int = 200,
               target: str = "surface", area_weighted: bool = False,
               kappa: float = KAPPA, scale_invariant: bool = True, cg_rtol: float = CG_RTOL,
-              trim: bool = False, max_pulling: int | None = MAX_PULLING, progress: bool = False) -> ShapeFit:
+              trim: bool = False, max_pulling: int | None = MAX_PULLING, facing: np.ndarray | None = None,
+              progress: bool = False) -> ShapeFit:
     """Fit the posed template's detailed shape to a scan.
 
     Parameters
@@ -432,6 +445,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
         and cuts, so where the scan has no data the template keeps its own shape.
     max_pulling : at most this many scan vertices (an even random subsample) in the scan -> template
         term (None: all).
+    facing : (3,) a single view's unit direction to its camera (:func:`data_terms`), or None.
     """
     if method not in ("direct", "lbfgs"):
         raise ValueError(f"method must be 'direct' or 'lbfgs', got {method!r}")
@@ -488,7 +502,8 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
     for _ in range(max_rounds):
         cur = deformed_points(X, vh, np.arange(n))
         terms, g = data_terms(cur, vertex_normals(cur, f), f, query, svu, sn, target, alpha, alpha_scan,
-                              cos_gate, w_area, trim, pulling)
+                              cos_gate, w_area, trim, pulling,
+                              None if facing is None else np.asarray(facing, float))
         if lm_idx is not None:
             terms.append((lm_idx, None, lm_gamma, lm_t))
         if reg_beta != beta:  # the parts are built once; beta only rescales the smoothness
