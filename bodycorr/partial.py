@@ -112,14 +112,15 @@ def options_for(scan, opts):
     body = scan.meta.get("single_view")
     if body is None:
         return opts
-    return replace(opts, trim_rims=True, cut_legs=False, shape={"facing": [float(c) for c in body["camera"]], **opts.shape})
+    facing = [float(c) for c in body["camera"]]
+    return replace(opts, trim_rims=True, cut_legs=False, shape={"facing": facing, **opts.shape})
 
 
 def scan_missing_landmarks(scan, landmarks: np.ndarray, loops: list | None = None) -> tuple[str, ...]:
     """:func:`missing_landmarks`, and on a single view also the landmarks farther than
     :data:`HIDDEN_M` from the visible side: the model placed them on the made-up side (the back of the
     knees and heels), where nothing tells where they are."""
-    missing = set(missing_landmarks(scan.vertices, scan.faces, landmarks, loops))
+    missing = set(missing_landmarks(scan.vertices, scan.faces, landmarks, scan_rims(scan) if loops is None else loops))
     if scan.meta.get("single_view") is not None:
         gap = scan.kdtree.query(np.asarray(landmarks, float))[0]
         missing |= {n for n, d in zip(LANDMARK_NAMES, gap) if d > HIDDEN_M}
@@ -315,7 +316,8 @@ def no_data_regions(mask: np.ndarray, weights: np.ndarray) -> dict[str, float]:
 
 
 __all__ = ["rims", "scan_rims", "landmark_options", "options_for",
-           "missing_landmarks", "scan_missing_landmarks", "cut_leg_targets", "tip_weights", "presence", "posture_settings", "left_out",
+           "missing_landmarks", "scan_missing_landmarks",
+           "cut_leg_targets", "tip_weights", "presence", "posture_settings", "left_out",
            "no_data_vertices",
            "missing_regions", "no_data_regions",
            "LARGE_RIM_M", "AT_RIM_M", "TIP_AT_RIM_M", "TIPS", "NO_DATA_M", "MISSING_REGION_M"]

@@ -515,8 +515,8 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
                       "body completed by mirroring the visible side through its silhouette "
                       f"({int(invented.sum())} vertices made up), and the fit follows the visible side only")
         if share > DETACHED_PART_SHARE:
-            report.append(f"warning: {100 * share:.0f}% of the seen surface is not joined to the body (a part seen apart "
-                          "from it, such as the head above a chin that hides the neck) and was left out")
+            report.append(f"warning: {100 * share:.0f}% of the seen surface is not joined to the body (a part "
+                          "seen apart from it, such as the head above a chin that hides the neck) and was left out")
     elif open_ratio > MAX_OPEN_BOUNDARY:
         report.append(f"warning: the surface has open edges {open_ratio:.0f} times its extent long: "
                       "the file may be truncated or the scan badly incomplete")

@@ -22,6 +22,9 @@ landmarks_missing, the template vertices without data under no_data (drawn blue 
 missing hand or foot, or no data under more than 2% of the template, flags the result as a partial scan.
 --option trim_rims=true fits only where the scan has data (no pull onto rims, missing landmarks left out);
 not the default: the remaining surface fitted 0.3-1 cm worse that way on FAUST bodies cut so.
+A single view (one depth camera's side of the body) is completed behind it for the landmarks, its
+landmarks on the made-up side reported missing, and fitted on the seen side only (about 5 cm
+correspondence error on FAUST front views, against 1.6 cm from whole scans).
 
 Speed against accuracy (defaults measured best on FAUST; benchmarks/RESULTS.md, "Ten seconds a scan"):
 --max-options K fits only the K best-ranked landmark options; --option refit_ratio=1 fits one

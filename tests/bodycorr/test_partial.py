@@ -172,3 +172,39 @@ def test_a_front_view_gets_its_landmarks_from_the_completed_body(faust_body):
     err, err_alone = (np.linalg.norm(o.points - truth, axis=1) for o in (best, alone))
     assert err.mean() < 0.5 * err_alone.mean(), (err.mean(), err_alone.mean())
     assert err[LANDMARK_INDEX["head"]] < 0.03 and err[LANDMARK_INDEX["crotch"]] < 0.08, err
+
+
+def test_a_front_view_gives_no_data_behind_it_and_leaves_its_hidden_landmarks_out(faust_body, shared_data):
+    import trimesh
+
+    from bodycorr.partial import scan_missing_landmarks
+    from data_schema.landmarks import front_direction
+    from data_schema.scan import vertex_normals
+    from data_schema.single_view import seen_from
+    from fitting.energies import NORMAL_GATE_DEGREES
+    from fitting.shape import data_terms
+    from fitting.surface import SurfaceQuery
+
+    scan, truth = faust_body
+    view = _cut(scan, ~seen_from(scan.vertices, scan.faces, scan.vertices.mean(axis=0) + 2.5 * front_direction(truth)))
+    camera = view.meta["single_view"]["camera"]
+    assert camera @ front_direction(truth) > 0.9
+    # the subject's registration: a body in the template's topology lying on the scan, front and back
+    reg = trimesh.load(shared_data / f"faust_dev/registrations/{SCAN}.ply", process=False)
+    cur, faces = np.asarray(reg.vertices, float), np.asarray(reg.faces, np.int64)
+    normals = vertex_normals(cur, faces)
+    query = SurfaceQuery(view.vertices, view.faces, view.normals)
+    gate = np.cos(np.radians(NORMAL_GATE_DEGREES))
+    weights = {}
+    for facing in (None, camera):
+        terms, _ = data_terms(cur, normals, faces, query, view.vertices, view.normals, "surface", 1.0, 1.0,
+                              gate, trim=True, facing=facing)
+        weights[facing is None] = terms[0][2]
+    back = normals @ camera < 0
+    # without: some of the back (2% here, on a body lying on the scan) pulled onto the front
+    assert weights[True][back].sum() >= 0.01 * back.sum()
+    assert weights[False][back].sum() == 0 and weights[False][~back].sum() == weights[True][~back].sum()
+    # the true heels (the back of the foot) stand on the hidden side, 3.5-3.9 cm from the seen surface,
+    # and so does the right knee (behind the joint, 2.5 cm); the tips of hands and toes are seen
+    missing = set(scan_missing_landmarks(view, truth))
+    assert missing == {"r_knee", "r_heel", "l_heel"}, missing
