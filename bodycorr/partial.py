@@ -54,6 +54,11 @@ FOOT_REACH_M = 0.15
 NO_DATA_M = 0.005
 #: A single view's landmark this far (meters) from its visible side stands on the made-up side.
 HIDDEN_M = 0.02
+#: Landmarks a single view leaves out of its fit (reported missing): the elbows, knees and heels sit at
+#: the back of the joint, which a camera in front does not see, and the model, which sees a completed
+#: body, put them on the seen front; their pull bent the fitted limbs (FAUST front views, poses 1 and 7:
+#: 4.7 -> 4.1 cm; the shoulders left out too: 4.5; benchmarks/RESULTS.md, "One side missing").
+SINGLE_VIEW_JOINTS = ("r_elbow", "l_elbow", "r_knee", "l_knee", "r_heel", "l_heel")
 MISSING_REGION_M = 0.08
 
 
@@ -118,12 +123,12 @@ def options_for(scan, opts):
 
 def scan_missing_landmarks(scan, landmarks: np.ndarray, loops: list | None = None) -> tuple[str, ...]:
     """:func:`missing_landmarks`, and on a single view also the landmarks farther than
-    :data:`HIDDEN_M` from the visible side: the model placed them on the made-up side (the back of the
-    knees and heels), where nothing tells where they are."""
+    :data:`HIDDEN_M` from the visible side (the model placed them on the made-up side, where nothing
+    tells where they are) and the :data:`SINGLE_VIEW_JOINTS`."""
     missing = set(missing_landmarks(scan.vertices, scan.faces, landmarks, scan_rims(scan) if loops is None else loops))
     if scan.meta.get("single_view") is not None:
         gap = scan.kdtree.query(np.asarray(landmarks, float))[0]
-        missing |= {n for n, d in zip(LANDMARK_NAMES, gap) if d > HIDDEN_M}
+        missing |= {n for n, d in zip(LANDMARK_NAMES, gap) if d > HIDDEN_M} | set(SINGLE_VIEW_JOINTS)
     return tuple(n for n in LANDMARK_NAMES if n in missing)
 
 
@@ -316,7 +321,7 @@ def no_data_regions(mask: np.ndarray, weights: np.ndarray) -> dict[str, float]:
 
 
 __all__ = ["rims", "scan_rims", "landmark_options", "options_for",
-           "missing_landmarks", "scan_missing_landmarks",
+           "missing_landmarks", "scan_missing_landmarks", "SINGLE_VIEW_JOINTS",
            "cut_leg_targets", "tip_weights", "presence", "posture_settings", "left_out",
            "no_data_vertices",
            "missing_regions", "no_data_regions",

@@ -177,7 +177,7 @@ def test_a_front_view_gets_its_landmarks_from_the_completed_body(faust_body):
 def test_a_front_view_gives_no_data_behind_it_and_leaves_its_hidden_landmarks_out(faust_body, shared_data):
     import trimesh
 
-    from bodycorr.partial import scan_missing_landmarks
+    from bodycorr.partial import SINGLE_VIEW_JOINTS, scan_missing_landmarks
     from data_schema.landmarks import front_direction
     from data_schema.scan import vertex_normals
     from data_schema.single_view import seen_from
@@ -204,7 +204,9 @@ def test_a_front_view_gives_no_data_behind_it_and_leaves_its_hidden_landmarks_ou
     # without: some of the back (2% here, on a body lying on the scan) pulled onto the front
     assert weights[True][back].sum() >= 0.01 * back.sum()
     assert weights[False][back].sum() == 0 and weights[False][~back].sum() == weights[True][~back].sum()
-    # the true heels (the back of the foot) stand on the hidden side, 3.5-3.9 cm from the seen surface,
-    # and so does the right knee (behind the joint, 2.5 cm); the tips of hands and toes are seen
-    missing = set(scan_missing_landmarks(view, truth))
-    assert missing == {"r_knee", "r_heel", "l_heel"}, missing
+    # the joints behind which the landmarks sit are left out; a landmark placed behind the seen
+    # surface (the head top 5 cm behind it) is missing; the tips of hands and toes are seen
+    assert set(scan_missing_landmarks(view, truth)) == set(SINGLE_VIEW_JOINTS)
+    behind = truth.copy()
+    behind[LANDMARK_INDEX["head"]] -= 0.05 * camera
+    assert set(scan_missing_landmarks(view, behind)) == set(SINGLE_VIEW_JOINTS) | {"head"}
