@@ -5,6 +5,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from fitting.quality import STRETCH_RATIO
+
 from .limbs import crossed_limbs
 from .partial import TIPS
 
@@ -34,6 +36,9 @@ def assess(outcomes: list[OptionOutcome], chosen: int, opts: PipelineOptions) ->
         flags.append(f"{100 * q['collapsed_faces']:.1f}% of the fitted faces collapsed")
     if q.get("flipped_faces", 0.0) > opts.flag_flipped:
         flags.append(f"{100 * q['flipped_faces']:.1f}% of the fitted faces flipped")
+    if q.get("stretched_edges", 0.0) > opts.flag_stretched:
+        flags.append(f"torn fit: {100 * q['stretched_edges']:.1f}% of the fitted edges stretched over "
+                     f"{STRETCH_RATIO:g} times (the scan may join body parts that touch, or the landmarks are wrong)")
     active = list(getattr(best.posture, "active_constraints", ()) or ())
     if best.posture_shape is not None:
         active += [a for a in best.posture_shape.active_constraints

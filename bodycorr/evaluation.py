@@ -328,7 +328,7 @@ def evaluate_results(db, results: dict, faces: np.ndarray, gt_stride: int = 1, p
 
 #: The fit measures of every report (``fitting.fit_quality``) summarised over a database.
 QUALITY_KEYS = ("surface_distance_fit_to_scan_m", "surface_distance_scan_to_fit_m", "collapsed_faces",
-                "flipped_faces", "snapped_vertices", "most_on_one_scan_vertex")
+                "flipped_faces", "stretched_edges", "snapped_vertices", "most_on_one_scan_vertex")
 
 
 def _flag_quality(done: list) -> dict:
@@ -364,7 +364,8 @@ def markdown_report(metrics: dict, title: str = "bodycorr evaluation") -> str:
             return f"{scale * q[key]['mean']:.2f}" if key in q else "-"
         lines.append(f"- surface distance fit -> scan {mean('surface_distance_fit_to_scan_m', 1000)} mm, scan -> fit "
                      f"{mean('surface_distance_scan_to_fit_m', 1000)} mm; collapsed faces "
-                     f"{mean('collapsed_faces', 100)}%, flipped {mean('flipped_faces', 100)}%, template vertices "
+                     f"{mean('collapsed_faces', 100)}%, flipped {mean('flipped_faces', 100)}%, edges stretched 3 times "
+                     f"{mean('stretched_edges', 100)}%, template vertices "
                      f"snapped onto a scan vertex {mean('snapped_vertices', 100)}% (means)")
     for kind in ("inter", "intra"):
         k = s.get(f"{kind}_subject")

@@ -49,6 +49,11 @@ TIP_LANDMARKS = partial.TIPS
 #: benchmarks/RESULTS.md, "Ten seconds a scan").
 SCORE_MARGIN = 300.0
 
+#: A fit with more than this share of its edges stretched 3 times (``fitting.quality.stretched_fraction``)
+#: is flagged as torn: whole FAUST meshes 0.1-0.6%; the reconstructed point clouds whose fits were wrong
+#: (body parts that touch joined: FAUST pose 7) 0.7-2.1% (benchmarks/RESULTS.md, "Scans as they come").
+STRETCH_FLAG = 0.012
+
 #: The posture fit that screens every landmark option (keyword arguments of ``fitting.fit_posture``): a
 #: coarse E_nn (an even subsample of 500 template vertices, 3 rounds) ranks the options as the full fit
 #: does at a third of its cost; the posture-and-shape stage then refines the survivors' postures on the
@@ -80,6 +85,8 @@ class PipelineOptions:
     flag_distance : a chosen vertex-to-vertex shape distance above this (meters) flags the result.
     flag_surface_distance : a chosen symmetric surface distance above this (meters) flags it.
     flag_collapsed, flag_flipped : fractions of collapsed / flipped faces above which it is flagged.
+    flag_stretched : the fraction of edges stretched (``fitting.quality.stretched_fraction``) above
+        which it is flagged as torn.
     flag_no_data : the fraction of template vertices without scan data under them
         (:func:`bodycorr.partial.no_data_vertices`) above which it is flagged as a partial scan (a
         missing hand, heel or toe flags it too).
@@ -118,6 +125,7 @@ class PipelineOptions:
     flag_surface_distance: float = 0.005
     flag_collapsed: float = 0.005
     flag_flipped: float = 0.05
+    flag_stretched: float = STRETCH_FLAG
     flag_no_data: float = 0.02
     trim_rims: bool = False
     cut_legs: bool = True
@@ -535,7 +543,8 @@ def fit_dense_stage(o: OptionOutcome, template: Template, scan: Scan, opts: Pipe
     shape = fitting.fit_shape(start, template.faces, scan, **kw)
     no_data = partial.no_data_vertices(shape.vertices, scan.vertices, scan.faces, template, o.missing)
     keep = ~no_data  # a partial scan: the fit -> scan measures count the vertices with data under them
-    quality = fitting.fit_quality(shape.vertices, template.faces, scan.vertices, scan.faces, start, keep)
+    quality = fitting.fit_quality(shape.vertices, template.faces, scan.vertices, scan.faces, start, keep,
+                                  template.vertices)
     surface = 0.5 * (quality["surface_distance_fit_to_scan_m"] + quality["surface_distance_scan_to_fit_m"])
     d = fitting.shape_distance(shape.vertices[keep], scan)
     return replace(o, shape=shape, shape_distance=float(d), surface_distance=float(surface), quality=quality,

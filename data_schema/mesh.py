@@ -48,4 +48,24 @@ def open_edges(faces: np.ndarray) -> np.ndarray:
     return np.column_stack([key // n, key % n])
 
 
-__all__ = ["face_normals", "triangle_areas", "signed_volume", "open_edges"]
+def handles(faces: np.ndarray) -> int:
+    """The genus of a connected surface (its handles: 0 for a body, one more for each loop a surface
+    makes, such as two hands grown together): ``(2 - Euler characteristic - boundary loops) / 2``."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    f = np.asarray(faces, np.int64)
+    n = int(f.max(initial=0)) + 1
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    n_edges = len(np.unique(e[:, 0] * n + e[:, 1]))
+    euler = len(np.unique(f)) - n_edges + len(f)
+    rim = open_edges(f)
+    loops = 0
+    if len(rim):
+        graph = sp.coo_matrix((np.ones(len(rim)), (rim[:, 0], rim[:, 1])), shape=(n, n))
+        _, label = connected_components(graph, directed=False)
+        loops = len(np.unique(label[np.unique(rim)]))
+    return max(0, (2 - euler - loops) // 2)
+
+
+__all__ = ["face_normals", "triangle_areas", "signed_volume", "open_edges", "handles"]

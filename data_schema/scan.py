@@ -18,7 +18,7 @@ from scipy.spatial import cKDTree
 
 from .errors import (CorruptFileError, EmptyMeshError, InputError, MissingFileError, NonFiniteError,
                      PointCloudError, UnitsError, UnsupportedFormatError)
-from .mesh import face_normals, open_edges, signed_volume, triangle_areas
+from .mesh import face_normals, handles, open_edges, signed_volume, triangle_areas
 from .single_view import ONE_SIDED_SHARE, complete_single_view, one_sidedness
 from .units import HUMAN_EXTENT_M, UNIT_SCALE, detect_units, normalize_units
 
@@ -247,6 +247,11 @@ DEGENERATE_FACE_SHARE = 1e-12
 MIN_SURFACE_SHARE = 2e-5
 #: A second component above this share of the body's area is reported (it may be a second body).
 SECOND_BODY_SHARE = 0.25
+#: A point cloud's reconstruction with at least this many handles (``data_schema.mesh.handles``: 0 for
+#: a body) has joined body parts that touch, and its result is flagged: on FAUST's point clouds, 13 of
+#: the 18 wrong results (of 100) had 10 or more, 4 of the 82 right ones (benchmarks/RESULTS.md, "Scans
+#: as they come").
+MAX_RECONSTRUCTED_HANDLES = 10
 #: A single view whose removed components hold more than this share of its area has lost a body part
 #: (a camera in front of FAUST bodies: the head cut off by the chin's shadow, 8% of the area; the
 #: specks of a whole scan: under 0.3%).
@@ -481,6 +486,11 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
             report.append(f"{n_unref} unreferenced or debris vertices were dropped")
     if nearest_point is not None:
         source_ids = nearest_point[source_ids]
+        loops = handles(f)
+        if loops >= MAX_RECONSTRUCTED_HANDLES:
+            report.append(f"warning: the surface reconstructed from the points has {loops} handles: where body "
+                          "parts touch (hands together, a foot against a knee) their points were joined into one "
+                          "surface, and the landmarks and the fit may be wrong there")
     # Units.
     if units == "auto" or units is None:
         u = detect_units(v, path=name)

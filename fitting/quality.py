@@ -9,6 +9,8 @@ when template vertices land exactly on scan vertices, which is also how a regist
 * :func:`collapsed_fraction`: faces whose area is (nearly) zero;
 * :func:`flipped_fraction`: faces turned over relative to the same face before the dense fit;
 * :func:`snapped_fraction`: template vertices sitting on a scan vertex;
+* :func:`stretched_fraction`: edges stretched to many times their length on the template (a fit torn
+  between body parts the scan joins, or that its landmarks put in the wrong places);
 
 gathered by :func:`fit_quality` into one dict (the keys of ``report.json``'s ``"quality"``).
 """
@@ -26,6 +28,9 @@ from .surface import SurfaceQuery, face_normals
 COLLAPSED_AREA_M2 = 1e-8
 #: A template vertex closer than this to a scan vertex is "snapped" onto it (0.01 mm).
 SNAP_DISTANCE_M = 1e-5
+#: An edge is stretched at this many times its rest length (over the fit's median ratio, so that a
+#: tall or short body is not stretched as a whole).
+STRETCH_RATIO = 3.0
 
 
 def surface_distances(fit_vertices: np.ndarray, fit_faces: np.ndarray, scan_vertices: np.ndarray,
@@ -56,6 +61,19 @@ def flipped_fraction(vertices: np.ndarray, reference_vertices: np.ndarray, faces
     return float(np.mean(has & (np.einsum("ij,ij->i", n, n0) < 0.0)))
 
 
+def stretched_fraction(vertices: np.ndarray, rest_vertices: np.ndarray, faces: np.ndarray,
+                       ratio: float = STRETCH_RATIO) -> float:
+    """Fraction of the mesh's edges longer than ``ratio`` times their length in ``rest_vertices`` (the
+    template), both relative to the median length ratio of all edges."""
+    f = np.asarray(faces, np.int64)
+    e = np.unique(np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1), axis=0)
+    v, r = np.asarray(vertices, float), np.asarray(rest_vertices, float)
+    rest = np.linalg.norm(r[e[:, 0]] - r[e[:, 1]], axis=1)
+    used = rest > 0
+    scale = np.linalg.norm(v[e[used, 0]] - v[e[used, 1]], axis=1) / rest[used]
+    return float(np.mean(scale > ratio * np.median(scale)))
+
+
 def snapped_fraction(vertices: np.ndarray, scan_vertices: np.ndarray, tol: float = SNAP_DISTANCE_M
                      ) -> tuple[float, int]:
     """Fraction of ``vertices`` within ``tol`` of a scan vertex, and the most of them on one scan vertex."""
@@ -66,12 +84,14 @@ def snapped_fraction(vertices: np.ndarray, scan_vertices: np.ndarray, tol: float
 
 
 def fit_quality(fit_vertices: np.ndarray, faces: np.ndarray, scan_vertices: np.ndarray, scan_faces: np.ndarray,
-                reference_vertices: np.ndarray | None = None, counted: np.ndarray | None = None) -> dict:
+                reference_vertices: np.ndarray | None = None, counted: np.ndarray | None = None,
+                rest_vertices: np.ndarray | None = None) -> dict:
     """All measures of one fit (lengths in meters): a JSON-ready dict.
 
     ``reference_vertices``: the template before the dense stage (for flipped faces); without it
     flipped faces are not reported. ``counted``: the fitted vertices the fit -> scan distance is
-    measured over (see :func:`surface_distances`).
+    measured over (see :func:`surface_distances`). ``rest_vertices``: the template itself (for
+    stretched edges; without it they are not reported).
     """
     to_scan, to_fit = surface_distances(fit_vertices, faces, scan_vertices, scan_faces, counted)
     snapped, most = snapped_fraction(fit_vertices, scan_vertices)
@@ -84,8 +104,10 @@ def fit_quality(fit_vertices: np.ndarray, faces: np.ndarray, scan_vertices: np.n
     }
     if reference_vertices is not None:
         out["flipped_faces"] = flipped_fraction(fit_vertices, reference_vertices, faces)
+    if rest_vertices is not None:
+        out["stretched_edges"] = stretched_fraction(fit_vertices, rest_vertices, faces)
     return out
 
 
-__all__ = ["COLLAPSED_AREA_M2", "SNAP_DISTANCE_M", "face_areas", "surface_distances", "collapsed_fraction",
-           "flipped_fraction", "snapped_fraction", "fit_quality"]
+__all__ = ["COLLAPSED_AREA_M2", "SNAP_DISTANCE_M", "STRETCH_RATIO", "face_areas", "surface_distances",
+           "collapsed_fraction", "flipped_fraction", "stretched_fraction", "snapped_fraction", "fit_quality"]

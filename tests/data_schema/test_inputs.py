@@ -138,3 +138,23 @@ def test_a_damaged_pcd_is_one_clear_error(tmp_path):
     bad.write_bytes(b"# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nPOINTS 10\nDATA binary\n\x00\x01")
     with pytest.raises(CorruptFileError, match="PCD"):
         load_scan(bad)
+
+
+def test_handles_count_the_loops_of_a_surface():
+    from data_schema.mesh import handles
+
+    assert handles(trimesh.creation.icosphere(3).faces) == 0
+    assert handles(trimesh.creation.torus(1.0, 0.3).faces) == 1
+    open_sphere = trimesh.creation.icosphere(3)
+    assert handles(open_sphere.faces[5:]) == 0          # a hole is a boundary loop, not a handle
+
+
+def test_a_point_cloud_whose_touching_parts_were_joined_is_warned_about(body, shared_data, tmp_path):
+    # FAUST tr_reg_027: hands together over the head, a foot against the standing knee; the surface
+    # made of its points joins them (15 handles) and the landmarks went wrong (benchmarks/RESULTS.md)
+    touching = trimesh.load(shared_data / "faust_dev" / "remeshed_10k" / "tr_reg_027.ply", process=False)
+    for mesh, warned in ((body, False), (touching, True)):
+        path = tmp_path / "cloud.ply"
+        trimesh.PointCloud(mesh.vertices).export(path)
+        scan = load_scan(path)
+        assert any("handles: where body parts touch" in r for r in scan.report) == warned, scan.report
