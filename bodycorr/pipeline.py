@@ -50,9 +50,10 @@ TIP_LANDMARKS = partial.TIPS
 SCORE_MARGIN = 300.0
 
 #: A fit with more than this share of its edges stretched 3 times (``fitting.quality.stretched_fraction``)
-#: is flagged as torn: whole FAUST meshes 0.1-0.6%; the reconstructed point clouds whose fits were wrong
-#: (body parts that touch joined: FAUST pose 7) 0.7-2.1% (benchmarks/RESULTS.md, "Scans as they come").
-STRETCH_FLAG = 0.012
+#: is flagged as torn: whole FAUST meshes 0.1-0.6%, 10 SCAPE meshes 0.2-1.1%; the wrong fits of FAUST
+#: point clouds (body parts that touch joined) 0.5-5.7%, 9 of the 18 over this bound (benchmarks/RESULTS.md,
+#: "Scans as they come": with the reconstruction's handles, 16 of the 18 flagged and 6 of the 82 right ones).
+STRETCH_FLAG = 0.017
 
 #: The posture fit that screens every landmark option (keyword arguments of ``fitting.fit_posture``): a
 #: coarse E_nn (an even subsample of 500 template vertices, 3 rounds) ranks the options as the full fit

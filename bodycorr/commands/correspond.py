@@ -23,8 +23,8 @@ missing hand or foot, or no data under more than 2% of the template, flags the r
 --option trim_rims=true fits only where the scan has data (no pull onto rims, missing landmarks left out);
 not the default: the remaining surface fitted 0.3-1 cm worse that way on FAUST bodies cut so.
 A single view (one depth camera's side of the body) is completed behind it for the landmarks, its
-landmarks on the made-up side reported missing, and fitted on the seen side only (about 5 cm
-correspondence error on FAUST front views, against 1.6 cm from whole scans).
+landmarks on the made-up side and its elbows, knees and heels reported missing, and fitted on the seen
+side only (34 of 50 FAUST front views within 5 cm, median 3.4 cm, against 1.6 cm from whole scans).
 
 Speed against accuracy (defaults measured best on FAUST; benchmarks/RESULTS.md, "Ten seconds a scan"):
 --max-options K fits only the K best-ranked landmark options; --option refit_ratio=1 fits one
