@@ -120,15 +120,21 @@ def run(args) -> int:
                                   **stages.get("posture", {}))
     from ..assets import shape_space_for
     space = shape_space_for(template)
+    # a single view has data on its seen side only (as in correspond: bodycorr.partial.options_for)
+    view = scan.meta.get("single_view")
+    seen = {} if view is None else {"trim": True}
     both = None if space is None else fitting.fit_posture_shape(
         template, space, scan, landmarks, posture=posture, limits=limits,
-        **{"landmark_weight": GIVEN_LANDMARK_WEIGHT, **stages.get("posture_shape", {})})
+        **{"landmark_weight": GIVEN_LANDMARK_WEIGHT, **seen, **stages.get("posture_shape", {})})
     start = posture.vertices if both is None else both.vertices
+    if view is not None:
+        seen["facing"] = [float(c) for c in view["camera"]]
     shape = fitting.fit_shape(start, template.faces, scan, landmark_ids=template.landmark_ids,
                               landmarks=landmarks, method=args.method, progress=progress,
-                              **{"gamma": GIVEN_LANDMARK_GAMMA, **stages.get("shape", {}),
+                              **{"gamma": GIVEN_LANDMARK_GAMMA, **seen, **stages.get("shape", {}),
                                  **({} if args.max_rounds is None else {"max_rounds": args.max_rounds})})
-    quality = fitting.fit_quality(shape.vertices, template.faces, scan.vertices, scan.faces, start)
+    quality = fitting.fit_quality(shape.vertices, template.faces, scan.vertices, scan.faces, start,
+                                  rest_vertices=template.vertices)
     t_fit = time.perf_counter() - t0
     t1 = time.perf_counter()
     corr = fitting.correspondence(shape.vertices, template.faces, scan,

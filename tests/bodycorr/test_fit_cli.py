@@ -52,3 +52,35 @@ def test_cli_fit_bad_input(tmp_path, shared_data):
     code = main(["fit", str(shared_data / "faust_dev/remeshed_10k/tr_reg_000.ply"), "--landmarks",
                  str(tmp_path / "lm.json"), "--out", str(tmp_path / "o"), "-q"])
     assert code == 2
+
+
+def test_cli_fit_of_a_single_view_keeps_the_body_whole(tmp_path, shared_data, faust_ids, faust_template):
+    """A FAUST body seen by one camera in front of it, fitted with its true landmarks: the FAUST
+    template (the registrations' topology) lands on the true body, the hidden back too, instead of
+    being pressed onto the seen front."""
+    from bodycorr.cli import main
+    from data_schema.landmark_io import write_landmarks
+    from data_schema.landmarks import front_direction
+    from data_schema.scan import load_scan
+    from data_schema.single_view import seen_from
+    from data_schema.template import save_template
+
+    src = load_scan(shared_data / "faust_dev/remeshed_10k/tr_reg_001.ply")
+    truth = src.vertices[:len(faust_template.vertices)]         # the registration's vertices come first
+    lm = src.vertices[faust_ids]
+    camera = src.vertices.mean(axis=0) + 2.5 * front_direction(lm)
+    seen = seen_from(src.vertices, src.faces, camera)
+    keep = ~np.any(~seen[src.faces], axis=1)
+    view = tmp_path / "front.ply"
+    trimesh.Trimesh(src.vertices, src.faces[keep], process=False).export(view)
+    write_landmarks(tmp_path / "lm.json", lm, "m")
+    tpl = save_template(faust_template, tmp_path / "faust.template.npz")
+    out = tmp_path / "out"
+    assert main(["fit", str(view), "--landmarks", str(tmp_path / "lm.json"), "--template", str(tpl),
+                 "--out", str(out), "-q"]) in (0, 1)
+    fitted = np.asarray(trimesh.load(out / "fitted.ply", process=False).vertices)
+    err = np.linalg.norm(fitted - truth, axis=1)
+    hidden = ~seen[:len(truth)]
+    # measured: seen 1.2 cm, hidden 3.3 cm (fitted as a whole scan, before: 1.3 and 5.1)
+    assert np.median(err[~hidden]) < 0.02 and np.median(err[hidden]) < 0.04, (np.median(err[~hidden]),
+                                                                             np.median(err[hidden]))
