@@ -38,7 +38,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bodycorr.body_model import (collect_results, compactness, generalisation, model_from_bodies,  # noqa: E402
-                                 parameters_explained, posture_leakage, read_bodies, specificity)
+                                 parameters_explained, posture_leakage, read_bodies, specificity,
+                                 subject_direction_leakage)
 from bodycorr.body_model.inputs import TrainingBodies  # noqa: E402
 from bodycorr.body_model.learn import align_bodies, learn_model  # noqa: E402
 
@@ -61,11 +62,14 @@ def measures(bodies: TrainingBodies, groups, gen_ks, rng, label: str, folds=None
     leak = posture_leakage(model.training_coefficients, g, LEAK_MODES)
     # the same spread in meters (coefficients times each mode's standard deviation): modes weighted by size
     leak_m = posture_leakage(model.training_coefficients * model.standard_deviations, g, LEAK_MODES)
+    # along the subjects' own mean directions (at most subjects - 1 of them), independent of the modes
+    leak_s = subject_direction_leakage(aligned, g)
     out = {"label": label, "n_bodies": len(bodies.ids), "n_subjects": len(set(g.tolist())),
            "compactness": [float(c) for c in compactness(model)],
            "mode_sd_rms_vertex_mm": [float(1000 * s / np.sqrt(model.n_vertices)) for s in model.standard_deviations],
            "generalisation": gen, "specificity": spec, "posture_leakage": leak,
-           "posture_leakage_ratio_all_weighted": leak_m["ratio_all"], "seconds": round(time.time() - t, 1)}
+           "posture_leakage_ratio_all_weighted": leak_m["ratio_all"], "subject_direction_leakage": leak_s,
+           "seconds": round(time.time() - t, 1)}
     return out, model
 
 
@@ -81,6 +85,10 @@ def _print(m: dict) -> None:
     print("  specificity (mm):", " ".join(f"k={k}:{1000 * e:.1f}" for k, e in zip(s["k"], s["mean_m"])))
     print("  posture leakage, modes 1-5 (within / between sd):", " ".join(f"{r:.3f}" for r in lk["ratio"]),
           f"| all 5: {lk['ratio_all']:.3f}, weighted by mode size: {m['posture_leakage_ratio_all_weighted']:.3f}")
+    ls = m["subject_direction_leakage"]
+    print("  posture leakage along the subjects' mean directions:", " ".join(f"{r:.3f}" for r in ls["ratio"]),
+          f"| together: {ls['ratio_all']:.3f}; singular values (m):",
+          " ".join(f"{x:.2f}" for x in ls["singular_values"]))
 
 
 def faust_part(args, rng) -> dict:

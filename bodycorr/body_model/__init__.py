@@ -27,7 +27,8 @@ from data_schema.body_model import BodyModel, load_body_model, save_body_model
 
 from .inputs import MIN_BODIES, TrainingBodies, collect_results, read_bodies
 from .learn import Projection, align_bodies, align_to_model, learn_model, project
-from .quality import compactness, generalisation, parameters_explained, posture_leakage, specificity
+from .quality import (compactness, generalisation, parameters_explained, posture_leakage, specificity,
+                      subject_direction_leakage)
 
 #: What the model's header says made it.
 SOURCE = "bodycorr model build"
@@ -99,4 +100,4 @@ def project_result(result, model: BodyModel, template=None, n_components: int | 
 __all__ = ["MIN_BODIES", "BodyModel", "Projection", "TrainingBodies", "align_bodies", "align_to_model",
            "build_model", "collect_results", "compactness", "generalisation", "learn_model", "load_body_model",
            "model_from_bodies", "parameters_explained", "posture_leakage", "project", "project_result",
-           "read_bodies", "save_body_model", "specificity"]
+           "read_bodies", "save_body_model", "specificity", "subject_direction_leakage"]

@@ -11,7 +11,8 @@ corresponding vertices (meters), as in those papers.
 Ours, **posture leakage**: for each mode, how much a subject's coefficient moves across its postures
 (the pooled within-subject standard deviation) against the spread between subjects (the standard
 deviation of the subjects' mean coefficients). A posture-free model keeps this small: a person is
-one point of the shape space, whatever the posture.
+one point of the shape space, whatever the posture. :func:`subject_direction_leakage` measures the same
+along the directions of the subjects' mean bodies instead of the model's modes.
 
 And for bodies with known generating parameters (``bodycorr synth``), :func:`parameters_explained`:
 how much of each parameter the first k coefficients predict (cross-validated R^2 of a linear map).
@@ -28,6 +29,10 @@ from .learn import align_bodies, learn_model
 SPECIFICITY_SAMPLES = 200
 #: Folds of the cross-validation in :func:`parameters_explained`.
 R2_FOLDS = 5
+#: :func:`subject_direction_leakage` keeps the directions of the subjects' means whose singular value is
+#: at least this share of the first (G subjects' means span at most G - 1 directions; the last is zero
+#: up to rounding).
+SUBJECT_RANK_TOLERANCE = 1e-6
 
 
 def body_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -148,6 +153,43 @@ def posture_leakage(coefficients: np.ndarray, groups, n_modes: int = 5) -> dict:
             "ratio_all": float(np.sqrt(within_var.sum() / total)) if total > 0 else float("nan")}
 
 
+def subject_direction_leakage(aligned: np.ndarray, groups, rank_tolerance: float = SUBJECT_RANK_TOLERANCE) -> dict:
+    """Posture leakage along the directions that separate the subjects' mean bodies, whatever the model.
+
+    PCA modes beyond the first (subjects - 1) cannot be between-subject directions (the subjects' means
+    span at most that many; RESULTS.md, issue 18), so the leakage of a model's modes mixes what the
+    bodies do with how many subjects there are. Here the directions are the principal axes of the
+    subjects' mean bodies themselves (an SVD of the centred means), the best a model of these bodies
+    could give the subjects; every body is projected onto them and :func:`posture_leakage` compares
+    the within-subject and between-subject spread of those projections.
+
+    Parameters
+    ----------
+    aligned : (N, n, 3) bodies aligned to each other (:func:`bodycorr.body_model.learn.align_bodies`).
+    groups : (N,) the subject of each body (at least 2 different).
+    rank_tolerance : directions whose singular value is below this share of the first are left out
+        (the means' span has fewer dimensions than subjects - 1).
+
+    Returns
+    -------
+    :func:`posture_leakage`'s dict over the directions, plus ``"singular_values"`` (meters, over all
+    coordinates of the centred subject means).
+    """
+    X = np.asarray(aligned, float).reshape(len(aligned), -1)
+    g = np.asarray(groups)
+    labels = list(dict.fromkeys(g.tolist()))
+    if len(labels) < 2:
+        raise ValueError("subject direction leakage needs bodies of at least 2 subjects")
+    means = np.array([X[g == lab].mean(axis=0) for lab in labels])
+    centre = means.mean(axis=0)
+    _, sv, vt = np.linalg.svd(means - centre, full_matrices=False)
+    keep = sv > rank_tolerance * sv[0]
+    coefficients = (X - centre) @ vt[keep].T                       # (N, directions)
+    out = posture_leakage(coefficients, g, int(keep.sum()))
+    out["singular_values"] = [float(s) for s in sv]
+    return out
+
+
 def parameters_explained(coefficients: np.ndarray, parameters: np.ndarray, ks, folds: int = R2_FOLDS) -> np.ndarray:
     """Cross-validated R^2 of each known parameter predicted linearly from the first k coefficients.
 
@@ -176,4 +218,4 @@ def parameters_explained(coefficients: np.ndarray, parameters: np.ndarray, ks, f
 
 
 __all__ = ["SPECIFICITY_SAMPLES", "body_distance", "compactness", "generalisation", "parameters_explained",
-           "posture_leakage", "specificity"]
+           "posture_leakage", "specificity", "subject_direction_leakage"]

@@ -15,7 +15,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from bodycorr.body_model import (align_bodies, generalisation, learn_model, parameters_explained,
-                                 posture_leakage, project, specificity)
+                                 posture_leakage, project, specificity, subject_direction_leakage)
 from data_schema.body_model import load_body_model
 from fitting import skeleton as sk
 
@@ -110,6 +110,29 @@ def test_posture_leakage_compares_within_and_between_subject_spread():
     assert leak["within_sd"][0] == pytest.approx(0.3, rel=0.25)
     with pytest.raises(ValueError):
         posture_leakage(coef, np.zeros(48), 3)
+
+
+def test_subject_direction_leakage_measures_along_the_subjects_means():
+    # 4 subjects differ along two stretches of an ellipsoid (x by 4 cm, y by 2 cm sd); each of their 6
+    # postures adds 1 mm of noise along x and y and 5 mm along z, which no subject differs in
+    base = _ellipsoid(200, seed=4)
+    rng = np.random.default_rng(5)
+    subjects = rng.normal(size=(4, 2)) * [0.04, 0.02]
+    bodies, groups = [], []
+    for s, (ax, ay) in enumerate(subjects):
+        for _ in range(6):
+            nx, ny, nz = rng.normal(size=3) * [0.001, 0.001, 0.005]
+            bodies.append(base * [1 + ax + nx, 1 + ay + ny, 1 + nz])
+            groups.append(s)
+    aligned, _ = align_bodies(np.array(bodies))
+    leak = subject_direction_leakage(aligned, groups)
+    # 4 subjects' means span 3 directions: x, y and a third made of the postures' noise
+    assert len(leak["ratio"]) == 3
+    assert leak["singular_values"][3] < 1e-9 * leak["singular_values"][0]
+    # along x and y the 1 mm noise is small against the subjects' 4 cm / 2 cm; the third direction is noise
+    assert leak["ratio"][0] < 0.05 and leak["ratio"][1] < 0.2 and leak["ratio"][2] > 1.0
+    with pytest.raises(ValueError):
+        subject_direction_leakage(aligned, np.zeros(len(aligned)))
 
 
 # -- fitted bodies, through the command line ---------------------------------------------------
