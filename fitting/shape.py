@@ -385,6 +385,12 @@ def data_terms(cur: np.ndarray, cur_normals: np.ndarray, faces: np.ndarray, scan
 #: fit"): surface targets, E_consistency at KAPPA, and the paper's beta relaxation started lower and
 #: halved sooner (the consistency term, not beta, keeps the triangles from folding).
 KAPPA = 1.0
+#: Each template vertex's pull towards the scan weighed by its share of the surface: the template's
+#: face (eyelids, lips, ears) is meshed in 1-mm triangles, and pulled vertex by vertex onto the
+#: smoother scan those folds turned over (on 50 FAUST fits 0.94% of all faces flipped, on 5 of them 92%
+#: on the head; weighed by area 0.18%, the same correspondence, the fit -> scan distance weighed by
+#: area 1.18 -> 0.87 mm; benchmarks/RESULTS.md, fitting, "Session 11 (lead)").
+AREA_WEIGHTED = True
 BETA_START = 2.0
 BETA_MIN = 0.1
 STALL = 0.05
@@ -404,7 +410,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
               normal_angle: float = NORMAL_GATE_DEGREES, landmark_ids: np.ndarray | None = None,
               landmarks: np.ndarray | None = None, gamma=1.0, length_unit: float = 0.01,
               alpha_scan: float = 1.0, method: str = "direct", lbfgs_maxeval: int = 200,
-              target: str = "surface", area_weighted: bool = False,
+              target: str = "surface", area_weighted: bool = AREA_WEIGHTED,
               kappa: float = KAPPA, scale_invariant: bool = True, cg_rtol: float = CG_RTOL,
               trim: bool = False, max_pulling: int | None = MAX_PULLING, facing: np.ndarray | None = None,
               progress: bool = False) -> ShapeFit:
@@ -435,7 +441,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
         vertices (snaps and collapses the template: see ``benchmarks/RESULTS.md``); ``"plane"``: the
         nearest scan vertex's tangent plane.
     area_weighted : weight each vertex's data term by its share of the surface (barycentric area
-        over the mean) so densely meshed parts do not dominate.
+        over the mean) so densely meshed parts do not dominate (:data:`AREA_WEIGHTED`).
     kappa : weight of :func:`~fitting.energies.E_consistency` (0: the paper's energy).
     scale_invariant : weight each edge's consistency by ``(median edge length / its length)^2``, so
         short edges (the face's, the fingers') resist the same relative distortion as long ones.

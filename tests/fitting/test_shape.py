@@ -70,10 +70,13 @@ def test_identity_when_template_already_on_scan(faust_scan):
     assert np.max(np.abs(S.vertices - v)) < 1e-6
 
 
-def test_trimmed_data_term_leaves_the_rim_of_a_cut_alone(faust_posture, faust_template, faust_scan, faust_ids):
+@pytest.mark.parametrize("area_weighted", [False, True])
+def test_trimmed_data_term_leaves_the_rim_of_a_cut_alone(area_weighted, faust_posture, faust_template, faust_scan,
+                                                          faust_ids):
     """The scan's right hand cut off: the paper's data term drags the template's hand onto the rim of
     the cut; the trimmed one (no pull towards an open edge) keeps it in shape, and the rest of the
-    body fits the same."""
+    body fits the same. Weighed by area (the default) the pull drags fewer vertices there to begin
+    with (measured: 11 against 38 unweighted), the trimmed fit fewer still."""
     from data_schema.landmarks import LANDMARK_INDEX
     from data_schema.scan import scan_from_arrays
     from fitting import fit_quality
@@ -90,14 +93,17 @@ def test_trimmed_data_term_leaves_the_rim_of_a_cut_alone(faust_posture, faust_te
     rim, err, flipped = {}, {}, {}
     for trim in (False, True):
         S = fit_shape(faust_posture.vertices, faust_template.faces, cut, landmark_ids=faust_ids, landmarks=lm,
-                      gamma=gamma, trim=trim)
+                      gamma=gamma, trim=trim, area_weighted=area_weighted)
         hit = SurfaceQuery(cut.vertices, cut.faces).closest(S.vertices, rims=True)
         rim[trim] = int(np.sum(region & hit.on_boundary & (hit.distances < 0.001)))
         e = np.linalg.norm(S.vertices - truth, axis=1)
         err[trim] = (e[region].mean(), e[~region].mean())
         flipped[trim] = fit_quality(S.vertices, faust_template.faces, cut.vertices, cut.faces,
                                     faust_posture.vertices)["flipped_faces"]
-    assert rim[False] >= 20 and rim[True] <= max(3, rim[False] // 8), rim      # measured: 38 vs 1
+    if area_weighted:
+        assert rim[False] >= 8 and rim[True] <= rim[False] // 2, rim             # measured: 11 vs 4
+    else:
+        assert rim[False] >= 20 and rim[True] <= max(3, rim[False] // 8), rim  # measured: 38 vs 1
     assert err[True][0] < err[False][0], err                                  # the hand nearer the truth
     assert abs(err[True][1] - err[False][1]) < 0.001, err                     # the rest unchanged
     assert flipped[True] <= 0.01 and flipped[True] < flipped[False], flipped
