@@ -42,8 +42,8 @@ from data_schema.landmark_io import read_vertex_id_table  # noqa: E402
 from data_schema.scan import load_scan  # noqa: E402
 
 #: The dense stage's settings before the faithful fit (its defaults until then).
-PREVIOUS = dict(target="point", kappa=0.0, scale_invariant=False, beta=10.0, beta_min=0.05, stall=0.02,
-                max_rounds=40, cg_rtol=1e-4)
+PREVIOUS = dict(target="point", kappa=0.0, scale_invariant=False, area_weighted=False, beta=10.0, beta_min=0.05,
+                stall=0.02, max_rounds=40, cg_rtol=1e-4)
 
 
 def files_of(name: str, data: Path, limit: int, poses: str | None):

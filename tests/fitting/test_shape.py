@@ -20,7 +20,7 @@ def test_shape_fit_reduces_shape_distance(faust_posture, faust_template, faust_s
     d0 = shape_distance(P.vertices, faust_scan.vertices)
     S = fit_shape(P.vertices, faust_template.faces, faust_scan, landmark_ids=faust_ids,
                   landmarks=faust_scan.vertices[faust_ids], max_rounds=10, beta_min=0.5, beta=10.0, stall=0.02,
-                  target="point", kappa=0.0)
+                  target="point", kappa=0.0, area_weighted=False)
     d1 = shape_distance(S.vertices, faust_scan.vertices)
     assert d1 < 0.6 * d0 and d1 < 0.006, (d0, d1)
     gt = faust_scan.vertices[:6890]
@@ -37,8 +37,8 @@ def test_surface_targets_do_not_snap_or_collapse(faust_posture, faust_template, 
     P = faust_posture
     lm = faust_scan.vertices[faust_ids]
     kw = dict(landmark_ids=faust_ids, landmarks=lm)
-    paper = fit_shape(P.vertices, faust_template.faces, faust_scan, target="point", kappa=0.0, beta=10.0,
-                      beta_min=0.05, stall=0.02, max_rounds=20, cg_rtol=1e-4, **kw)
+    paper = fit_shape(P.vertices, faust_template.faces, faust_scan, target="point", kappa=0.0, area_weighted=False,
+                      beta=10.0, beta_min=0.05, stall=0.02, max_rounds=20, cg_rtol=1e-4, **kw)
     ours = fit_shape(P.vertices, faust_template.faces, faust_scan, **kw)
     qp = fit_quality(paper.vertices, faust_template.faces, faust_scan.vertices, faust_scan.faces, P.vertices)
     qo = fit_quality(ours.vertices, faust_template.faces, faust_scan.vertices, faust_scan.faces, P.vertices)
@@ -52,7 +52,7 @@ def test_surface_targets_do_not_snap_or_collapse(faust_posture, faust_template, 
 
 def test_lbfgs_variant_minimises_the_same_energy(faust_posture, faust_template, faust_scan):
     P = faust_posture
-    kw = dict(max_rounds=1, alpha_scan=0.0, target="point", kappa=0.0)
+    kw = dict(max_rounds=1, alpha_scan=0.0, target="point", kappa=0.0, area_weighted=False)
     direct = fit_shape(P.vertices, faust_template.faces, faust_scan, **kw)
     lbfgs = fit_shape(P.vertices, faust_template.faces, faust_scan, method="lbfgs", lbfgs_maxeval=40, **kw)
     # The direct solve is the exact minimiser of each round: LBFGS can only approach it.
