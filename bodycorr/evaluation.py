@@ -327,7 +327,8 @@ def evaluate_results(db, results: dict, faces: np.ndarray, gt_stride: int = 1, p
 
 
 #: The fit measures of every report (``fitting.fit_quality``) summarised over a database.
-QUALITY_KEYS = ("surface_distance_fit_to_scan_m", "surface_distance_scan_to_fit_m", "collapsed_faces",
+QUALITY_KEYS = ("surface_distance_fit_to_scan_m", "surface_distance_fit_to_scan_by_area_m",
+                "surface_distance_scan_to_fit_m", "collapsed_faces",
                 "flipped_faces", "stretched_edges", "snapped_vertices", "most_on_one_scan_vertex")
 
 
@@ -362,7 +363,8 @@ def markdown_report(metrics: dict, title: str = "bodycorr evaluation") -> str:
     if q:
         def mean(key, scale):
             return f"{scale * q[key]['mean']:.2f}" if key in q else "-"
-        lines.append(f"- surface distance fit -> scan {mean('surface_distance_fit_to_scan_m', 1000)} mm, scan -> fit "
+        lines.append(f"- surface distance fit -> scan {mean('surface_distance_fit_to_scan_m', 1000)} mm "
+                     f"(by area {mean('surface_distance_fit_to_scan_by_area_m', 1000)} mm), scan -> fit "
                      f"{mean('surface_distance_scan_to_fit_m', 1000)} mm; collapsed faces "
                      f"{mean('collapsed_faces', 100)}%, flipped {mean('flipped_faces', 100)}%, edges stretched 3 times "
                      f"{mean('stretched_edges', 100)}%, template vertices "

@@ -5,7 +5,7 @@ when template vertices land exactly on scan vertices, which is also how a regist
 (several template vertices on one scan vertex, zero-area triangles). A fit is therefore judged by
 
 * :func:`surface_distances`: the mean point-to-surface distance both ways (fitted vertices to the
-  scan's surface, scan vertices to the fitted surface);
+  scan's surface, scan vertices to the fitted surface; fit -> scan also weighed by area);
 * :func:`collapsed_fraction`: faces whose area is (nearly) zero;
 * :func:`flipped_fraction`: faces turned over relative to the same face before the dense fit;
 * :func:`snapped_fraction`: template vertices sitting on a scan vertex;
@@ -34,17 +34,30 @@ STRETCH_RATIO = 3.0
 
 
 def surface_distances(fit_vertices: np.ndarray, fit_faces: np.ndarray, scan_vertices: np.ndarray,
-                      scan_faces: np.ndarray, counted: np.ndarray | None = None) -> tuple[float, float]:
+                      scan_faces: np.ndarray, counted: np.ndarray | None = None,
+                      by_area: bool = False) -> tuple[float, float]:
     """Mean point-to-surface distances ``(fit -> scan, scan -> fit)`` (input units).
 
     ``counted`` (n,) bool: the fitted vertices the fit -> scan mean is taken over (on a partial scan,
-    those with scan surface under them; default all).
+    those with scan surface under them; default all). ``by_area``: the fit -> scan mean weighed by
+    each fitted vertex's share of the fitted surface (a third of its faces' areas), the distance of
+    the surface rather than of its vertices: the template's face and hands are meshed far more
+    densely than its torso, and a plain vertex mean is mostly theirs.
     """
+    return _surface_distances(fit_vertices, fit_faces, scan_vertices, scan_faces, counted)[1 if by_area else 0]
+
+
+def _surface_distances(fit_vertices, fit_faces, scan_vertices, scan_faces, counted):
+    """``((fit -> scan, scan -> fit), (fit -> scan by area, scan -> fit))``: one query each way."""
     fit_vertices = np.asarray(fit_vertices, float)
-    measured = fit_vertices if counted is None else fit_vertices[np.asarray(counted, bool)]
-    to_scan = SurfaceQuery(scan_vertices, scan_faces).closest(measured).distances
-    to_fit = SurfaceQuery(fit_vertices, fit_faces).closest(scan_vertices).distances
-    return float(to_scan.mean()), float(to_fit.mean())
+    f = np.asarray(fit_faces, np.int64)
+    keep = np.ones(len(fit_vertices), bool) if counted is None else np.asarray(counted, bool)
+    to_scan = SurfaceQuery(scan_vertices, scan_faces).closest(fit_vertices[keep]).distances
+    to_fit = float(SurfaceQuery(fit_vertices, f).closest(scan_vertices).distances.mean())
+    share = np.bincount(f.ravel(), weights=np.repeat(face_areas(fit_vertices, f) / 3.0, 3),
+                        minlength=len(fit_vertices))[keep]
+    by_area = float(share @ to_scan / share.sum()) if share.sum() > 0 else float(to_scan.mean())
+    return (float(to_scan.mean()), to_fit), (by_area, to_fit)
 
 
 def collapsed_fraction(vertices: np.ndarray, faces: np.ndarray, min_area: float = COLLAPSED_AREA_M2) -> float:
@@ -93,10 +106,12 @@ def fit_quality(fit_vertices: np.ndarray, faces: np.ndarray, scan_vertices: np.n
     measured over (see :func:`surface_distances`). ``rest_vertices``: the template itself (for
     stretched edges; without it they are not reported).
     """
-    to_scan, to_fit = surface_distances(fit_vertices, faces, scan_vertices, scan_faces, counted)
+    (to_scan, to_fit), (to_scan_by_area, _) = _surface_distances(fit_vertices, faces, scan_vertices, scan_faces,
+                                                                  counted)
     snapped, most = snapped_fraction(fit_vertices, scan_vertices)
     out = {
         "surface_distance_fit_to_scan_m": to_scan,
+        "surface_distance_fit_to_scan_by_area_m": to_scan_by_area,
         "surface_distance_scan_to_fit_m": to_fit,
         "collapsed_faces": collapsed_fraction(fit_vertices, faces),
         "snapped_vertices": snapped,
