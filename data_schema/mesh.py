@@ -48,6 +48,12 @@ def open_edges(faces: np.ndarray) -> np.ndarray:
     return np.column_stack([key // n, key % n])
 
 
+def vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(n,) each vertex's share of the surface: a third of the area of the faces around it."""
+    f = np.asarray(faces, np.int64)
+    return np.bincount(f.ravel(), weights=np.repeat(triangle_areas(vertices, f) / 3.0, 3), minlength=len(vertices))
+
+
 def handles(faces: np.ndarray) -> int:
     """The genus of a connected surface (its handles: 0 for a body, one more for each loop a surface
     makes, such as two hands grown together): ``(2 - Euler characteristic - boundary loops) / 2``."""
@@ -68,4 +74,4 @@ def handles(faces: np.ndarray) -> int:
     return max(0, (2 - euler - loops) // 2)
 
 
-__all__ = ["face_normals", "triangle_areas", "signed_volume", "open_edges", "handles"]
+__all__ = ["face_normals", "triangle_areas", "vertex_areas", "signed_volume", "open_edges", "handles"]

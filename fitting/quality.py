@@ -20,6 +20,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from data_schema.mesh import triangle_areas as face_areas
+from data_schema.mesh import vertex_areas
 
 from .surface import SurfaceQuery, face_normals
 
@@ -44,20 +45,22 @@ def surface_distances(fit_vertices: np.ndarray, fit_faces: np.ndarray, scan_vert
     the surface rather than of its vertices: the template's face and hands are meshed far more
     densely than its torso, and a plain vertex mean is mostly theirs.
     """
-    return _surface_distances(fit_vertices, fit_faces, scan_vertices, scan_faces, counted)[1 if by_area else 0]
+    to_scan, share, to_fit = _distances(fit_vertices, fit_faces, scan_vertices, scan_faces, counted)
+    return (_area_mean(to_scan, share) if by_area else float(to_scan.mean())), to_fit
 
 
-def _surface_distances(fit_vertices, fit_faces, scan_vertices, scan_faces, counted):
-    """``((fit -> scan, scan -> fit), (fit -> scan by area, scan -> fit))``: one query each way."""
+def _distances(fit_vertices, fit_faces, scan_vertices, scan_faces, counted):
+    """Per counted fitted vertex its distance to the scan and its share of the fitted surface, and the
+    mean scan -> fit distance: one closest-point query each way."""
     fit_vertices = np.asarray(fit_vertices, float)
-    f = np.asarray(fit_faces, np.int64)
     keep = np.ones(len(fit_vertices), bool) if counted is None else np.asarray(counted, bool)
     to_scan = SurfaceQuery(scan_vertices, scan_faces).closest(fit_vertices[keep]).distances
-    to_fit = float(SurfaceQuery(fit_vertices, f).closest(scan_vertices).distances.mean())
-    share = np.bincount(f.ravel(), weights=np.repeat(face_areas(fit_vertices, f) / 3.0, 3),
-                        minlength=len(fit_vertices))[keep]
-    by_area = float(share @ to_scan / share.sum()) if share.sum() > 0 else float(to_scan.mean())
-    return (float(to_scan.mean()), to_fit), (by_area, to_fit)
+    to_fit = float(SurfaceQuery(fit_vertices, fit_faces).closest(scan_vertices).distances.mean())
+    return to_scan, vertex_areas(fit_vertices, fit_faces)[keep], to_fit
+
+
+def _area_mean(values: np.ndarray, share: np.ndarray) -> float:
+    return float(share @ values / share.sum()) if share.sum() > 0 else float(values.mean())
 
 
 def collapsed_fraction(vertices: np.ndarray, faces: np.ndarray, min_area: float = COLLAPSED_AREA_M2) -> float:
@@ -106,12 +109,11 @@ def fit_quality(fit_vertices: np.ndarray, faces: np.ndarray, scan_vertices: np.n
     measured over (see :func:`surface_distances`). ``rest_vertices``: the template itself (for
     stretched edges; without it they are not reported).
     """
-    (to_scan, to_fit), (to_scan_by_area, _) = _surface_distances(fit_vertices, faces, scan_vertices, scan_faces,
-                                                                  counted)
+    to_scan, share, to_fit = _distances(fit_vertices, faces, scan_vertices, scan_faces, counted)
     snapped, most = snapped_fraction(fit_vertices, scan_vertices)
     out = {
-        "surface_distance_fit_to_scan_m": to_scan,
-        "surface_distance_fit_to_scan_by_area_m": to_scan_by_area,
+        "surface_distance_fit_to_scan_m": float(to_scan.mean()),
+        "surface_distance_fit_to_scan_by_area_m": _area_mean(to_scan, share),
         "surface_distance_scan_to_fit_m": to_fit,
         "collapsed_faces": collapsed_fraction(fit_vertices, faces),
         "snapped_vertices": snapped,

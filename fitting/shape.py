@@ -40,11 +40,11 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
+from data_schema.mesh import vertex_areas
 from data_schema.scan import vertex_normals
 
 from ._nlopt import minimize
 from .energies import NORMAL_GATE_DEGREES, deformed_points, relax_beta
-from .quality import face_areas
 from .surface import SurfaceQuery, scan_arrays
 
 log = logging.getLogger(__name__)
@@ -463,7 +463,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
     sv, sf, sn = scan_arrays(scan)
     w_area = 1.0
     if area_weighted:
-        va = np.bincount(f.ravel(), weights=np.repeat(face_areas(pv, f) / 3.0, 3), minlength=len(pv))
+        va = vertex_areas(pv, f)
         w_area = va / va.mean()
     n = len(pv)
     center = pv.mean(axis=0)
