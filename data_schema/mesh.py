@@ -1,5 +1,6 @@
-"""Geometry of triangle meshes shared by the loader, the human check, the geodesics, the surface queries,
-the fit quality, the renderer and the synthetic population.
+"""Geometry of triangle meshes shared by the loader, the human check, the geodesics, the tips' edge graph,
+the surface queries, the dense stage, the fit quality, the tape measurements, the renderer, the synthetic
+population and the template build.
 
 Written with numpy over arrays rather than through :class:`trimesh.Trimesh` (whose
 ``area_faces`` and ``volume`` compute the same) so that callers holding plain arrays need not build
@@ -38,14 +39,43 @@ def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
     return float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0)
 
 
-def open_edges(faces: np.ndarray) -> np.ndarray:
-    """The edges (e, 2) that belong to one face only: the rims of the mesh's holes and cuts."""
+def mesh_edges_with_counts(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The unique undirected edges of a triangle mesh and how many face sides lie on each.
+
+    Parameters
+    ----------
+    faces : (m, 3) int
+        Vertex indices of the triangles.
+
+    Returns
+    -------
+    edges : (e, 2) int64
+        Each edge once, its smaller vertex first; rows in lexicographic order (by the first vertex,
+        then the second), the order of ``np.unique(sorted_pairs, axis=0)``.
+    counts : (e,) int64
+        Face sides on each edge: 1 on an open edge (a rim), 2 inside a manifold surface, more where
+        the surface is non-manifold.
+    """
     f = np.asarray(faces, np.int64)
     e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
     n = int(f.max(initial=0)) + 1
-    key, count = np.unique(e[:, 0] * n + e[:, 1], return_counts=True)  # 1-D keys: faster than rows
-    key = key[count == 1]
-    return np.column_stack([key // n, key % n])
+    # one int64 key per edge, whose sorted order is the rows' lexicographic order: np.unique over
+    # 1-D keys is about 10x faster than over rows (axis=0 sorts them as structured records)
+    key, counts = np.unique(e[:, 0] * n + e[:, 1], return_counts=True)
+    return np.column_stack([key // n, key % n]), counts
+
+
+def mesh_edges(faces: np.ndarray) -> np.ndarray:
+    """The unique undirected edges (e, 2) int64 of triangles ``faces`` (m, 3), each once with its
+    smaller vertex first, rows in lexicographic order (see :func:`mesh_edges_with_counts`)."""
+    return mesh_edges_with_counts(faces)[0]
+
+
+def open_edges(faces: np.ndarray) -> np.ndarray:
+    """The edges (e, 2) int64 that belong to one face only: the rims of the mesh's holes and cuts
+    (in the order of :func:`mesh_edges`)."""
+    e, counts = mesh_edges_with_counts(faces)
+    return e[counts == 1]
 
 
 def vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -62,10 +92,9 @@ def handles(faces: np.ndarray) -> int:
 
     f = np.asarray(faces, np.int64)
     n = int(f.max(initial=0)) + 1
-    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-    n_edges = len(np.unique(e[:, 0] * n + e[:, 1]))
-    euler = len(np.unique(f)) - n_edges + len(f)
-    rim = open_edges(f)
+    e, counts = mesh_edges_with_counts(f)
+    euler = len(np.unique(f)) - len(e) + len(f)
+    rim = e[counts == 1]
     loops = 0
     if len(rim):
         graph = sp.coo_matrix((np.ones(len(rim)), (rim[:, 0], rim[:, 1])), shape=(n, n))
@@ -74,4 +103,5 @@ def handles(faces: np.ndarray) -> int:
     return max(0, (2 - euler - loops) // 2)
 
 
-__all__ = ["face_normals", "triangle_areas", "vertex_areas", "signed_volume", "open_edges", "handles"]
+__all__ = ["face_normals", "triangle_areas", "vertex_areas", "signed_volume", "mesh_edges",
+           "mesh_edges_with_counts", "open_edges", "handles"]

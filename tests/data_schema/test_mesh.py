@@ -1,10 +1,10 @@
-"""Shared mesh geometry: triangle areas and the signed volume, checked against trimesh."""
+"""Shared mesh geometry: triangle areas and the signed volume, checked against trimesh; the edge list."""
 from __future__ import annotations
 
 import numpy as np
 import trimesh
 
-from data_schema.mesh import signed_volume, triangle_areas
+from data_schema.mesh import mesh_edges, mesh_edges_with_counts, open_edges, signed_volume, triangle_areas
 
 
 def test_areas_and_volume_of_a_box_and_a_capsule():
@@ -16,3 +16,25 @@ def test_areas_and_volume_of_a_box_and_a_capsule():
     body = trimesh.creation.capsule(height=1.2, radius=0.2, count=[24, 24])
     assert np.allclose(triangle_areas(body.vertices, body.faces), body.area_faces)
     assert np.isclose(signed_volume(body.vertices, body.faces), body.volume, rtol=1e-9)
+
+
+def test_two_triangles_share_one_edge():
+    # a square cut along its diagonal 1-2; the second face wound the other way round the shared edge
+    faces = np.array([[0, 1, 2], [2, 1, 3]])
+    edges, counts = mesh_edges_with_counts(faces)
+    np.testing.assert_array_equal(edges, [[0, 1], [0, 2], [1, 2], [1, 3], [2, 3]])
+    np.testing.assert_array_equal(counts, [1, 1, 2, 1, 1])
+    assert edges.dtype == np.int64
+    np.testing.assert_array_equal(mesh_edges(faces), edges)
+    np.testing.assert_array_equal(open_edges(faces), [[0, 1], [0, 2], [1, 3], [2, 3]])
+
+
+def test_edges_of_a_closed_mesh():
+    sphere = trimesh.creation.icosphere(subdivisions=3)
+    edges, counts = mesh_edges_with_counts(sphere.faces)
+    assert len(sphere.vertices) - len(edges) + len(sphere.faces) == 2   # Euler characteristic of a sphere
+    assert (counts == 2).all() and len(open_edges(sphere.faces)) == 0
+    # the same edges as trimesh's, in the rows' lexicographic order
+    want = np.unique(np.sort(sphere.edges_unique, axis=1), axis=0)
+    np.testing.assert_array_equal(edges, want)
+    assert mesh_edges(np.zeros((0, 3), np.int64)).shape == (0, 2)
