@@ -20,7 +20,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from data_schema.mesh import triangle_areas as face_areas
-from data_schema.mesh import vertex_areas
+from data_schema.mesh import mesh_edges, vertex_areas
 
 from .surface import SurfaceQuery, face_normals
 
@@ -81,8 +81,7 @@ def stretched_fraction(vertices: np.ndarray, rest_vertices: np.ndarray, faces: n
                        ratio: float = STRETCH_RATIO) -> float:
     """Fraction of the mesh's edges longer than ``ratio`` times their length in ``rest_vertices`` (the
     template), both relative to the median length ratio of all edges."""
-    f = np.asarray(faces, np.int64)
-    e = np.unique(np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1), axis=0)
+    e = mesh_edges(faces)
     v, r = np.asarray(vertices, float), np.asarray(rest_vertices, float)
     rest = np.linalg.norm(r[e[:, 0]] - r[e[:, 1]], axis=1)
     used = rest > 0

@@ -40,7 +40,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
-from data_schema.mesh import vertex_areas
+from data_schema.mesh import mesh_edges, vertex_areas  # mesh_edges re-exported: part of this module's API
 from data_schema.scan import vertex_normals
 
 from ._nlopt import minimize
@@ -63,14 +63,6 @@ class ShapeFit:
     timings: dict
     center: np.ndarray        # (3,) centroid used for the local coordinates
     length_unit: float
-
-
-def mesh_edges(faces: np.ndarray) -> np.ndarray:
-    """Unique undirected edges (e, 2) of a triangle mesh."""
-    f = np.asarray(faces, dtype=np.int64)
-    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    e = np.sort(e, axis=1)
-    return np.unique(e, axis=0)
 
 
 def _laplacian(n: int, edges: np.ndarray) -> sp.csr_matrix:

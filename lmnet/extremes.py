@@ -37,6 +37,7 @@ from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from data_schema.landmarks import LANDMARK_INDEX
+from data_schema.mesh import mesh_edges
 
 #: Geodesic search radius (m) around each predicted tip landmark. Hand: a little over a hand's
 #: length (wrist to fingertip is 17-20 cm on adults), so a prediction on the wrist or the back of
@@ -116,13 +117,8 @@ def edge_graph(vertices: np.ndarray, faces: np.ndarray) -> csr_matrix:
     faces : (m, 3) int
     """
     v = np.asarray(vertices, float)
-    f = np.asarray(faces, np.int64)
-    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-    # unique edges through one int64 key per edge: np.unique(axis=0) sorts rows as structured
-    # records, 10x slower (0.6 s on a 100k-vertex scan)
+    e = mesh_edges(faces)
     n = len(v)
-    key = np.unique(e[:, 0] * n + e[:, 1])
-    e = np.stack([key // n, key % n], axis=1)
     w = np.linalg.norm(v[e[:, 0]] - v[e[:, 1]], axis=1)
     # zero-length edges (duplicate vertices) would be read as "no edge" by csgraph: keep them tiny
     w = np.maximum(w, 1e-12)

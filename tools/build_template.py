@@ -97,6 +97,7 @@ if str(REPO) not in sys.path:
 
 from data_schema import skeleton as sk  # noqa: E402
 from data_schema.landmarks import LANDMARK_NAMES, MIRROR_PERMUTATION  # noqa: E402
+from data_schema.mesh import mesh_edges_with_counts  # noqa: E402
 from data_schema.template import Template, save_template  # noqa: E402
 
 log = logging.getLogger("build_template")
@@ -225,8 +226,7 @@ def check_closed(vertices: np.ndarray, faces: np.ndarray) -> dict:
 
     m = trimesh.Trimesh(vertices, faces, process=False)
     n_comp = int(trimesh.graph.connected_components(m.face_adjacency, nodes=np.arange(len(faces))).__len__())
-    edges = np.sort(m.edges, axis=1)
-    _, counts = np.unique(edges, axis=0, return_counts=True)
+    _, counts = mesh_edges_with_counts(faces)
     rep = {
         "watertight": bool(m.is_watertight),
         "winding_consistent": bool(m.is_winding_consistent),

@@ -18,6 +18,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError
 
+from data_schema.mesh import mesh_edges
+
 #: Fewest cut segments a loop needs to be measured (a lone grazed triangle is no loop).
 MIN_LOOP_SEGMENTS = 6
 
@@ -161,10 +163,8 @@ def crossing_points(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray,
     so the same material points can be found on any mesh of the same topology.
     """
     v = np.asarray(vertices, float)
-    f = np.asarray(faces, np.int64)
     d = (v - origin) @ normal
-    edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-    edges = np.unique(edges, axis=0)
+    edges = mesh_edges(faces)
     da, db = d[edges[:, 0]], d[edges[:, 1]]
     cross = (da * db < 0) | ((da == 0) != (db == 0))
     a, b = edges[cross, 0], edges[cross, 1]
