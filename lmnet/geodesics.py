@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from data_schema.mesh import triangle_areas
+from data_schema.mesh import vertex_areas
 
 log = logging.getLogger(__name__)
 
@@ -38,16 +38,6 @@ class WorkingMesh:
     to_scan: np.ndarray
     vertex_area: np.ndarray
     area: float
-
-
-def vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """One third of the area of the faces around each vertex."""
-    v, f = vertices, faces
-    a = triangle_areas(v, f)
-    out = np.zeros(len(v))
-    for k in range(3):
-        np.add.at(out, f[:, k], a / 3.0)
-    return out
 
 
 def working_mesh(vertices: np.ndarray, faces: np.ndarray, max_vertices: int = 15000) -> WorkingMesh:

@@ -46,8 +46,8 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from data_schema.landmarks import LANDMARK_INDEX
+from data_schema.mesh import vertex_areas
 
-from .geodesics import vertex_areas
 from .orientation import body_frame
 
 #: Expected edge-path (Dijkstra) distance from the middle-finger tip to the lateral elbow, as a
