@@ -84,6 +84,53 @@ def vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.bincount(f.ravel(), weights=np.repeat(triangle_areas(vertices, f) / 3.0, 3), minlength=len(vertices))
 
 
+def mesh_components(faces: np.ndarray, n_vertices: int | None = None) -> tuple[int, np.ndarray]:
+    """The connected pieces of a triangle mesh, as a label on each vertex.
+
+    Two vertices are in one component when a chain of faces joins them, each face sharing at least
+    one vertex with the next: faces that touch at a single vertex are joined (trimesh's
+    ``face_adjacency`` joins faces through shared edges only).
+
+    Parameters
+    ----------
+    faces : (m, 3) int
+        Vertex indices of the triangles.
+    n_vertices : int, optional
+        How many vertices the mesh has (``len(vertices)``); at least one more than the largest index
+        in ``faces``. Default: exactly that, so trailing vertices no face uses get no label.
+
+    Returns
+    -------
+    n_components : int
+        How many components, counting each vertex no face uses as a component of its own.
+    labels : (n_vertices,) int32
+        Each vertex's component, 0 to ``n_components - 1``, numbered in the order of each component's
+        smallest vertex index (vertex 0 is in component 0). A vertex that no face uses is alone in its
+        component, which has no faces (callers that weigh components by area or face count see it
+        weigh nothing). A face's component is that of any of its vertices: ``labels[faces[:, 0]]``.
+
+    Raises
+    ------
+    ValueError
+        When ``n_vertices`` is smaller than the faces' largest index plus one.
+    """
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    f = np.asarray(faces, np.int64)
+    used = int(f.max(initial=-1)) + 1
+    n = used if n_vertices is None else int(n_vertices)
+    if n < used:
+        raise ValueError(f"faces use vertex {used - 1} but the mesh has {n} vertices")
+    # two sides of each face join its three corners; duplicate sides are merged by csgraph, so the
+    # unique edge list (mesh_edges, a sort) would cost more and change nothing
+    rows = np.concatenate([f[:, 0], f[:, 1]])
+    cols = np.concatenate([f[:, 1], f[:, 2]])
+    graph = sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+    n_components, labels = connected_components(graph, directed=False)
+    return int(n_components), labels
+
+
 def handles(faces: np.ndarray) -> int:
     """The genus of a connected surface (its handles: 0 for a body, one more for each loop a surface
     makes, such as two hands grown together): ``(2 - Euler characteristic - boundary loops) / 2``."""
@@ -104,4 +151,4 @@ def handles(faces: np.ndarray) -> int:
 
 
 __all__ = ["face_normals", "triangle_areas", "vertex_areas", "signed_volume", "mesh_edges",
-           "mesh_edges_with_counts", "open_edges", "handles"]
+           "mesh_edges_with_counts", "mesh_components", "open_edges", "handles"]
