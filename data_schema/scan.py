@@ -18,7 +18,7 @@ from scipy.spatial import cKDTree
 
 from .errors import (CorruptFileError, EmptyMeshError, InputError, MissingFileError, NonFiniteError,
                      PointCloudError, UnitsError, UnsupportedFormatError)
-from .mesh import face_normals, handles, open_edges, signed_volume, triangle_areas
+from .mesh import face_normals, handles, mesh_components, open_edges, signed_volume, triangle_areas
 from .single_view import ONE_SIDED_SHARE, complete_single_view, one_sidedness
 from .units import HUMAN_EXTENT_M, UNIT_SCALE, detect_units, normalize_units
 
@@ -449,14 +449,8 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
     if loose > MAX_LOOSE_VERTEX_SHARE and nearest_point is None:  # trimmed reconstructions leave some
         report.append(f"warning: {100 * loose:.0f}% of the vertices are in no face: the file may be truncated")
     # Connected components (through shared vertices): keep the largest by area, report debris.
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import connected_components
-
     n = len(v)
-    rows = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
-    cols = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
-    adj = sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
-    ncomp, label = connected_components(adj, directed=False)
+    ncomp, label = mesh_components(f, n)
     face_label = label[f[:, 0]]
     area = triangle_areas(v, f)
     used_labels = np.unique(face_label)
