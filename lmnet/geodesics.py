@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from data_schema.mesh import vertex_areas
+from data_schema.mesh import mesh_components, vertex_areas
 
 log = logging.getLogger(__name__)
 
@@ -74,14 +74,8 @@ def working_mesh(vertices: np.ndarray, faces: np.ndarray, max_vertices: int = 15
 
 
 def _largest_component(v: np.ndarray, f: np.ndarray):
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import connected_components
-
     n = len(v)
-    rows = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
-    cols = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
-    ncomp, label = connected_components(sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n)),
-                                        directed=False)
+    ncomp, label = mesh_components(f, n)
     used = np.zeros(n, bool)
     used[f.ravel()] = True
     if ncomp == 1 and used.all():
