@@ -30,7 +30,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from data_schema import skeleton as sk
-from data_schema.mesh import triangle_areas
+from data_schema.mesh import mesh_components, triangle_areas
 from data_schema.scan import vertex_normals
 
 from .geometry import MeshProjector
@@ -127,13 +127,7 @@ def _mesh_set(v: np.ndarray, f: np.ndarray, normals: np.ndarray | None = None):
 
 def _largest_components(v: np.ndarray, f: np.ndarray, min_fraction: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
     """Drop connected components with fewer than ``min_fraction`` of the faces; reindex."""
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import connected_components
-
-    n = len(v)
-    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]]])
-    g = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
-    _, lab = connected_components(g, directed=False)
+    _, lab = mesh_components(f, len(v))
     face_lab = lab[f[:, 0]]
     counts = np.bincount(face_lab)
     keep = counts[face_lab] >= min_fraction * len(f)
