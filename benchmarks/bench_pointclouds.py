@@ -32,10 +32,13 @@ Usage::
     python benchmarks/bench_pointclouds.py --subjects 0,1,2,3,4 --poses 1 --json out.json
     python benchmarks/bench_pointclouds.py --poses 7 --variants feet --option trim_rims=true
     python benchmarks/bench_pointclouds.py --subjects 0,1,2,3,4 --poses 0,1,2,3,4,5,6,7,8,9 --fits runs/
+    python benchmarks/bench_pointclouds.py --poses 0,1,2,3,4,5,6,7,8,9 --variants mesh,points --fits runs/ --reference mesh
 
 ``--fits DIR`` keeps every finished scan's fit (``DIR/VARIANT/NAME.npz``) and takes it from there on the
 next run: a long run that is stopped loses nothing, and runs over other poses (one process per core)
-write into the same folder; a last run over all poses then summarises them together.
+write into the same folder; a last run over all poses then summarises them together. ``--reference
+mesh`` also measures each scan against the other subjects' ``mesh`` fits in that folder (per scan
+``reference_mean_cm`` / ``reference_success``), so that one failed scan does not fail its partners.
 """
 from __future__ import annotations
 
@@ -55,6 +58,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_fitting import shared_data  # noqa: E402
 
 N_GT = 6890
+#: A scan succeeds when its mean error against its partners is under this (and it is not mirrored).
+SUCCESS_M = 0.05
 NOISE_M = 0.001
 DROP = 0.2
 VARIANTS = ("mesh", "points", "noisy", "rotated")
@@ -205,6 +210,27 @@ def make_input(variant: str, mesh_path: Path, folder: Path, seed: int, lm: np.nd
     return out, ids
 
 
+def reference_errors(folder: Path, fits: dict, alive: dict, gts: dict, faces: np.ndarray) -> dict:
+    """Each scan's mean correspondence error (m) against the other subjects' fits in its pose that
+    ``folder`` (a variant's ``--fits`` folder) holds: ``{(subject, pose): error}``."""
+    from bodycorr.evaluation import pair_correspondence_error
+
+    out = {}
+    for a in fits:
+        errors = []
+        for b in gts:
+            kept = folder / f"tr_reg_{10 * b[0] + b[1]:03d}.npz"
+            if b[1] != a[1] or b[0] == a[0] or not kept.exists():
+                continue
+            with np.load(kept) as z:
+                ref, ref_alive = z["fitted"], z["alive"]
+            both = alive[a] & ref_alive
+            errors.append(pair_correspondence_error(fits[a], ref, faces, gts[a][both], gts[b][both]).mean())
+        if errors:
+            out[a] = float(np.mean(errors))
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--subjects", default="0,1,2,3,4")
@@ -213,6 +239,9 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path)
     ap.add_argument("--fits", type=Path, metavar="DIR",
                     help="keep each finished scan's fit here and reuse it on the next run (see above)")
+    ap.add_argument("--reference", metavar="VARIANT",
+                    help="also measure each scan against the other subjects' fits of VARIANT in its pose (e.g. "
+                         "mesh), taken from --fits: one failure then does not count against its partners")
     ap.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                     help="a PipelineOptions field, as bodycorr correspond's --option (e.g. trim_rims=true)")
     args = ap.parse_args(argv)
@@ -236,6 +265,8 @@ def main(argv=None) -> int:
     regions = {k: region_mask(k, np.asarray(ref.vertices, float), np.asarray(ref.faces), lm_ids)
                for k in REGION_SEEDS}
     options = PipelineOptions(**parse_options(args.option))
+    if args.reference and not args.fits:
+        ap.error("--reference needs --fits (the reference variant's fits are read from there)")
     out = {"scans": {}, "summary": {}, "options": args.option}
     with tempfile.TemporaryDirectory() as tmp:
         for variant in args.variants.split(","):
@@ -287,15 +318,24 @@ def main(argv=None) -> int:
                 all_e.append(e)
                 by_pose.setdefault(a[1], []).append(e)
             e = np.concatenate(all_e)
+            against = reference_errors(args.fits / args.reference, fits, alive, gts, template.faces) \
+                if args.reference else {}
             for key, row in rows.items():
                 row["pair_mean_cm"] = 100 * float(np.mean(pair_means[key]))
-                row["success"] = bool(not row["mirrored"] and row["pair_mean_cm"] < 5.0)
+                row["success"] = bool(not row["mirrored"] and row["pair_mean_cm"] < 100 * SUCCESS_M)
+                if key in against:
+                    row["reference_mean_cm"] = 100 * against[key]
+                    row["reference_success"] = bool(not row["mirrored"] and against[key] < SUCCESS_M)
                 out["scans"][f"{row['scan']}:{variant}"] = row
             out["summary"][variant] = {
                 "inter_mean_cm": 100 * float(e.mean()), "under_5cm": float(np.mean(e < 0.05)),
                 "under_10cm": float(np.mean(e < 0.10)), "ordered_pairs": len(all_e),
                 "success": float(np.mean([r["success"] for r in rows.values()])), "scans": len(rows),
                 "cpu_s_mean": float(np.mean([r["cpu_s"] for r in rows.values()])),
+                **({"reference": args.reference,
+                    "reference_mean_cm": 100 * float(np.mean(list(against.values()))),
+                    "reference_success": float(np.mean([r["reference_success"] for r in rows.values()
+                                                        if "reference_success" in r]))} if against else {}),
                 "by_pose": {str(p): {"inter_mean_cm": 100 * float(np.concatenate(es).mean()),
                                      "errors": int(sum(len(x) for x in es)),
                                      "success": float(np.mean([r["success"] for k, r in rows.items() if k[1] == p]))}

@@ -5,7 +5,10 @@ geometric step: normals estimated from the ``NORMAL_NEIGHBOURS`` nearest points 
 consistently (when the file has none), screened Poisson reconstruction, and its output trimmed where
 Poisson closes the surface far from any input point (open soles, the top of the head, missing parts):
 faces with a corner farther than ``TRIM_SPACINGS`` times the points' median spacing from the nearest
-input point are dropped. The loader (:mod:`data_schema.scan`) then validates the result like any mesh.
+input point are dropped. Where body parts touch (a foot against a knee, hands together) Poisson joins
+their points into one surface, which changes the body's geodesics and pulls the fit across the gap;
+:func:`separate_contacts` cuts the surface there and closes each side on its own. The loader
+(:mod:`data_schema.scan`) then validates the result like any mesh.
 """
 from __future__ import annotations
 
@@ -33,6 +36,29 @@ ON_SURFACE_PERCENTILE = 90
 MIN_THICKNESS = 0.01
 #: Fewer points than this cannot describe a body.
 MIN_POINTS = 100
+#: Contacts are measured in Poisson cells (the largest extent over 2^``POISSON_DEPTH``: 7 mm on a 1.8 m
+#: body), the resolution at which the surface can tell two parts apart (FAUST's 10k points are 1.6
+#: cells apart).
+#: An input point farther than this many cells from the Poisson surface lies inside it: where two body
+#: parts touch, Poisson closes one surface around both and the points of the touching sides end up
+#: within it (FAUST's 10k points: half of them within 0.1 cells, 99% within 0.8).
+CONTACT_OFF_CELLS = 0.65
+#: Such points within this many cells of each other form one contact ...
+CONTACT_LINK_CELLS = 3.3
+#: ... which counts when it spans at least this many cells: a foot against a knee, an arm against the
+#: body, hands together (FAUST: 55-170 mm), not the ears and fingertips Poisson smooths over (15-47 mm).
+#: Fingers held together count too (70-90 mm, FAUST pose 9), and cutting them costs their tips' landmarks
+#: up to 10 cm: the price of the foot and knee cut apart (benchmarks/RESULTS.md, "touching parts").
+CONTACT_MIN_EXTENT_CELLS = 7.0
+#: Reconstructed vertices within this many cells of a contact's points are cut away, the first radius
+#: that leaves the body in one piece: the wider cuts the crease that joins the two parts around the
+#: contact (half of it left the foot joined to the knee on FAUST pose 7), the narrower ones keep a thin
+#: part from being cut off with the contact; a contact that every radius cuts a part off is left joined.
+CONTACT_CUT_CELLS = (3.3, 2.0, 1.3)
+#: A cut leaves the body in one piece when no more than this share of its faces come apart from it.
+MAX_DETACHED_SHARE = 0.002
+#: Largest hole (in border edges) closed after the cut: any the cut makes (Poisson's surface is closed).
+MAX_CLOSED_HOLE_EDGES = 100_000
 
 
 @dataclass(frozen=True)
@@ -126,11 +152,15 @@ def reconstruct_surface(points: np.ndarray, normals: np.ndarray | None = None) -
                              f"{100 * MAX_OFF_SURFACE:g}%)")
     except pymeshlab.PyMeshLabException as e:  # e.g. points all on one line: nothing to orient or solve
         raise ValueError(f"pymeshlab could not reconstruct it ({e})") from None
+    spacing = float(np.median(cKDTree(unique).query(unique, k=2)[0][:, 1]))
     mesh = ms.mesh(1)
     v = np.asarray(mesh.vertex_matrix(), dtype=np.float64)
     f = np.asarray(mesh.face_matrix(), dtype=np.int64)
+    cell = extent / 2 ** POISSON_DEPTH
+    v, f, contact_note = separate_contacts(v, f, unique, ms.mesh(0).vertex_scalar_array(), cell)
+    if contact_note:
+        notes.append(contact_note)
     tree = cKDTree(p)
-    spacing = float(np.median(cKDTree(unique).query(unique, k=2)[0][:, 1]))
     dist, nearest = tree.query(v)
     limit = TRIM_SPACINGS * spacing
     far = dist > limit
@@ -146,4 +176,111 @@ def reconstruct_surface(points: np.ndarray, normals: np.ndarray | None = None) -
     return Reconstruction(vertices=v, faces=f, nearest_point=keep[nearest].astype(np.int64), notes=tuple(notes))
 
 
-__all__ = ["Reconstruction", "reconstruct_surface", "TRIM_SPACINGS", "POISSON_DEPTH"]
+def contact_points(points: np.ndarray, distances: np.ndarray, cell: float) -> list[np.ndarray]:
+    """The points that lie inside the surface reconstructed from them where parts touch, by contact.
+
+    Parameters
+    ----------
+    points : (k, 3) float.
+    distances : (k,) float, each point's distance to the reconstructed surface.
+    cell : the reconstruction's resolution (Poisson cell size), in the points' units.
+
+    Returns
+    -------
+    list of (c,) int64 indices into ``points``, one array per contact, the widest first: the points
+    over ``CONTACT_OFF_CELLS`` from the surface, in groups (linked within ``CONTACT_LINK_CELLS``)
+    spanning at least ``CONTACT_MIN_EXTENT_CELLS``.
+    """
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    inside = np.flatnonzero(np.asarray(distances) > CONTACT_OFF_CELLS * cell)
+    if len(inside) < 2:
+        return []
+    q = points[inside]
+    pairs = cKDTree(q).query_pairs(CONTACT_LINK_CELLS * cell, output_type="ndarray")
+    graph = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(q), len(q)))
+    n, label = connected_components(graph, directed=False)
+    lo = np.full((n, 3), np.inf)
+    hi = np.full((n, 3), -np.inf)
+    np.minimum.at(lo, label, q)
+    np.maximum.at(hi, label, q)
+    extent = np.max(hi - lo, axis=1)
+    wide = [k for k in np.argsort(-extent, kind="stable") if extent[k] >= CONTACT_MIN_EXTENT_CELLS * cell]
+    return [inside[label == k].astype(np.int64) for k in wide]
+
+
+def _closed(vertices: np.ndarray, faces: np.ndarray):
+    """``faces`` of ``vertices`` with every hole closed by pymeshlab: (vertices, faces), or None."""
+    import pymeshlab
+
+    try:
+        ms = pymeshlab.MeshSet()
+        ms.add_mesh(pymeshlab.Mesh(vertex_matrix=vertices, face_matrix=faces))
+        ms.meshing_remove_unreferenced_vertices()
+        # the cut can leave vertices where two border loops touch, which hole filling cannot follow
+        ms.meshing_repair_non_manifold_vertices()
+        # refined: the closing surface gets vertices at the mesh's spacing, for the fit to follow
+        ms.meshing_close_holes(maxholesize=MAX_CLOSED_HOLE_EDGES, refinehole=True)
+    except pymeshlab.PyMeshLabException:
+        return None
+    out = ms.current_mesh()
+    return np.asarray(out.vertex_matrix(), dtype=np.float64), np.asarray(out.face_matrix(), dtype=np.int64)
+
+
+def _largest_piece(faces: np.ndarray, n_vertices: int) -> int:
+    """Faces in the largest connected piece of ``faces``."""
+    from .mesh import mesh_components
+
+    if len(faces) == 0:
+        return 0
+    _, label = mesh_components(faces, n_vertices)
+    return int(np.bincount(label[faces[:, 0]]).max())
+
+
+def separate_contacts(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray, distances: np.ndarray,
+                      cell: float) -> tuple[np.ndarray, np.ndarray, str]:
+    """Cut a closed reconstruction apart where body parts touch and close each side on its own.
+
+    Touching parts' points lie inside the surface Poisson closes around both (:func:`contact_points`);
+    around each contact the faces within ``CONTACT_CUT_CELLS`` of them, the crease that joins the parts
+    among them, are removed (the widest radius that cuts no part off the body) and every hole this
+    leaves is closed by pymeshlab, so that parts the cut separated become closed surfaces of their own
+    again (a cut that did not separate them is closed as it was).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float, faces : (m, 3) int: the closed reconstruction.
+    points : (k, 3) float: the input points; distances : (k,) their distances to the reconstruction.
+    cell : the reconstruction's resolution (Poisson cell size), in the points' units.
+
+    Returns
+    -------
+    (vertices, faces, note): the separated surface and one sentence for the repair list, or the input
+    and "" when no contact was cut or pymeshlab could not close the holes.
+    """
+    from scipy.spatial import cKDTree
+
+    cut = np.zeros(len(faces), bool)
+    n_cut = 0
+    body = _largest_piece(faces, len(vertices))  # Poisson leaves small bubbles apart from the body
+    for contact in contact_points(points, distances, cell):
+        distance = cKDTree(points[contact]).query(vertices, distance_upper_bound=max(CONTACT_CUT_CELLS) * cell)[0]
+        for radius in CONTACT_CUT_CELLS:
+            trial = cut | np.any((distance < radius * cell)[faces], axis=1)
+            # in one piece: the body loses the faces cut and no more than a sliver with them
+            if _largest_piece(faces[~trial], len(vertices)) >= (1.0 - MAX_DETACHED_SHARE) * (body - trial.sum()):
+                cut, n_cut = trial, n_cut + 1
+                break
+    closed = _closed(vertices, faces[~cut]) if n_cut else None
+    if closed is None:
+        return vertices, faces, ""
+    note = (f"the surface was cut apart where body parts touch ({n_cut} contacts, whose points lay inside it): "
+            f"{int(cut.sum())} faces were removed and the holes closed, so that the touching parts are "
+            "surfaces of their own")
+    return closed[0], closed[1], note
+
+
+__all__ = ["Reconstruction", "reconstruct_surface", "separate_contacts", "contact_points", "TRIM_SPACINGS",
+           "POISSON_DEPTH"]

@@ -158,3 +158,34 @@ def test_a_point_cloud_whose_touching_parts_were_joined_is_warned_about(body, sh
         trimesh.PointCloud(mesh.vertices).export(path)
         scan = load_scan(path)
         assert any("handles: where body parts touch" in r for r in scan.report) == warned, scan.report
+
+
+def test_touching_parts_of_a_point_cloud_are_cut_apart(shared_data, tmp_path, monkeypatch):
+    # FAUST tr_reg_047: the left foot against the right knee. Screened Poisson closes one surface
+    # around both, so along it the heel is 0.86 m from the knee instead of the mesh's 1.14 (through
+    # the crotch); separate_contacts cuts the two apart again (1.12 m).
+    import json
+
+    import potpourri3d as pp3d
+    from scipy.spatial import cKDTree
+
+    from data_schema import reconstruct
+
+    mesh = trimesh.load(shared_data / "faust_dev" / "remeshed_10k" / "tr_reg_047.ply", process=False)
+    ids = json.loads((shared_data / "faust_dev" / "landmarks.json").read_text())["vertex_ids"]
+    heel, knee = mesh.vertices[ids["l_heel"]], mesh.vertices[ids["r_knee"]]
+
+    def heel_to_knee(vertices, faces):
+        near = cKDTree(vertices).query([heel, knee])[1]
+        return pp3d.MeshHeatMethodDistanceSolver(vertices, faces).compute_distance(near[0])[near[1]]
+
+    on_mesh = heel_to_knee(mesh.vertices, mesh.faces)
+    path = tmp_path / "cloud.ply"
+    trimesh.PointCloud(mesh.vertices).export(path)
+    separated = load_scan(path)
+    assert any("cut apart where body parts touch" in r for r in separated.report), separated.report
+    assert heel_to_knee(separated.vertices, separated.faces) > 0.9 * on_mesh
+    # the premise: without the cut the surface joins them
+    monkeypatch.setattr(reconstruct, "separate_contacts", lambda v, f, *rest: (v, f, ""))
+    fused = load_scan(path)
+    assert heel_to_knee(fused.vertices, fused.faces) < 0.8 * on_mesh
