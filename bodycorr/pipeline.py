@@ -52,7 +52,8 @@ SCORE_MARGIN = 300.0
 #: A fit with more than this share of its edges stretched 3 times (``fitting.quality.stretched_fraction``)
 #: is flagged as torn: whole FAUST meshes 0.1-0.6%, the 70 SCAPE meshes 0.2-1.3%; the wrong fits of FAUST
 #: point clouds (body parts that touch joined) 0.5-5.7%, 9 of the 18 over this bound (benchmarks/RESULTS.md,
-#: "Scans as they come": with the reconstruction's handles, 16 of the 18 flagged and 6 of the 82 right ones).
+#: "Scans as they come"; with the reconstruction's handles and the contacts cut apart, 14 of the 15 wrong
+#: results are flagged and 19 of the 85 right ones: "touching parts").
 STRETCH_FLAG = 0.017
 
 #: The posture fit that screens every landmark option (keyword arguments of ``fitting.fit_posture``): a

@@ -248,10 +248,11 @@ MIN_SURFACE_SHARE = 2e-5
 #: A second component above this share of the body's area is reported (it may be a second body).
 SECOND_BODY_SHARE = 0.25
 #: A point cloud's reconstruction with at least this many handles (``data_schema.mesh.handles``: 0 for
-#: a body) has joined body parts that touch, and its result is flagged: on FAUST's point clouds, 13 of
-#: the 18 wrong results (of 100) had 10 or more, 4 of the 82 right ones (benchmarks/RESULTS.md, "Scans
-#: as they come").
-MAX_RECONSTRUCTED_HANDLES = 10
+#: a body) has joined body parts that touch, and its result is flagged: on FAUST's 100 point clouds (with
+#: the contacts cut apart, :func:`data_schema.reconstruct.separate_contacts`) the wrong results had 1-13,
+#: 12 of the 15 at least 6, the right ones 0-10, 11 of the 85 at least 6; with the torn-fit flag 14 of the
+#: 15 wrong results are flagged, 19 of the 85 right ones (benchmarks/RESULTS.md, "touching parts").
+MAX_RECONSTRUCTED_HANDLES = 6
 #: A single view whose removed components hold more than this share of its area has lost a body part
 #: (a camera in front of FAUST bodies: the head cut off by the chin's shadow, 8% of the area; the
 #: specks of a whole scan: under 0.3%).
