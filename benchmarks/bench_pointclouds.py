@@ -32,7 +32,8 @@ Usage::
     python benchmarks/bench_pointclouds.py --subjects 0,1,2,3,4 --poses 1 --json out.json
     python benchmarks/bench_pointclouds.py --poses 7 --variants feet --option trim_rims=true
     python benchmarks/bench_pointclouds.py --subjects 0,1,2,3,4 --poses 0,1,2,3,4,5,6,7,8,9 --fits runs/
-    python benchmarks/bench_pointclouds.py --poses 0,1,2,3,4,5,6,7,8,9 --variants mesh,points --fits runs/ --reference mesh
+    python benchmarks/bench_pointclouds.py --poses 0,1,2,3,4,5,6,7,8,9 --variants mesh,points --fits runs/ \
+        --reference mesh
 
 ``--fits DIR`` keeps every finished scan's fit (``DIR/VARIANT/NAME.npz``) and takes it from there on the
 next run: a long run that is stopped loses nothing, and runs over other poses (one process per core)
