@@ -216,17 +216,17 @@ def reference_errors(folder: Path, fits: dict, alive: dict, gts: dict, faces: np
     ``folder`` (a variant's ``--fits`` folder) holds: ``{(subject, pose): error}``."""
     from bodycorr.evaluation import pair_correspondence_error
 
+    refs = {}  # each reference fit read once: it is the partner of four scans
+    for key in gts:
+        kept = folder / f"tr_reg_{10 * key[0] + key[1]:03d}.npz"
+        if kept.exists():
+            with np.load(kept) as z:
+                refs[key] = (z["fitted"], z["alive"])
     out = {}
     for a in fits:
-        errors = []
-        for b in gts:
-            kept = folder / f"tr_reg_{10 * b[0] + b[1]:03d}.npz"
-            if b[1] != a[1] or b[0] == a[0] or not kept.exists():
-                continue
-            with np.load(kept) as z:
-                ref, ref_alive = z["fitted"], z["alive"]
-            both = alive[a] & ref_alive
-            errors.append(pair_correspondence_error(fits[a], ref, faces, gts[a][both], gts[b][both]).mean())
+        errors = [pair_correspondence_error(fits[a], ref, faces, gts[a][alive[a] & ref_alive],
+                                            gts[b][alive[a] & ref_alive]).mean()
+                  for b, (ref, ref_alive) in refs.items() if b[1] == a[1] and b[0] != a[0]]
         if errors:
             out[a] = float(np.mean(errors))
     return out
