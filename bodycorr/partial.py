@@ -20,7 +20,10 @@ the shape space; its silhouette is no cut, so no landmark is missing at it (:fun
 
 A standing leg whose foot is cut off is fitted with its knee and heel where the template's proportions
 put them from the crotch and the cut (:func:`cut_leg_targets`, ``PipelineOptions.cut_legs``): the model
-puts such a knee 6-10 cm up the thigh and the heel on the stump.
+puts such a knee 6-10 cm up the thigh and the heel on the stump. An arm without its hand is fitted with
+its elbow at the other upper arm's length from the shoulder and no hand target (:func:`cut_arm_targets`,
+``PipelineOptions.cut_arms``): the model puts that hand on the stump, and the fit folded the forearm back
+onto the upper arm to reach it.
 """
 from __future__ import annotations
 
@@ -234,6 +237,98 @@ def cut_leg_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: li
     return targets, factor
 
 
+#: The arms: (shoulder, elbow, hand) landmark names per side, and the other side's.
+ARMS = (("r_shoulder", "r_elbow", "r_hand"), ("l_shoulder", "l_elbow", "l_hand"))
+
+
+def cut_arm_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: list, template
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fit targets for a scan whose forearm or hand is cut off: the elbow of each arm without its hand
+    put at the upper arm's length from the shoulder, the missing hand left out, and the template's part
+    of the arm beyond the stump marked as without data.
+
+    The landmark model puts the hand of such an arm on the stump's end and the elbow up the upper arm
+    (FAUST, the arm cut just below the elbow: the elbow 7-9 cm short of the shoulder-to-elbow length).
+    Fitted there, the posture folds the template's forearm back so that its hand meets the stump, and
+    the dense stage lays the folded forearm onto the upper arm (the arm 40% short, the correspondence
+    near the elbow 29 cm off). And with the hand left free, the nearest scan points still draw the
+    template's forearm onto the upper arm or the trunk, the upper arm lifted into the air to let it
+    lie there. So the elbow slides along the line from the shoulder through it to the length of the
+    other arm's upper arm (its shoulder and elbow predicted on a whole limb; without them, the
+    template's length scaled by the head-to-crotch distance); the hand gets no target; and the template
+    vertices of the forearm (largest skinning weight) farther from the elbow landmark than the stump
+    reaches (elbow target to the centre of the large rim nearest the predicted hand, scaled to the
+    template by the upper arm's length) have no data: the fits neither pull them nor let scan points
+    pull them, so the forearm goes where the skeleton's regulariser puts it. An arm is handled only
+    when its hand is missing and its shoulder and elbow are not.
+
+    Parameters
+    ----------
+    points : (14, 3) the option's landmarks to fit, meters.
+    missing : names of its missing landmarks (:func:`missing_landmarks`).
+    vertices : (n, 3) the scan's vertices, meters.
+    loops : the scan's :func:`rims`.
+    template : the template (rest landmarks, skinning weights).
+
+    Returns
+    -------
+    targets : (14, 3) a copy of ``points``, the elbows of cut arms moved.
+    factor : (14,) weight factor: 0 for the missing hand of a handled arm, 1 otherwise.
+    without_data : (n_template,) bool, the template vertices beyond the stumps.
+    """
+    targets = np.array(points, float)
+    factor = np.ones(len(LANDMARK_NAMES))
+    tv = np.asarray(template.vertices, float)
+    without = np.zeros(len(tv), bool)
+    arms = cut_arms(missing)
+    large = [ids for ids, perimeter in loops if perimeter >= LARGE_RIM_M]
+    if not arms or not large:
+        return targets, factor, without
+    rest = tv[template.landmark_ids]
+    centres = np.array([np.asarray(vertices, float)[ids].mean(axis=0) for ids in large])
+    bone = np.argmax(np.asarray(template.weights), axis=1)
+    at = LANDMARK_INDEX
+    for side in arms:
+        other = ARMS[1 - ARMS.index(side)]
+        shoulder, elbow, hand = (at[n] for n in side)
+        rest_length = np.linalg.norm(rest[elbow] - rest[shoulder])
+        if any(n in missing for n in other):
+            size = np.linalg.norm(targets[at["head"]] - targets[at["crotch"]])
+            length = size / np.linalg.norm(rest[at["head"]] - rest[at["crotch"]]) * rest_length
+        else:
+            length = np.linalg.norm(targets[at[other[1]]] - targets[at[other[0]]])
+        along = targets[elbow] - targets[shoulder]
+        if np.linalg.norm(along) < 1e-6 or length < 1e-6:
+            continue
+        targets[elbow] = targets[shoulder] + length * along / np.linalg.norm(along)
+        factor[hand] = 0.0
+        stump = centres[np.argmin(np.linalg.norm(centres - targets[hand], axis=1))]
+        reach = np.linalg.norm(stump - targets[elbow]) * rest_length / length
+        forearm = bone == BONE_NAMES.index(side[0][:2] + "forearm")
+        without |= forearm & (np.linalg.norm(tv - rest[elbow], axis=1) > reach)
+    return targets, factor, without
+
+
+def cut_arms(missing) -> tuple[tuple[str, str, str], ...]:
+    """The :data:`ARMS` that :func:`cut_arm_targets` handles: the hand ``missing``, the shoulder and
+    the elbow not."""
+    return tuple(a for a in ARMS if a[2] in missing and a[0] not in missing and a[1] not in missing)
+
+
+def cut_limb_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: list, template, *,
+                     legs: bool = True, arms: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`cut_leg_targets` (``legs``) and :func:`cut_arm_targets` (``arms``) of one option:
+    ``(targets (14, 3), factor (14,), without_data (n_template,) bool)``."""
+    targets, factor = np.array(points, float), np.ones(len(LANDMARK_NAMES))
+    without = np.zeros(len(template.vertices), bool)
+    if legs:
+        targets, factor = cut_leg_targets(targets, missing, vertices, loops, template)
+    if arms:
+        targets, arm_factor, without = cut_arm_targets(targets, missing, vertices, loops, template)
+        factor = factor * arm_factor
+    return targets, factor, without
+
+
 def _shin_frame(axis: np.ndarray, front: np.ndarray) -> np.ndarray | None:
     """(3, 3) rows: the unit shin axis, the body's front made normal to it, their cross product."""
     a = axis / max(np.linalg.norm(axis), 1e-12)
@@ -275,20 +370,24 @@ def posture_settings(settings: dict, missing, trim: bool, factor=None) -> dict:
     return {"trim": True, **settings, "landmark_weight": weight}
 
 
-def left_out(template, missing, trim: bool) -> np.ndarray:
+def left_out(template, missing, trim: bool, without_data: np.ndarray | None = None) -> np.ndarray:
     """(n,) bool: the template vertices an option's ranking leaves out: for a ``trim`` fit, the parts
-    around the missing landmarks (:func:`missing_regions`: they hang over no data and may lie anywhere)."""
-    return missing_regions(template, missing if trim else ())
+    around the missing landmarks (:func:`missing_regions`: they hang over no data and may lie anywhere);
+    and ``without_data`` (:func:`cut_arm_targets`: a forearm beyond its stump, which follows no data:
+    counted, an option is ranked by where the skeleton let it hang)."""
+    out = missing_regions(template, missing if trim else ())
+    return out if without_data is None else out | np.asarray(without_data, bool)
 
 
 def no_data_vertices(fitted: np.ndarray, scan_vertices: np.ndarray, scan_faces: np.ndarray, template=None,
-                     missing=()) -> np.ndarray:
+                     missing=(), without_data: np.ndarray | None = None) -> np.ndarray:
     """(n,) bool: the fitted template vertices (n, 3) without scan data under them (meters).
 
     A vertex has no data when its closest scan point is on a rim of the scan at least
     :data:`NO_DATA_M` away, or when it lies within :data:`MISSING_REGION_M` (on the rest ``template``)
     of a ``missing`` landmark's vertex: the part the scan lost, wherever the fit put it (a hand cut off
-    while resting on the hip lies on the hip's surface, not over the cut).
+    while resting on the hip lies on the hip's surface, not over the cut); and the ``without_data``
+    vertices (a forearm beyond its stump, :func:`cut_arm_targets`).
     """
     out = np.zeros(len(fitted), bool)
     if len(open_edges(scan_faces)):  # a closed scan has no rim to be away from
@@ -296,6 +395,8 @@ def no_data_vertices(fitted: np.ndarray, scan_vertices: np.ndarray, scan_faces: 
         out = hit.on_boundary & (hit.distances >= NO_DATA_M)
     if template is not None and missing:
         out |= missing_regions(template, missing)
+    if without_data is not None:
+        out |= np.asarray(without_data, bool)
     return out
 
 
@@ -322,7 +423,8 @@ def no_data_regions(mask: np.ndarray, weights: np.ndarray) -> dict[str, float]:
 
 __all__ = ["rims", "scan_rims", "landmark_options", "options_for",
            "missing_landmarks", "scan_missing_landmarks", "SINGLE_VIEW_JOINTS",
-           "cut_leg_targets", "tip_weights", "presence", "posture_settings", "left_out",
+           "cut_leg_targets", "cut_arm_targets", "cut_arms", "cut_limb_targets", "ARMS",
+           "tip_weights", "presence", "posture_settings", "left_out",
            "no_data_vertices",
            "missing_regions", "no_data_regions",
            "LARGE_RIM_M", "AT_RIM_M", "TIP_AT_RIM_M", "TIPS", "NO_DATA_M", "MISSING_REGION_M"]

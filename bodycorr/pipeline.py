@@ -98,6 +98,8 @@ class PipelineOptions:
         template's shape there but put the remaining surface 0.3-1.0 cm farther from the truth (the pull
         onto a cut tells the fit where the limb ends; benchmarks/RESULTS.md, "Scans as they come").
     cut_legs : fit a standing leg without its foot by the template's shape (:func:`bodycorr.partial.cut_leg_targets`).
+    cut_arms : fit an arm without its hand with its elbow at the other upper arm's length from the
+        shoulder and no hand target (:func:`bodycorr.partial.cut_arm_targets`).
     mirror_margin : the chosen option must beat the best differently-oriented option by this
         relative margin of shape distance, else the result is flagged as an ambiguous mirror choice.
     repair_crossed_limbs : when a posture fit crosses a pair of limbs (the knees, or elbows, in the
@@ -131,6 +133,7 @@ class PipelineOptions:
     flag_no_data: float = 0.02
     trim_rims: bool = False
     cut_legs: bool = True
+    cut_arms: bool = True
     mirror_margin: float = 0.05
     repair_crossed_limbs: bool = True
     repair_tolerance: float = 1.25
@@ -168,6 +171,7 @@ class OptionOutcome:
     tip_confidence: np.ndarray | None = None  # (6,) per tip of TIP_LANDMARKS (bodycorr.tips); None: all 1
     targets: np.ndarray | None = None  # (14, 3) the landmarks the posture stages fit (None: ``predicted``)
     target_factor: np.ndarray | None = None  # (14,) their weight factors (None: all 1)
+    without_data: np.ndarray | None = None  # (n,) bool: template vertices the scan lacks (a forearm past its stump)
 
     @property
     def start_vertices(self) -> np.ndarray:
@@ -420,37 +424,53 @@ def screen_postures(predicted: list, template: Template, scan: Scan, opts: Pipel
                      f"below the best option's {best_score:.0f}"))
             continue
         ts = time.perf_counter()
-        posture, missing, targets, factor = _fit_posture_partial(template, scan, opt.points, settings, opts, loops)
+        posture, plan = _fit_posture_partial(template, scan, opt.points, settings, opts, loops)
         o = OptionOutcome(index=k, flip=tuple(opt.flip), landmark_score=float(opt.score),
                           predicted=np.asarray(opt.points, float),
                           landmarks=np.asarray(posture.vertices)[template.landmark_ids], posture=posture,
-                          posture_distance=_posture_distance(posture, template, scan, missing, opts),
-                          seconds=time.perf_counter() - ts, missing=missing, targets=targets, target_factor=factor)
+                          posture_distance=_posture_distance(posture, template, scan, plan, opts),
+                          seconds=time.perf_counter() - ts, **plan)
         if opts.repair_crossed_limbs:
             o = repair_crossed_limbs(o, template, scan, opts, settings)
         outcomes.append(o)
     return outcomes
 
 
-def _posture_distance(posture, template: Template, scan: Scan, missing, opts: PipelineOptions) -> float:
+def _posture_distance(posture, template: Template, scan: Scan, plan: dict, opts: PipelineOptions) -> float:
     """The shape distance of a posture fit, over the template without the parts
-    :func:`bodycorr.partial.left_out` leaves out."""
-    keep = ~partial.left_out(template, missing, opts.trim_rims)
+    :func:`bodycorr.partial.left_out` leaves out (``plan``: :func:`_fit_posture_partial`'s)."""
+    keep = ~partial.left_out(template, plan["missing"], opts.trim_rims, plan["without_data"])
     return float(fitting.shape_distance(np.asarray(posture.vertices)[keep], scan))
 
 
 def _fit_posture_partial(template: Template, scan: Scan, points: np.ndarray, settings: dict,
                          opts: PipelineOptions, loops=None):
     """``fitting.fit_posture`` and the landmarks the scan lacks (:func:`bodycorr.partial.missing_landmarks`;
-    left out of the fit with ``opts.trim_rims``): ``(posture, missing names, targets, factor)``, the last two
-    None unless ``opts.cut_legs`` (:func:`bodycorr.partial.cut_leg_targets`)."""
+    left out of the fit with ``opts.trim_rims``): ``(posture, plan)``, ``plan`` the
+    :class:`OptionOutcome` fields ``missing`` (names), ``targets``, ``target_factor`` and ``without_data``,
+    the last three None unless ``opts.cut_legs`` or ``opts.cut_arms`` (:func:`bodycorr.partial.cut_limb_targets`)."""
     loops = partial.scan_rims(scan) if loops is None else loops
     missing = partial.scan_missing_landmarks(scan, points, loops)
-    targets, factor = (partial.cut_leg_targets(points, missing, scan.vertices, loops, template)
-                       if opts.cut_legs and missing else (None, None))
+    targets, factor, without = (partial.cut_limb_targets(points, missing, scan.vertices, loops, template,
+                                                         legs=opts.cut_legs, arms=opts.cut_arms)
+                                if (opts.cut_legs or opts.cut_arms) and missing else (None, None, None))
+    if without is not None and not without.any():
+        without = None
     settings = partial.posture_settings(settings, missing, opts.trim_rims, factor)
-    posture = fitting.fit_posture(template, scan, points if targets is None else targets, **settings)
-    return posture, missing, targets, factor
+    posture = fitting.fit_posture(template, scan, points if targets is None else targets,
+                                  **_lacking(settings, without))
+    return posture, {"missing": missing, "targets": targets, "target_factor": factor, "without_data": without}
+
+
+def _lacking(settings: dict, without_data) -> dict:
+    """A fit's keyword arguments with ``without_data`` (template vertices the scan lacks), when any."""
+    return settings if without_data is None else {**settings, "without_data": without_data}
+
+
+def _plan(o: OptionOutcome) -> dict:
+    """The fields of an option that :func:`_fit_posture_partial` set."""
+    return {"missing": o.missing, "targets": o.targets, "target_factor": o.target_factor,
+            "without_data": o.without_data}
 
 
 def refine_posture(o: OptionOutcome, template: Template, scan: Scan, opts: PipelineOptions) -> OptionOutcome:
@@ -459,9 +479,10 @@ def refine_posture(o: OptionOutcome, template: Template, scan: Scan, opts: Pipel
     screening fit instead ends 0.1 cm worse in correspondence (benchmarks/RESULTS.md)."""
     ts = time.perf_counter()
     settings = partial.posture_settings(opts.posture, o.missing, opts.trim_rims, o.target_factor)
-    posture = fitting.fit_posture(template, scan, o.predicted if o.targets is None else o.targets, **settings)
+    posture = fitting.fit_posture(template, scan, o.predicted if o.targets is None else o.targets,
+                                  **_lacking(settings, o.without_data))
     return replace(o, posture=posture, landmarks=np.asarray(posture.vertices)[template.landmark_ids],
-                   posture_distance=_posture_distance(posture, template, scan, o.missing, opts),
+                   posture_distance=_posture_distance(posture, template, scan, _plan(o), opts),
                    seconds=o.seconds + time.perf_counter() - ts)
 
 
@@ -524,11 +545,11 @@ def fit_posture_shape_stage(o: OptionOutcome, template: Template, space, scan: S
     if space is not None and opts.shape_space:
         w = tip_weights(opts.tip_weight, fitting.posture_shape.LANDMARK_WEIGHT, o.missing, opts.trim_rims,
                         o.tip_confidence) * (1.0 if o.target_factor is None else o.target_factor)
-        kw = {"landmark_weight": w, "trim": opts.trim_rims, **opts.posture_shape}
+        kw = _lacking({"landmark_weight": w, "trim": opts.trim_rims, **opts.posture_shape}, o.without_data)
         ps = fitting.fit_posture_shape(template, space, scan, o.predicted if o.targets is None else o.targets,
                                        posture=o.posture, **kw)
         start = ps.vertices
-    keep = ~partial.left_out(template, o.missing, opts.trim_rims)
+    keep = ~partial.left_out(template, o.missing, opts.trim_rims, o.without_data)
     d = symmetric_surface_distance(start, template.faces, scan, keep)
     return replace(o, posture_shape=ps, screen_distance=d, seconds=o.seconds + time.perf_counter() - ts)
 
@@ -538,12 +559,13 @@ def fit_dense_stage(o: OptionOutcome, template: Template, scan: Scan, opts: Pipe
     ts = time.perf_counter()
     o = with_tip_confidence(o, scan, opts)
     start = o.start_vertices
-    kw = {"trim": opts.trim_rims, **opts.shape}
+    kw = _lacking({"trim": opts.trim_rims, **opts.shape}, o.without_data)
     if opts.tip_gamma > 0 and "landmarks" not in kw:
         kw.update(landmark_ids=template.landmark_ids, landmarks=o.predicted,
                   gamma=tip_weights(opts.tip_gamma, 0.0, o.missing, opts.trim_rims, o.tip_confidence))
     shape = fitting.fit_shape(start, template.faces, scan, **kw)
-    no_data = partial.no_data_vertices(shape.vertices, scan.vertices, scan.faces, template, o.missing)
+    no_data = partial.no_data_vertices(shape.vertices, scan.vertices, scan.faces, template, o.missing,
+                                       o.without_data)
     keep = ~no_data  # a partial scan: the fit -> scan measures count the vertices with data under them
     quality = fitting.fit_quality(shape.vertices, template.faces, scan.vertices, scan.faces, start, keep,
                                   template.vertices)
@@ -567,9 +589,8 @@ def repair_crossed_limbs(o: OptionOutcome, template: Template, scan: Scan, opts:
     for a, b in pairs:
         ia, ib = LANDMARK_INDEX[a], LANDMARK_INDEX[b]
         pts[[ia, ib]] = pts[[ib, ia]]
-    posture, missing, targets, factor = _fit_posture_partial(template, scan, pts,
-                                                             opts.posture if settings is None else settings, opts)
-    d = _posture_distance(posture, template, scan, missing, opts)
+    posture, plan = _fit_posture_partial(template, scan, pts, opts.posture if settings is None else settings, opts)
+    d = _posture_distance(posture, template, scan, plan, opts)
     names = ", ".join(f"{a}/{b}" for a, b in pairs)
     # Crossed limbs are not a human posture, so the uncrossed refit is kept unless it fits clearly
     # worse (on FAUST a crossed fit can score a slightly smaller distance: 16.7 vs 17.3 mm).
@@ -577,8 +598,7 @@ def repair_crossed_limbs(o: OptionOutcome, template: Template, scan: Scan, opts:
         log.info("option %d: limbs crossed; exchanged %s (posture distance %.1f -> %.1f mm)",
                  o.index, names, 1000 * o.posture_distance, 1000 * d)
         return replace(o, predicted=pts, landmarks=np.asarray(posture.vertices)[template.landmark_ids],
-                       posture=posture, posture_distance=d, missing=missing, targets=targets,
-                       target_factor=factor, seconds=o.seconds + time.perf_counter() - ts,
+                       posture=posture, posture_distance=d, **plan, seconds=o.seconds + time.perf_counter() - ts,
                        note=f"repaired: the posture crossed limbs; labels {names} exchanged")
     return replace(o, seconds=o.seconds + time.perf_counter() - ts,
                    note=f"posture crosses limbs ({names}); exchanging the labels did not help")

@@ -286,7 +286,7 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = DEFAULT_LIMIT
                 landmark_maxeval: int = 300, nn_rounds: int = 8, nn_maxeval: int = 60,
                 ftol_rel: float = 1e-6, normal_angle: float = 110.0, nn_landmark_weight: float = 0.1,
                 max_points: int = 4000, regularizer: float = 1.0, landmark_weight=1.0, trim: bool = False,
-                progress: bool = False) -> PostureFit:
+                without_data: np.ndarray | None = None, progress: bool = False) -> PostureFit:
     """Fit the template's skeleton posture to a scan.
 
     Parameters
@@ -312,6 +312,8 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = DEFAULT_LIMIT
         landmark the scan lacks; it then only helps to place the initial skeleton).
     trim : leave out of ``E_nn`` the template points whose nearest scan vertex is on the rim of a
         hole or cut (the scan has no data there).
+    without_data : (n,) bool, the template vertices the scan is known to lack (a forearm beyond its
+        stump): left out of ``E_nn``, so that the nearest scan points do not drag them onto other parts.
     progress : show a tqdm bar over the rounds.
     """
     t_start = time.perf_counter()
@@ -368,6 +370,8 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = DEFAULT_LIMIT
         rim[open_edges(sf).ravel()] = True
     step = max(1, int(np.ceil(len(TV) / max_points))) if max_points else 1
     sub = np.arange(0, len(TV), step)
+    if without_data is not None:
+        sub = sub[~np.asarray(without_data, bool)[sub]]
     energies["nearest"] = []
     nevals["nearest"] = 0
     prev = None

@@ -135,7 +135,7 @@ def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | No
                       rounds: int = ROUNDS, maxeval: int = MAXEVAL, max_points: int = MAX_POINTS,
                       normal_angle: float = NORMAL_GATE_DEGREES, regularizer: float = POSTURE_REGULARIZER,
                       algorithm: str = "AUGLAG:LD_LBFGS", trim: bool = False,
-                      head_search: bool = True) -> PostureShapeFit:
+                      without_data: np.ndarray | None = None, head_search: bool = True) -> PostureShapeFit:
     """Fit skeleton and shape coefficients together (see the module docstring).
 
     Each round re-queries the closest points, then minimises the same energy over the skeleton
@@ -163,6 +163,8 @@ def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | No
         (:func:`fitting.head.search_head`): the closest points leave a turned head turned.
     trim : drop template points whose closest scan point lies on the rim of a hole or cut (no data
         there; :func:`fitting.shape.data_terms`).
+    without_data : (n,) bool, template vertices the scan is known to lack (:func:`fitting.fit_posture`):
+        they neither pull nor are pulled by scan points.
     """
     from scipy.optimize import lsq_linear
 
@@ -182,6 +184,8 @@ def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | No
     lm_w = np.broadcast_to(np.asarray(landmark_weight, float), (len(lid),))
     query = SurfaceQuery(sv, sf, sn)
     sub = np.arange(0, n, max(1, int(np.ceil(n / max_points))))
+    lacking = np.zeros(n, bool) if without_data is None else np.asarray(without_data, bool)
+    sub = sub[~lacking[sub]]
     scan_sub = np.arange(0, len(sv), max(1, int(np.ceil(len(sv) / max_points))))
     x_ref = np.asarray(posture.params, float)
     x = x_ref.copy()
@@ -204,7 +208,7 @@ def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | No
         if trim:
             keep &= ~hit.on_boundary
         _, back = cKDTree(posed).query(sv[scan_sub])
-        keep_b = np.einsum("ij,ij->i", pn[back], sn[scan_sub]) >= cos_gate
+        keep_b = (np.einsum("ij,ij->i", pn[back], sn[scan_sub]) >= cos_gate) & ~lacking[back]
         if keep.sum() < MIN_GATED_POINTS:
             break
         ids = np.concatenate([sub[keep], back[keep_b], lid])

@@ -309,7 +309,8 @@ TARGETS = ("surface", "point", "plane")
 def data_terms(cur: np.ndarray, cur_normals: np.ndarray, faces: np.ndarray, scan_query: SurfaceQuery,
                scan_vertices: np.ndarray, scan_normals: np.ndarray, target: str, alpha: float,
                alpha_scan: float, cos_gate: float, w_area=1.0, trim: bool = False,
-               pulling: np.ndarray | None = None, facing: np.ndarray | None = None) -> tuple[list, float]:
+               pulling: np.ndarray | None = None, facing: np.ndarray | None = None,
+               without_data: np.ndarray | None = None) -> tuple[list, float]:
     """The data terms of one round (both directions) and the fraction of template vertices gated in.
 
     ``pulling``: the scan vertices of the scan -> template term (indices; None: all of them).
@@ -321,6 +322,10 @@ def data_terms(cur: np.ndarray, cur_normals: np.ndarray, faces: np.ndarray, scan
     ``facing``: a single view's direction to the camera (3,): template points whose normal faces away
     from it are on the hidden side and have no data in either direction (the back of the shoulders
     otherwise passes the normal gate against the seen top of the shoulders and is pulled onto it).
+
+    ``without_data``: (n,) bool, template vertices the scan is known to lack (a forearm beyond its
+    stump): they pull towards no scan point, and no scan point pulls a face of theirs (the scan's other
+    parts would drag them onto themselves).
 
     ``target="surface"``: each template vertex pulled to the closest point of the scan's surface, and
     each scan vertex pulls the closest point of the template's surface (a point inside a face: its
@@ -337,6 +342,8 @@ def data_terms(cur: np.ndarray, cur_normals: np.ndarray, faces: np.ndarray, scan
             g[hit.on_boundary] = 0.0
         if facing is not None:
             g[cur_normals @ facing < 0.0] = 0.0
+        if without_data is not None:
+            g[without_data] = 0.0
         terms.append((np.arange(n), None, alpha * g * w_area, hit.points))
     else:
         _, nn = scan_query.tree.query(cur)
@@ -346,6 +353,8 @@ def data_terms(cur: np.ndarray, cur_normals: np.ndarray, faces: np.ndarray, scan
             g[scan_query.open_vertices[nn]] = 0.0
         if facing is not None:
             g[cur_normals @ facing < 0.0] = 0.0
+        if without_data is not None:
+            g[without_data] = 0.0
         tgt = scan_vertices[nn]
         if target == "plane":
             tgt = cur - sn * np.einsum("ij,ij->i", cur - tgt, sn)[:, None]
@@ -359,12 +368,16 @@ def data_terms(cur: np.ndarray, cur_normals: np.ndarray, faces: np.ndarray, scan
             gb = (np.einsum("ij,ij->i", back.normals, scan_normals) >= cos_gate).astype(float)
             if facing is not None:
                 gb[back.normals @ facing < 0.0] = 0.0
+            if without_data is not None:
+                gb[without_data[faces[back.faces]].any(axis=1)] = 0.0
             terms.append((faces[back.faces], back.bary, w_back * gb, scan_vertices))
         else:
             _, back = cKDTree(cur).query(scan_vertices)
             gb = (np.einsum("ij,ij->i", cur_normals[back], scan_normals) >= cos_gate).astype(float)
             if facing is not None:
                 gb[cur_normals[back] @ facing < 0.0] = 0.0
+            if without_data is not None:
+                gb[without_data[back]] = 0.0
             btgt = scan_vertices
             if target == "plane":
                 btgt = cur[back] - scan_normals * np.einsum("ij,ij->i", cur[back] - scan_vertices,
@@ -405,7 +418,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
               target: str = "surface", area_weighted: bool = AREA_WEIGHTED,
               kappa: float = KAPPA, scale_invariant: bool = True, cg_rtol: float = CG_RTOL,
               trim: bool = False, max_pulling: int | None = MAX_PULLING, facing: np.ndarray | None = None,
-              progress: bool = False) -> ShapeFit:
+              without_data: np.ndarray | None = None, progress: bool = False) -> ShapeFit:
     """Fit the posed template's detailed shape to a scan.
 
     Parameters
@@ -444,6 +457,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
     max_pulling : at most this many scan vertices (an even random subsample) in the scan -> template
         term (None: all).
     facing : (3,) a single view's unit direction to its camera (:func:`data_terms`), or None.
+    without_data : (n,) bool, template vertices the scan is known to lack (:func:`data_terms`), or None.
     """
     if method not in ("direct", "lbfgs"):
         raise ValueError(f"method must be 'direct' or 'lbfgs', got {method!r}")
@@ -490,6 +504,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
     X[:, :3, :] = np.eye(3)                      # A_i = identity
     X = X.reshape(4 * n, 3)
     cos_gate = np.cos(np.radians(normal_angle))
+    lacking = None if without_data is None else np.asarray(without_data, bool)
     energies, betas, gated = [], [], []
     t_solve = 0.0
     prev = None
@@ -501,7 +516,7 @@ def fit_shape(posed_vertices: np.ndarray, faces: np.ndarray, scan, *, alpha: flo
         cur = deformed_points(X, vh, np.arange(n))
         terms, g = data_terms(cur, vertex_normals(cur, f), f, query, svu, sn, target, alpha, alpha_scan,
                               cos_gate, w_area, trim, pulling,
-                              None if facing is None else np.asarray(facing, float))
+                              None if facing is None else np.asarray(facing, float), lacking)
         if lm_idx is not None:
             terms.append((lm_idx, None, lm_gamma, lm_t))
         if reg_beta != beta:  # the parts are built once; beta only rescales the smoothness

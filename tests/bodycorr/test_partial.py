@@ -210,3 +210,80 @@ def test_a_front_view_gives_no_data_behind_it_and_leaves_its_hidden_landmarks_ou
     behind = truth.copy()
     behind[LANDMARK_INDEX["head"]] -= 0.05 * camera
     assert set(scan_missing_landmarks(view, behind)) == set(SINGLE_VIEW_JOINTS) | {"head"}
+
+
+FOREARM_RADIUS_M = 0.06   # the right forearm cut: past the elbow, this close to the elbow-to-hand axis
+ELBOW_AROUND_M = 0.05     # the scan's surface this close to the true elbow
+
+
+def _forearm_cut(scan, truth):
+    """The scan without its right forearm and hand (the vertices past 10% of the way from the elbow to
+    the hand, within FOREARM_RADIUS_M of that axis, the surface joining them to the hand's landmark)."""
+    from data_schema.mesh import mesh_components
+
+    e, h = truth[LANDMARK_INDEX["r_elbow"]], truth[LANDMARK_INDEX["r_hand"]]
+    axis = h - e
+    t = (scan.vertices - e) @ axis / (axis @ axis)
+    near = (t > 0.1) & (np.linalg.norm(scan.vertices - (e + np.clip(t, 0, 1)[:, None] * axis), axis=1)
+                        < FOREARM_RADIUS_M)
+    _, label = mesh_components(scan.faces[near[scan.faces].all(axis=1)], len(scan.vertices))
+    hand = np.argmin(np.linalg.norm(scan.vertices - h, axis=1))
+    return _cut(scan, near & (label == label[hand]))
+
+
+def test_an_arm_cut_below_the_elbow_gets_its_elbow_by_the_other_arm(faust_body, default_template):
+    """FAUST tr_reg_001 without its right forearm, its hand put on the stump's end and its elbow 8 cm up
+    the upper arm (as the landmark model does), the other landmarks true: the hand is missing and left
+    out of the fit, the elbow target comes back to within 3 cm of the true elbow, the rest stays."""
+    from bodycorr.partial import cut_arm_targets, missing_landmarks, rims
+
+    scan, truth = faust_body
+    partial = _forearm_cut(scan, truth)
+    loops = rims(partial.vertices, partial.faces)
+    on_cut = np.unique(np.concatenate([ids for ids, perimeter in loops if perimeter > 0.15]))
+    points = truth.copy()
+    s, e, h = (LANDMARK_INDEX[n] for n in ("r_shoulder", "r_elbow", "r_hand"))
+    points[e] -= 0.08 * (truth[e] - truth[s]) / np.linalg.norm(truth[e] - truth[s])
+    points[h] = partial.vertices[on_cut[np.argmin(np.linalg.norm(partial.vertices[on_cut] - truth[e], axis=1))]]
+    missing = missing_landmarks(partial.vertices, partial.faces, points, loops)
+    assert missing == ("r_hand",), missing
+    targets, factor, without = cut_arm_targets(points, missing, partial.vertices, loops, default_template)
+    assert np.linalg.norm(targets[e] - truth[e]) < 0.03 < np.linalg.norm(points[e] - truth[e])
+    assert factor[h] == 0.0 and np.delete(factor, h).min() == 1.0
+    assert np.array_equal(np.delete(targets, e, axis=0), np.delete(points, e, axis=0))
+    # the template's forearm past the stump has no data: the hand and most of the forearm, not the elbow
+    from data_schema.skeleton import BONE_NAMES
+
+    forearm = np.argmax(default_template.weights, axis=1) == BONE_NAMES.index("r_forearm")
+    rest = default_template.vertices
+    ids = default_template.landmark_ids
+    assert without[ids[h]] and not without[ids[e]] and not without[~forearm].any()
+    assert 0.6 < without.sum() / forearm.sum() < 1.0, without.sum() / forearm.sum()
+    assert np.linalg.norm(rest[without] - rest[ids[e]], axis=1).min() > 0.02
+    whole, ones, nothing = cut_arm_targets(truth, (), scan.vertices, rims(scan.vertices, scan.faces), default_template)
+    assert np.array_equal(whole, truth) and ones.min() == 1.0 and not nothing.any()
+
+
+def test_an_arm_cut_below_the_elbow_keeps_its_length(faust_body, default_template):
+    """The whole pipeline on tr_reg_001 without its right forearm: the fitted right upper arm (shoulder
+    to elbow landmark) is as long as the true one, 0.32 m, and near the whole scan's fit (the fit used to
+    fold the forearm back onto it: 0.18 m), and the scan's surface around the elbow is covered by the
+    template's elbow (on the rest template, within a few cm of its elbow landmark, as on the whole scan's
+    fit), not by its forearm folded back."""
+    from bodycorr.pipeline import correspond
+
+    scan, truth = faust_body
+    partial = _forearm_cut(scan, truth)
+    res, whole = correspond(partial, default_template), correspond(scan, default_template)
+    s, e = (default_template.landmark_ids[LANDMARK_INDEX[n]] for n in ("r_shoulder", "r_elbow"))
+    arm = [np.linalg.norm(r.fitted_vertices[e] - r.fitted_vertices[s]) for r in (res, whole)]
+    true_arm = np.linalg.norm(truth[LANDMARK_INDEX["r_elbow"]] - truth[LANDMARK_INDEX["r_shoulder"]])
+    assert abs(arm[0] - true_arm) < 0.03 and abs(arm[0] - arm[1]) < 0.05, (arm, true_arm)
+    # the scan around its elbow is covered by the template's elbow, not by its forearm or hand
+    from scipy.spatial import cKDTree
+
+    around = np.linalg.norm(partial.vertices - truth[LANDMARK_INDEX["r_elbow"]], axis=1) < ELBOW_AROUND_M
+    rest = default_template.vertices
+    reach = [np.median(np.linalg.norm(rest[cKDTree(r.fitted_vertices).query(partial.vertices[around])[1]]
+                                      - rest[e], axis=1)) for r in (res, whole)]
+    assert reach[0] < 0.06 and reach[0] < reach[1] + 0.02, reach
