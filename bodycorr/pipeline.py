@@ -99,7 +99,8 @@ class PipelineOptions:
         onto a cut tells the fit where the limb ends; benchmarks/RESULTS.md, "Scans as they come").
     cut_legs : fit a standing leg without its foot by the template's shape (:func:`bodycorr.partial.cut_leg_targets`).
     cut_arms : fit an arm without its hand with its elbow at the other upper arm's length from the
-        shoulder and no hand target (:func:`bodycorr.partial.cut_arm_targets`).
+        shoulder, no hand target, and the template's forearm past the stump without data in every stage
+        (:func:`bodycorr.partial.cut_arm_targets`).
     mirror_margin : the chosen option must beat the best differently-oriented option by this
         relative margin of shape distance, else the result is flagged as an ambiguous mirror choice.
     repair_crossed_limbs : when a posture fit crosses a pair of limbs (the knees, or elbows, in the
