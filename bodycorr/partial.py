@@ -171,9 +171,10 @@ FEET = (("r_heel", "r_toe", "r_knee"), ("l_heel", "l_toe", "l_knee"))
 
 
 def cut_leg_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: list, template
-                    ) -> tuple[np.ndarray, np.ndarray]:
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Fit targets for a scan whose feet are cut off: the knee and the heel of each standing leg without
-    its foot put where the template's proportions put them, the missing toe left out.
+    its foot put where the template's proportions put them, the missing toe left out, and the template's
+    foot past the stump marked as without data.
 
     The landmark model has never seen a leg without its foot: it puts the heel on the stump's end (fitted
     there it pulls the template's heel up to the cut and shortens the shin by what was cut) and the knee
@@ -184,7 +185,12 @@ def cut_leg_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: li
     the ankle joint / to the rim's centre, turned to face the body's front) and scaled by the legs'
     lengths (crotch to rim over crotch to ankle joint). A leg is handled only when its heel is missing,
     its knee, the crotch and the head are not, the leg points down (:data:`LEG_DOWN_COS`) and the moved
-    heel lies beyond the rim along the shin.
+    heel lies beyond the rim along the shin. The template vertices of its shin and foot (largest skinning
+    weight) farther from the knee landmark than the stump reaches (knee target to the rim's centre, scaled
+    by the legs' lengths) have no data (:func:`beyond_stump`): pulled onto the cut by the fits, the
+    template's foot was squashed into the stump's end and the scan above the cut was matched to the
+    template's foot (FAUST, feet cut 8 cm above the heels: the ground truth within 15 cm of a heel 10 cm
+    off the whole meshes' fits).
 
     Parameters
     ----------
@@ -196,14 +202,17 @@ def cut_leg_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: li
 
     Returns
     -------
-    targets : (14, 3) the landmarks to fit (a copy of ``points``, knees and heels moved).
+    targets : (14, 3) the landmarks to fit (a copy of ``points``, knees and heels moved, a missing toe
+        where the template's offset from the knee puts it, as the heel).
     factor : (14,) weight factor: 0 for the missing toe of a moved leg, 1 otherwise.
+    without_data : (n_template,) bool, the template vertices past the stumps of the moved legs.
     """
     targets = np.array(points, float)
     factor = np.ones(len(LANDMARK_NAMES))
+    without = np.zeros(len(template.vertices), bool)
     large = [ids for ids, perimeter in loops if perimeter >= LARGE_RIM_M]
     if not large or "crotch" in missing or "head" in missing:
-        return targets, factor
+        return targets, factor, without
     rest = np.asarray(template.vertices, float)[template.landmark_ids]
     joints = np.asarray(template.joints, float)
     centres = np.array([np.asarray(vertices, float)[ids].mean(axis=0) for ids in large])
@@ -233,12 +242,32 @@ def cut_leg_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: li
             continue   # the rim lies beyond where the heel would be: not a foot cut off
         targets[k], targets[h] = knee_at, moved
         if toe in missing:
+            # weight 0: the toe only places the initial skeleton, whose foot then is the template's
+            # (left on the stump, it pointed the foot down)
+            targets[t] = knee_at + (leg / rest_leg) * (frame.T @ (rest_frame @ (rest[t] - rest[k])))
             factor[t] = 0.0
-    return targets, factor
+        without |= beyond_stump(template, (knee[:2] + "shin", knee[:2] + "foot"), rest[k],
+                                np.linalg.norm(c - knee_at) * rest_leg / leg)
+    return targets, factor, without
 
 
-#: The arms: (shoulder, elbow, hand) landmark names per side, and the other side's.
+def beyond_stump(template, bones, origin: np.ndarray, reach: float) -> np.ndarray:
+    """(n,) bool: the template vertices whose largest skinning weight is on one of ``bones`` (names) and
+    that lie farther than ``reach`` (meters, rest pose) from ``origin`` (3,): a limb's part past the end
+    of its stump on the scan."""
+    bone = np.argmax(np.asarray(template.weights), axis=1)
+    on = np.isin(bone, [BONE_NAMES.index(b) for b in bones])
+    return on & (np.linalg.norm(np.asarray(template.vertices, float) - origin, axis=1) > reach)
+
+
+#: The arms: (shoulder, elbow, hand) landmark names per side.
 ARMS = (("r_shoulder", "r_elbow", "r_hand"), ("l_shoulder", "l_elbow", "l_hand"))
+#: :func:`cut_arm_targets` handles an arm whose stump ends (the centre of the rim nearest its predicted
+#: hand) within this share of the forearm's length (elbow to fingertip, the template's proportion) of the
+#: elbow. A longer stump holds the forearm itself, and the hand on its end stands where the scan of the
+#: arm ends: a hand cut at the wrist, or the rim a point cloud's trimmed surface leaves at the fingers
+#: (FAUST point clouds with such a rim: handled, 4 of 6 fitted 0.4-2.2 cm worse).
+SHORT_STUMP = 0.5
 
 
 def cut_arm_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: list, template
@@ -260,7 +289,8 @@ def cut_arm_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: li
     reaches (elbow target to the centre of the large rim nearest the predicted hand, scaled to the
     template by the upper arm's length) have no data: the fits neither pull them nor let scan points
     pull them, so the forearm goes where the skeleton's regulariser puts it. An arm is handled only
-    when its hand is missing and its shoulder and elbow are not.
+    when its hand is missing, its shoulder and elbow are not, and its stump is short
+    (:data:`SHORT_STUMP`).
 
     Parameters
     ----------
@@ -286,7 +316,6 @@ def cut_arm_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: li
         return targets, factor, without
     rest = tv[template.landmark_ids]
     centres = np.array([np.asarray(vertices, float)[ids].mean(axis=0) for ids in large])
-    bone = np.argmax(np.asarray(template.weights), axis=1)
     at = LANDMARK_INDEX
     for side in arms:
         other = ARMS[1 - ARMS.index(side)]
@@ -300,12 +329,15 @@ def cut_arm_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: li
         along = targets[elbow] - targets[shoulder]
         if np.linalg.norm(along) < 1e-6 or length < 1e-6:
             continue
-        targets[elbow] = targets[shoulder] + length * along / np.linalg.norm(along)
-        factor[hand] = 0.0
+        at_elbow = targets[shoulder] + length * along / np.linalg.norm(along)
         stump = centres[np.argmin(np.linalg.norm(centres - targets[hand], axis=1))]
-        reach = np.linalg.norm(stump - targets[elbow]) * rest_length / length
-        forearm = bone == BONE_NAMES.index(side[0][:2] + "forearm")
-        without |= forearm & (np.linalg.norm(tv - rest[elbow], axis=1) > reach)
+        forearm = length * np.linalg.norm(rest[hand] - rest[elbow]) / rest_length
+        if np.linalg.norm(stump - at_elbow) > SHORT_STUMP * forearm:
+            continue  # the stump holds the forearm; its end is where the scan of the arm ends
+        targets[elbow] = at_elbow
+        factor[hand] = 0.0
+        reach = np.linalg.norm(stump - at_elbow) * rest_length / length
+        without |= beyond_stump(template, (side[0][:2] + "forearm",), rest[elbow], reach)
     return targets, factor, without
 
 
@@ -322,10 +354,10 @@ def cut_limb_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: l
     targets, factor = np.array(points, float), np.ones(len(LANDMARK_NAMES))
     without = np.zeros(len(template.vertices), bool)
     if legs:
-        targets, factor = cut_leg_targets(targets, missing, vertices, loops, template)
+        targets, factor, without = cut_leg_targets(targets, missing, vertices, loops, template)
     if arms:
-        targets, arm_factor, without = cut_arm_targets(targets, missing, vertices, loops, template)
-        factor = factor * arm_factor
+        targets, arm_factor, arm_without = cut_arm_targets(targets, missing, vertices, loops, template)
+        factor, without = factor * arm_factor, without | arm_without
     return targets, factor, without
 
 
@@ -423,7 +455,7 @@ def no_data_regions(mask: np.ndarray, weights: np.ndarray) -> dict[str, float]:
 
 __all__ = ["rims", "scan_rims", "landmark_options", "options_for",
            "missing_landmarks", "scan_missing_landmarks", "SINGLE_VIEW_JOINTS",
-           "cut_leg_targets", "cut_arm_targets", "cut_arms", "cut_limb_targets", "ARMS",
+           "cut_leg_targets", "cut_arm_targets", "cut_arms", "cut_limb_targets", "beyond_stump", "ARMS", "SHORT_STUMP",
            "tip_weights", "presence", "posture_settings", "left_out",
            "no_data_vertices",
            "missing_regions", "no_data_regions",

@@ -97,7 +97,8 @@ class PipelineOptions:
         option ranking. Off by default: on FAUST bodies with a forearm or the feet cut off it kept the
         template's shape there but put the remaining surface 0.3-1.0 cm farther from the truth (the pull
         onto a cut tells the fit where the limb ends; benchmarks/RESULTS.md, "Scans as they come").
-    cut_legs : fit a standing leg without its foot by the template's shape (:func:`bodycorr.partial.cut_leg_targets`).
+    cut_legs : fit a standing leg without its foot by the template's shape, the foot past the stump without
+        data in every stage (:func:`bodycorr.partial.cut_leg_targets`).
     cut_arms : fit an arm without its hand with its elbow at the other upper arm's length from the
         shoulder, no hand target, and the template's forearm past the stump without data in every stage
         (:func:`bodycorr.partial.cut_arm_targets`).

@@ -141,17 +141,29 @@ def test_legs_cut_at_the_ankles_get_knees_and_heels_by_the_template(faust_body, 
         points[i] = partial.vertices[on_cut[np.argmin(np.linalg.norm(partial.vertices[on_cut] - truth[i], axis=1))]]
     missing = missing_landmarks(partial.vertices, partial.faces, points, loops)
     assert set(missing) == {"r_heel", "r_toe", "l_heel", "l_toe"}, missing
-    targets, factor = cut_leg_targets(points, missing, partial.vertices, loops, default_template)
+    targets, factor, without = cut_leg_targets(points, missing, partial.vertices, loops, default_template)
     for heel, toe, knee in (("r_heel", "r_toe", "r_knee"), ("l_heel", "l_toe", "l_knee")):
         h, k = LANDMARK_INDEX[heel], LANDMARK_INDEX[knee]
         before, after = (np.linalg.norm(p[h] - truth[h]) for p in (points, targets))
         assert after < 0.05 and after < 0.6 * before, (heel, before, after)
         assert np.linalg.norm(targets[k] - truth[k]) < 0.04, knee
         assert factor[LANDMARK_INDEX[toe]] == 0.0
-    kept = [i for n, i in LANDMARK_INDEX.items() if n not in ("r_heel", "l_heel", "r_knee", "l_knee")]
+        t = LANDMARK_INDEX[toe]   # the toe, left out of the fit, goes where the template's foot puts it
+        assert np.linalg.norm(targets[t] - truth[t]) < 0.6 * np.linalg.norm(points[t] - truth[t]), toe
+    kept = [i for n, i in LANDMARK_INDEX.items()
+            if n not in ("r_heel", "l_heel", "r_knee", "l_knee", "r_toe", "l_toe")]
     assert np.array_equal(targets[kept], points[kept]) and factor[kept[:8]].min() == 1.0
-    whole, ones = cut_leg_targets(truth, (), scan.vertices, rims(scan.vertices, scan.faces), default_template)
-    assert np.array_equal(whole, truth) and ones.min() == 1.0
+    # the template's feet past the stumps have no data, the knees and the shins above the cuts do
+    from data_schema.skeleton import BONE_NAMES
+
+    bone = np.argmax(default_template.weights, axis=1)
+    ids = default_template.landmark_ids
+    for side in ("r_", "l_"):
+        foot = bone == BONE_NAMES.index(side + "foot")
+        assert without[ids[LANDMARK_INDEX[side + "heel"]]] and not without[ids[LANDMARK_INDEX[side + "knee"]]]
+        assert without[foot].mean() > 0.9 and not without[bone == BONE_NAMES.index(side + "thigh")].any()
+    whole, ones, nothing = cut_leg_targets(truth, (), scan.vertices, rims(scan.vertices, scan.faces), default_template)
+    assert np.array_equal(whole, truth) and ones.min() == 1.0 and not nothing.any()
 
 
 def test_a_front_view_gets_its_landmarks_from_the_completed_body(faust_body):
