@@ -264,10 +264,12 @@ def beyond_stump(template, bones, origin: np.ndarray, reach: float) -> np.ndarra
 ARMS = (("r_shoulder", "r_elbow", "r_hand"), ("l_shoulder", "l_elbow", "l_hand"))
 #: :func:`cut_arm_targets` handles an arm whose stump ends (the centre of the rim nearest its predicted
 #: hand) within this share of the forearm's length (elbow to fingertip, the template's proportion) of the
-#: elbow. A longer stump holds the forearm itself, and the hand on its end stands where the scan of the
-#: arm ends: a hand cut at the wrist, or the rim a point cloud's trimmed surface leaves at the fingers
-#: (FAUST point clouds with such a rim: handled, 4 of 6 fitted 0.4-2.2 cm worse).
-SHORT_STUMP = 0.5
+#: moved elbow. A longer stump holds the forearm itself, and the hand on its end stands where the scan of
+#: the arm ends: a hand cut at the wrist, or the rim a point cloud's trimmed surface leaves at the fingers.
+#: Measured on FAUST: the forearm cut just below the elbow gives 0.10-0.38 (the best option of each of the
+#: 50 scans); point clouds whose hand stands at a trimmed rim 0.33-0.47 (handled, 4 of 6 fitted 0.4-2.2 cm
+#: worse). The bound is set between, and so is close to both.
+SHORT_STUMP = 0.4
 
 
 def cut_arm_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: list, template
