@@ -7,15 +7,16 @@ For every scan of FAUST ``remeshed_10k`` (subjects x poses chosen on the command
 * ``noisy``: the vertices with 1 mm Gaussian noise per coordinate and 20% of them dropped at random
   (seeded per scan), as a PLY point cloud;
 * ``rotated``: the mesh turned by a random rotation (uniform, seeded per scan), its ground truth with it;
-* partial meshes (``--variants forearm,hole,feet``): the right arm below the elbow removed, a 10 cm hole in
-  the back (vertices within 5 cm of the back point behind the torso's middle), the feet cut at the ankles;
-  errors on the remaining ground-truth vertices;
+* partial meshes (``--variants forearm,hand,hole,feet``): the right arm below the elbow removed, the right
+  hand cut at the wrist, a 10 cm hole in the back (vertices within 5 cm of the back point behind the torso's
+  middle), the feet cut at the ankles; errors on the remaining ground-truth vertices;
 * ``front`` (one side missing): what one depth camera 2.5 m in front of the body sees, i.e. the
   vertices facing it and not hidden behind a nearer part (a ray test), about half of the surface;
   errors on the ground-truth vertices seen. The forearm and the feet are body parts defined once on
   the FAUST registration's topology (:func:`region_mask`, on ``REFERENCE_SCAN``, standing with the arms
   away from the body): the right forearm and hand (vertices past the elbow within 6 cm of the forearm's
-  axis, or within 10 cm of the hand, that the surface joins to the hand) and each foot (vertices less than
+  axis, or within 10 cm of the hand, that the surface joins to the hand), the hand (the same past 60% of
+  the way from the elbow to the fingertip) and each foot (vertices less than
   8 cm above its heel landmark, the surface joining them to that heel). A remeshed scan's first 6890
   vertices are the registration's, so the same part is cut in every pose (a rule applied in the scan's
   own pose also cut the standing leg's shin and the raised knee in pose 7, and the other hand when the
@@ -64,11 +65,13 @@ SUCCESS_M = 0.05
 NOISE_M = 0.001
 DROP = 0.2
 VARIANTS = ("mesh", "points", "noisy", "rotated")
-PARTIAL = ("forearm", "hole", "feet", "front")
+PARTIAL = ("forearm", "hand", "hole", "feet", "front")
 #: The ``front`` variant's camera: this far in front of the body's centroid (meters).
 CAMERA_DISTANCE_M = 2.5
 HOLE_RADIUS_M = 0.05
 FOREARM_RADIUS_M = 0.06
+#: The forearm variant cuts past this share of the elbow-to-fingertip axis; the hand variant past the wrist.
+FOREARM_PAST_ELBOW, HAND_PAST_ELBOW = 0.05, 0.6
 HAND_REACH_M = 0.10
 ANKLE_ABOVE_HEEL_M = 0.08
 FOOT_REACH_M = 0.25
@@ -76,7 +79,7 @@ FOOT_REACH_M = 0.25
 
 REFERENCE_SCAN = "tr_reg_000"
 #: the landmarks a body-part region must contain (its connected pieces that hold none are left alone)
-REGION_SEEDS = {"forearm": ("r_hand",), "feet": ("r_heel", "l_heel")}
+REGION_SEEDS = {"forearm": ("r_hand",), "hand": ("r_hand",), "feet": ("r_heel", "l_heel")}
 
 
 def near_rule(variant: str, v: np.ndarray, lm: np.ndarray) -> np.ndarray:
@@ -88,11 +91,12 @@ def near_rule(variant: str, v: np.ndarray, lm: np.ndarray) -> np.ndarray:
     from data_schema.landmarks import LANDMARK_NAMES, front_direction
 
     at = {n: lm[i] for i, n in enumerate(LANDMARK_NAMES)}
-    if variant == "forearm":
+    if variant in ("forearm", "hand"):
         axis = at["r_hand"] - at["r_elbow"]
         t = (v - at["r_elbow"]) @ axis / (axis @ axis)
         to_axis = np.linalg.norm(v - (at["r_elbow"] + np.clip(t, 0, 1)[:, None] * axis), axis=1)
-        return ((t > 0.05) & (to_axis < FOREARM_RADIUS_M)) | (np.linalg.norm(v - at["r_hand"], axis=1) < HAND_REACH_M)
+        past = FOREARM_PAST_ELBOW if variant == "forearm" else HAND_PAST_ELBOW
+        return ((t > past) & (to_axis < FOREARM_RADIUS_M)) | (np.linalg.norm(v - at["r_hand"], axis=1) < HAND_REACH_M)
     if variant == "hole":
         mid = 0.5 * (0.5 * (at["r_shoulder"] + at["l_shoulder"]) + at["crotch"])
         back = -front_direction(lm)

@@ -225,6 +225,7 @@ def test_a_front_view_gives_no_data_behind_it_and_leaves_its_hidden_landmarks_ou
 
 
 FOREARM_RADIUS_M = 0.06   # the right forearm cut: past the elbow, this close to the elbow-to-hand axis
+ARM_SCAN = "tr_reg_000"   # the arms held away from the body: the cut takes the forearm and nothing else
 ELBOW_AROUND_M = 0.05     # the scan's surface this close to the true elbow
 
 
@@ -243,13 +244,23 @@ def _forearm_cut(scan, truth):
     return _cut(scan, near & (label == label[hand]))
 
 
-def test_an_arm_cut_below_the_elbow_gets_its_elbow_by_the_other_arm(faust_body, default_template):
-    """FAUST tr_reg_001 without its right forearm, its hand put on the stump's end and its elbow 8 cm up
+@pytest.fixture(scope="module")
+def arm_body(shared_data):
+    from data_schema.landmark_io import read_vertex_id_table
+    from data_schema.scan import load_scan
+
+    ids, _ = read_vertex_id_table(shared_data / "faust_dev/landmarks.json")
+    scan = load_scan(shared_data / f"faust_dev/remeshed_10k/{ARM_SCAN}.ply")
+    return scan, scan.vertices[ids]
+
+
+def test_an_arm_cut_below_the_elbow_gets_its_elbow_by_the_other_arm(arm_body, default_template):
+    """FAUST tr_reg_000 without its right forearm, its hand put on the stump's end and its elbow 8 cm up
     the upper arm (as the landmark model does), the other landmarks true: the hand is missing and left
     out of the fit, the elbow target comes back to within 3 cm of the true elbow, the rest stays."""
     from bodycorr.partial import cut_arm_targets, missing_landmarks, rims
 
-    scan, truth = faust_body
+    scan, truth = arm_body
     partial = _forearm_cut(scan, truth)
     loops = rims(partial.vertices, partial.faces)
     on_cut = np.unique(np.concatenate([ids for ids, perimeter in loops if perimeter > 0.15]))
@@ -276,15 +287,15 @@ def test_an_arm_cut_below_the_elbow_gets_its_elbow_by_the_other_arm(faust_body, 
     assert np.array_equal(whole, truth) and ones.min() == 1.0 and not nothing.any()
 
 
-def test_an_arm_cut_below_the_elbow_keeps_its_length(faust_body, default_template):
-    """The whole pipeline on tr_reg_001 without its right forearm: the fitted right upper arm (shoulder
-    to elbow landmark) is as long as the true one, 0.32 m, and near the whole scan's fit (the fit used to
-    fold the forearm back onto it: 0.18 m), and the scan's surface around the elbow is covered by the
+def test_an_arm_cut_below_the_elbow_keeps_its_length(arm_body, default_template):
+    """The whole pipeline on tr_reg_000 without its right forearm: the fitted right upper arm (shoulder
+    to elbow landmark) is as long as the true one, 0.33 m, and near the whole scan's fit (the fit used to
+    fold the forearm back onto it: 0.22 m), and the scan's surface around the elbow is covered by the
     template's elbow (on the rest template, within a few cm of its elbow landmark, as on the whole scan's
     fit), not by its forearm folded back."""
     from bodycorr.pipeline import correspond
 
-    scan, truth = faust_body
+    scan, truth = arm_body
     partial = _forearm_cut(scan, truth)
     res, whole = correspond(partial, default_template), correspond(scan, default_template)
     s, e = (default_template.landmark_ids[LANDMARK_INDEX[n]] for n in ("r_shoulder", "r_elbow"))
