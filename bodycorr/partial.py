@@ -20,10 +20,10 @@ the shape space; its silhouette is no cut, so no landmark is missing at it (:fun
 
 A standing leg whose foot is cut off is fitted with its knee and heel where the template's proportions
 put them from the crotch and the cut (:func:`cut_leg_targets`, ``PipelineOptions.cut_legs``): the model
-puts such a knee 6-10 cm up the thigh and the heel on the stump. An arm without its hand is fitted with
+puts such a knee 6-10 cm up the thigh and the heel on the stump. An arm cut near the elbow is fitted with
 its elbow at the other upper arm's length from the shoulder and no hand target (:func:`cut_arm_targets`,
 ``PipelineOptions.cut_arms``): the model puts that hand on the stump, and the fit folded the forearm back
-onto the upper arm to reach it.
+onto the upper arm to reach it; a hand cut at the wrist only loses its target and its data.
 """
 from __future__ import annotations
 
@@ -262,18 +262,18 @@ def beyond_stump(template, bones, origin: np.ndarray, reach: float) -> np.ndarra
 
 #: The arms: (shoulder, elbow, hand) landmark names per side.
 ARMS = (("r_shoulder", "r_elbow", "r_hand"), ("l_shoulder", "l_elbow", "l_hand"))
-#: :func:`cut_arm_targets` handles an arm whose stump ends (the centre of the rim nearest its predicted
-#: hand) within this share of the forearm's length (elbow to fingertip, the template's proportion) of the
-#: moved elbow. A longer stump holds the forearm itself, and the hand on its end stands where the scan of
-#: the arm ends: a hand cut at the wrist, or the rim a point cloud's trimmed surface leaves at the fingers.
-#: Measured on FAUST: the forearm cut just below the elbow gives 0.10-0.38 (the best option of each of the
-#: 50 scans); point clouds whose hand stands at a trimmed rim 0.33-0.47 (handled, 4 of 6 fitted 0.4-2.2 cm
+#: :func:`cut_arm_targets` moves the elbow of an arm whose stump ends (the centre of the rim nearest its
+#: predicted hand) within this share of the forearm's length (elbow to fingertip, the template's
+#: proportion) of the moved elbow. A longer stump holds the forearm itself and places the elbow: a hand
+#: cut at the wrist, or the rim a point cloud's trimmed surface leaves at the fingers. Measured on FAUST:
+#: the forearm cut just below the elbow gives 0.10-0.38 (the best option of each of the 50 scans); point
+#: clouds whose hand stands at a trimmed rim 0.33-0.47 (their elbows moved, 4 of 6 fitted 0.4-2.2 cm
 #: worse). The bound is set between, and so is close to both.
 SHORT_STUMP = 0.4
 
 
-def cut_arm_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: list, template
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def cut_arm_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: list, template, *,
+                    long_stumps: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Fit targets for a scan whose forearm or hand is cut off: the elbow of each arm without its hand
     put at the upper arm's length from the shoulder, the missing hand left out, and the template's part
     of the arm beyond the stump marked as without data.
@@ -290,9 +290,14 @@ def cut_arm_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: li
     vertices of the forearm (largest skinning weight) farther from the elbow landmark than the stump
     reaches (elbow target to the centre of the large rim nearest the predicted hand, scaled to the
     template by the upper arm's length) have no data: the fits neither pull them nor let scan points
-    pull them, so the forearm goes where the skeleton's regulariser puts it. An arm is handled only
-    when its hand is missing, its shoulder and elbow are not, and its stump is short
-    (:data:`SHORT_STUMP`).
+    pull them, so the forearm goes where the skeleton's regulariser puts it. An arm is handled when its
+    hand is missing and its shoulder and elbow are not. A long stump (:data:`SHORT_STUMP`: a hand cut at
+    the wrist) places the elbow itself, which stays; its hand still gets no target and the template's
+    hand past the stump no data (FAUST, the right hand cut at the wrist, against the whole meshes' fits:
+    2.70 -> 1.86 cm, the forearm's ground truth within 25 cm of the fingertip 4.8 -> 2.4), unless
+    ``long_stumps`` is off: on a surface reconstructed from points a hand stands at such a rim where
+    trimming took the surface Poisson invented around its sparse points, the points being there (FAUST
+    point clouds: 4 of 6 such scans 0.3-2.1 cm worse when handled).
 
     Parameters
     ----------
@@ -301,6 +306,7 @@ def cut_arm_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: li
     vertices : (n, 3) the scan's vertices, meters.
     loops : the scan's :func:`rims`.
     template : the template (rest landmarks, skinning weights).
+    long_stumps : handle arms with a long stump too (off for a reconstructed point cloud).
 
     Returns
     -------
@@ -335,7 +341,9 @@ def cut_arm_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: li
         stump = centres[np.argmin(np.linalg.norm(centres - targets[hand], axis=1))]
         forearm = length * np.linalg.norm(rest[hand] - rest[elbow]) / rest_length
         if np.linalg.norm(stump - at_elbow) > SHORT_STUMP * forearm:
-            continue  # the stump holds the forearm; its end is where the scan of the arm ends
+            if not long_stumps:
+                continue
+            at_elbow = targets[elbow]  # the stump holds the forearm and places the elbow
         targets[elbow] = at_elbow
         factor[hand] = 0.0
         reach = np.linalg.norm(stump - at_elbow) * rest_length / length
@@ -350,15 +358,17 @@ def cut_arms(missing) -> tuple[tuple[str, str, str], ...]:
 
 
 def cut_limb_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: list, template, *,
-                     legs: bool = True, arms: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`cut_leg_targets` (``legs``) and :func:`cut_arm_targets` (``arms``) of one option:
-    ``(targets (14, 3), factor (14,), without_data (n_template,) bool)``."""
+                     legs: bool = True, arms: bool = True, long_stumps: bool = True
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`cut_leg_targets` (``legs``) and :func:`cut_arm_targets` (``arms``, ``long_stumps``) of one
+    option: ``(targets (14, 3), factor (14,), without_data (n_template,) bool)``."""
     targets, factor = np.array(points, float), np.ones(len(LANDMARK_NAMES))
     without = np.zeros(len(template.vertices), bool)
     if legs:
         targets, factor, without = cut_leg_targets(targets, missing, vertices, loops, template)
     if arms:
-        targets, arm_factor, arm_without = cut_arm_targets(targets, missing, vertices, loops, template)
+        targets, arm_factor, arm_without = cut_arm_targets(targets, missing, vertices, loops, template,
+                                                           long_stumps=long_stumps)
         factor, without = factor * arm_factor, without | arm_without
     return targets, factor, without
 

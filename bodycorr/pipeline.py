@@ -99,9 +99,9 @@ class PipelineOptions:
         onto a cut tells the fit where the limb ends; benchmarks/RESULTS.md, "Scans as they come").
     cut_legs : fit a standing leg without its foot by the template's shape, the foot past the stump without
         data in every stage (:func:`bodycorr.partial.cut_leg_targets`).
-    cut_arms : fit an arm without its hand with its elbow at the other upper arm's length from the
-        shoulder, no hand target, and the template's forearm past the stump without data in every stage
-        (:func:`bodycorr.partial.cut_arm_targets`).
+    cut_arms : fit an arm without its hand with no hand target and the template's hand or forearm past
+        the stump without data in every stage, and, cut near the elbow, its elbow at the other upper arm's
+        length from the shoulder (:func:`bodycorr.partial.cut_arm_targets`).
     mirror_margin : the chosen option must beat the best differently-oriented option by this
         relative margin of shape distance, else the result is flagged as an ambiguous mirror choice.
     repair_crossed_limbs : when a posture fit crosses a pair of limbs (the knees, or elbows, in the
@@ -454,7 +454,8 @@ def _fit_posture_partial(template: Template, scan: Scan, points: np.ndarray, set
     loops = partial.scan_rims(scan) if loops is None else loops
     missing = partial.scan_missing_landmarks(scan, points, loops)
     targets, factor, without = (partial.cut_limb_targets(points, missing, scan.vertices, loops, template,
-                                                         legs=opts.cut_legs, arms=opts.cut_arms)
+                                                         legs=opts.cut_legs, arms=opts.cut_arms,
+                                                         long_stumps=not scan.meta.get("reconstructed"))
                                 if (opts.cut_legs or opts.cut_arms) and missing else (None, None, None))
     if without is not None and not without.any():
         without = None

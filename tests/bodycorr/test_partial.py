@@ -69,6 +69,20 @@ def test_the_fit_follows_the_scan_where_it_has_data(hand_cut, default_template):
     assert np.median(d) < 0.006 and d.mean() < 0.01, (np.median(d), d.mean())
 
 
+def test_a_hand_cut_at_the_wrist_is_left_to_the_skeleton(hand_cut, default_template):
+    """The template's hand past the stump has no data (the fits neither pull it nor let the scan pull it)
+    and no landmark target; the forearm before the stump keeps its data."""
+    from data_schema.skeleton import BONE_NAMES
+
+    _, res, _ = hand_cut
+    h, e = (default_template.landmark_ids[LANDMARK_INDEX[n]] for n in ("r_hand", "r_elbow"))
+    without = res.best.without_data
+    assert without[h] and not without[e] and res.best.target_factor[LANDMARK_INDEX["r_hand"]] == 0.0
+    forearm = np.argmax(default_template.weights, axis=1) == BONE_NAMES.index("r_forearm")
+    assert 0.1 < without.sum() / forearm.sum() < 0.6 and not without[~forearm].any()
+    assert np.array_equal(res.best.targets[LANDMARK_INDEX["r_elbow"]], res.best.predicted[LANDMARK_INDEX["r_elbow"]])
+
+
 def test_the_viewer_shows_the_regions_without_data(hand_cut, tmp_path):
     from bodycorr.viewer.payload import build_scene
     from bodycorr.viewer.reader import read_result
