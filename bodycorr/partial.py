@@ -210,12 +210,11 @@ def cut_leg_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: li
     targets = np.array(points, float)
     factor = np.ones(len(LANDMARK_NAMES))
     without = np.zeros(len(template.vertices), bool)
-    large = [ids for ids, perimeter in loops if perimeter >= LARGE_RIM_M]
-    if not large or "crotch" in missing or "head" in missing:
+    centres = large_rim_centres(vertices, loops)
+    if not len(centres) or "crotch" in missing or "head" in missing:
         return targets, factor, without
     rest = np.asarray(template.vertices, float)[template.landmark_ids]
     joints = np.asarray(template.joints, float)
-    centres = np.array([np.asarray(vertices, float)[ids].mean(axis=0) for ids in large])
     cr = targets[LANDMARK_INDEX["crotch"]]
     rest_cr = rest[LANDMARK_INDEX["crotch"]]
     down = cr - targets[LANDMARK_INDEX["head"]]
@@ -249,6 +248,13 @@ def cut_leg_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: li
         without |= beyond_stump(template, (knee[:2] + "shin", knee[:2] + "foot"), rest[k],
                                 np.linalg.norm(c - knee_at) * rest_leg / leg)
     return targets, factor, without
+
+
+def large_rim_centres(vertices: np.ndarray, loops: list) -> np.ndarray:
+    """(k, 3) the centres (mean of their vertices) of the :func:`rims` ``loops`` of at least
+    :data:`LARGE_RIM_M`: where a limb may have been cut off."""
+    v = np.asarray(vertices, float)
+    return np.array([v[ids].mean(axis=0) for ids, perimeter in loops if perimeter >= LARGE_RIM_M]).reshape(-1, 3)
 
 
 def beyond_stump(template, bones, origin: np.ndarray, reach: float) -> np.ndarray:
@@ -319,11 +325,10 @@ def cut_arm_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: li
     tv = np.asarray(template.vertices, float)
     without = np.zeros(len(tv), bool)
     arms = cut_arms(missing)
-    large = [ids for ids, perimeter in loops if perimeter >= LARGE_RIM_M]
-    if not arms or not large:
+    centres = large_rim_centres(vertices, loops) if arms else np.zeros((0, 3))
+    if not len(centres):
         return targets, factor, without
     rest = tv[template.landmark_ids]
-    centres = np.array([np.asarray(vertices, float)[ids].mean(axis=0) for ids in large])
     at = LANDMARK_INDEX
     for side in arms:
         other = ARMS[1 - ARMS.index(side)]
@@ -417,8 +422,8 @@ def posture_settings(settings: dict, missing, trim: bool, factor=None) -> dict:
 def left_out(template, missing, trim: bool, without_data: np.ndarray | None = None) -> np.ndarray:
     """(n,) bool: the template vertices an option's ranking leaves out: for a ``trim`` fit, the parts
     around the missing landmarks (:func:`missing_regions`: they hang over no data and may lie anywhere);
-    and ``without_data`` (:func:`cut_arm_targets`: a forearm beyond its stump, which follows no data:
-    counted, an option is ranked by where the skeleton let it hang)."""
+    and ``without_data`` (:func:`cut_arm_targets`, :func:`cut_leg_targets`: a limb past its stump, which
+    follows no data: counted, an option is ranked by where the skeleton let it hang)."""
     out = missing_regions(template, missing if trim else ())
     return out if without_data is None else out | np.asarray(without_data, bool)
 
@@ -431,7 +436,7 @@ def no_data_vertices(fitted: np.ndarray, scan_vertices: np.ndarray, scan_faces: 
     :data:`NO_DATA_M` away, or when it lies within :data:`MISSING_REGION_M` (on the rest ``template``)
     of a ``missing`` landmark's vertex: the part the scan lost, wherever the fit put it (a hand cut off
     while resting on the hip lies on the hip's surface, not over the cut); and the ``without_data``
-    vertices (a forearm beyond its stump, :func:`cut_arm_targets`).
+    vertices (a limb past its stump, :func:`cut_arm_targets`, :func:`cut_leg_targets`).
     """
     out = np.zeros(len(fitted), bool)
     if len(open_edges(scan_faces)):  # a closed scan has no rim to be away from
@@ -467,7 +472,8 @@ def no_data_regions(mask: np.ndarray, weights: np.ndarray) -> dict[str, float]:
 
 __all__ = ["rims", "scan_rims", "landmark_options", "options_for",
            "missing_landmarks", "scan_missing_landmarks", "SINGLE_VIEW_JOINTS",
-           "cut_leg_targets", "cut_arm_targets", "cut_arms", "cut_limb_targets", "beyond_stump", "ARMS", "SHORT_STUMP",
+           "cut_leg_targets", "cut_arm_targets", "cut_arms", "cut_limb_targets", "beyond_stump",
+           "large_rim_centres", "ARMS", "SHORT_STUMP",
            "tip_weights", "presence", "posture_settings", "left_out",
            "no_data_vertices",
            "missing_regions", "no_data_regions",

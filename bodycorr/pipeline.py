@@ -173,7 +173,7 @@ class OptionOutcome:
     tip_confidence: np.ndarray | None = None  # (6,) per tip of TIP_LANDMARKS (bodycorr.tips); None: all 1
     targets: np.ndarray | None = None  # (14, 3) the landmarks the posture stages fit (None: ``predicted``)
     target_factor: np.ndarray | None = None  # (14,) their weight factors (None: all 1)
-    without_data: np.ndarray | None = None  # (n,) bool: template vertices the scan lacks (a forearm past its stump)
+    without_data: np.ndarray | None = None  # (n,) bool: template vertices the scan lacks (a limb past its stump)
 
     @property
     def start_vertices(self) -> np.ndarray:

@@ -312,7 +312,7 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = DEFAULT_LIMIT
         landmark the scan lacks; it then only helps to place the initial skeleton).
     trim : leave out of ``E_nn`` the template points whose nearest scan vertex is on the rim of a
         hole or cut (the scan has no data there).
-    without_data : (n,) bool, the template vertices the scan is known to lack (a forearm beyond its
+    without_data : (n,) bool, the template vertices the scan is known to lack (a limb past its
         stump): left out of ``E_nn``, so that the nearest scan points do not drag them onto other parts.
     progress : show a tqdm bar over the rounds.
     """

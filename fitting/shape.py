@@ -323,7 +323,7 @@ def data_terms(cur: np.ndarray, cur_normals: np.ndarray, faces: np.ndarray, scan
     from it are on the hidden side and have no data in either direction (the back of the shoulders
     otherwise passes the normal gate against the seen top of the shoulders and is pulled onto it).
 
-    ``without_data``: (n,) bool, template vertices the scan is known to lack (a forearm beyond its
+    ``without_data``: (n,) bool, template vertices the scan is known to lack (a limb past its
     stump): they pull towards no scan point, and no scan point pulls a face of theirs (the scan's other
     parts would drag them onto themselves).
 
