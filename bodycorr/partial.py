@@ -23,7 +23,8 @@ put them from the crotch and the cut (:func:`cut_leg_targets`, ``PipelineOptions
 puts such a knee 6-10 cm up the thigh and the heel on the stump. An arm cut near the elbow is fitted with
 its elbow at the other upper arm's length from the shoulder and no hand target (:func:`cut_arm_targets`,
 ``PipelineOptions.cut_arms``): the model puts that hand on the stump, and the fit folded the forearm back
-onto the upper arm to reach it; a hand cut at the wrist only loses its target and its data.
+onto the upper arm to reach it; a hand cut at the wrist loses its data and its target goes on along the
+forearm.
 """
 from __future__ import annotations
 
@@ -279,7 +280,7 @@ SHORT_STUMP = 0.4
 
 
 def cut_arm_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: list, template, *,
-                    long_stumps: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                    long_stumps: bool = True, cut_rims=()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Fit targets for a scan whose forearm or hand is cut off: the elbow of each arm without its hand
     put at the upper arm's length from the shoulder, the missing hand left out, and the template's part
     of the arm beyond the stump marked as without data.
@@ -298,12 +299,15 @@ def cut_arm_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: li
     template by the upper arm's length) have no data: the fits neither pull them nor let scan points
     pull them, so the forearm goes where the skeleton's regulariser puts it. An arm is handled when its
     hand is missing and its shoulder and elbow are not. A long stump (:data:`SHORT_STUMP`: a hand cut at
-    the wrist) places the elbow itself, which stays; its hand still gets no target and the template's
-    hand past the stump no data (FAUST, the right hand cut at the wrist, against the whole meshes' fits:
-    2.70 -> 1.86 cm, the forearm's ground truth within 25 cm of the fingertip 4.8 -> 2.4), unless
+    the wrist) places the elbow itself, which stays, and the direction of the forearm: the hand's target
+    goes on from the elbow through the stump's centre to the forearm's length (elbow to fingertip, the
+    template's proportion), and the template's hand past the stump has no data (FAUST, the right hand cut
+    at the wrist, against the whole meshes' fits: 2.70 -> 1.86 cm with no hand target; two hands cut off
+    together, :mod:`bodycorr.joined`, crossed the forearms without one), unless
     ``long_stumps`` is off: on a surface reconstructed from points a hand stands at such a rim where
     trimming took the surface Poisson invented around its sparse points, the points being there (FAUST
-    point clouds: 4 of 6 such scans 0.3-2.1 cm worse when handled).
+    point clouds: 4 of 6 such scans 0.3-2.1 cm worse when handled), except at the rims of ``cut_rims``,
+    where parts were cut off on purpose (:mod:`bodycorr.joined`: two hands the surface joined).
 
     Parameters
     ----------
@@ -313,11 +317,14 @@ def cut_arm_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: li
     loops : the scan's :func:`rims`.
     template : the template (rest landmarks, skinning weights).
     long_stumps : handle arms with a long stump too (off for a reconstructed point cloud).
+    cut_rims : vertex ids on rims that are cuts (``Scan.meta["cut_rims"]``): their long stumps are
+        handled whatever ``long_stumps``.
 
     Returns
     -------
-    targets : (14, 3) a copy of ``points``, the elbows of cut arms moved.
-    factor : (14,) weight factor: 0 for the missing hand of a handled arm, 1 otherwise.
+    targets : (14, 3) a copy of ``points``, the elbows of arms cut near the elbow moved, the hands of long
+        stumps put along the forearm.
+    factor : (14,) weight factor: 0 for the missing hand of an arm cut near the elbow, 1 otherwise.
     without_data : (n_template,) bool, the template vertices beyond the stumps.
     """
     targets = np.array(points, float)
@@ -328,6 +335,8 @@ def cut_arm_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: li
     centres = large_rim_centres(vertices, loops) if arms else np.zeros((0, 3))
     if not len(centres):
         return targets, factor, without
+    cut = np.isin(np.arange(len(vertices)), np.asarray(cut_rims, np.int64))
+    is_cut = [bool(cut[ids].any()) for ids, perimeter in loops if perimeter >= LARGE_RIM_M]
     rest = tv[template.landmark_ids]
     at = LANDMARK_INDEX
     for side in arms:
@@ -343,14 +352,18 @@ def cut_arm_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: li
         if np.linalg.norm(along) < 1e-6 or length < 1e-6:
             continue
         at_elbow = targets[shoulder] + length * along / np.linalg.norm(along)
-        stump = centres[np.argmin(np.linalg.norm(centres - targets[hand], axis=1))]
+        nearest = int(np.argmin(np.linalg.norm(centres - targets[hand], axis=1)))
+        stump = centres[nearest]
         forearm = length * np.linalg.norm(rest[hand] - rest[elbow]) / rest_length
         if np.linalg.norm(stump - at_elbow) > SHORT_STUMP * forearm:
-            if not long_stumps:
+            if not (long_stumps or is_cut[nearest]):
                 continue
-            at_elbow = targets[elbow]  # the stump holds the forearm and places the elbow
+            # the stump holds the forearm and places the elbow; the hand goes on along it
+            at_elbow = targets[elbow]
+            targets[hand] = at_elbow + forearm * (stump - at_elbow) / np.linalg.norm(stump - at_elbow)
+        else:
+            factor[hand] = 0.0
         targets[elbow] = at_elbow
-        factor[hand] = 0.0
         reach = np.linalg.norm(stump - at_elbow) * rest_length / length
         without |= beyond_stump(template, (side[0][:2] + "forearm",), rest[elbow], reach)
     return targets, factor, without
@@ -363,9 +376,9 @@ def cut_arms(missing) -> tuple[tuple[str, str, str], ...]:
 
 
 def cut_limb_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: list, template, *,
-                     legs: bool = True, arms: bool = True, long_stumps: bool = True
+                     legs: bool = True, arms: bool = True, long_stumps: bool = True, cut_rims=()
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`cut_leg_targets` (``legs``) and :func:`cut_arm_targets` (``arms``, ``long_stumps``) of one
+    """:func:`cut_leg_targets` (``legs``) and :func:`cut_arm_targets` (``arms``, ``long_stumps``, ``cut_rims``) of one
     option: ``(targets (14, 3), factor (14,), without_data (n_template,) bool)``."""
     targets, factor = np.array(points, float), np.ones(len(LANDMARK_NAMES))
     without = np.zeros(len(template.vertices), bool)
@@ -373,7 +386,7 @@ def cut_limb_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: l
         targets, factor, without = cut_leg_targets(targets, missing, vertices, loops, template)
     if arms:
         targets, arm_factor, arm_without = cut_arm_targets(targets, missing, vertices, loops, template,
-                                                           long_stumps=long_stumps)
+                                                           long_stumps=long_stumps, cut_rims=cut_rims)
         factor, without = factor * arm_factor, without | arm_without
     return targets, factor, without
 

@@ -28,7 +28,7 @@ from data_schema.scan import Scan, load_scan
 from data_schema.template import Template
 from lmnet.extremes import edge_graph
 
-from . import partial, tips
+from . import joined, partial, tips
 from .assessment import assess  # the confidence and flags of the choice (kept importable from here)
 from .human import check_human  # the human check shared by every command (kept importable from here)
 from .limbs import crossed_limbs
@@ -368,7 +368,7 @@ def correspond(scan, template: Template | None = None, model=None,
     timings: dict[str, float] = {}
     with _stage(timings, "total"):
         with _stage(timings, "landmarks"):
-            predicted = predict_options(scan, model, opts)
+            scan, predicted = predict_options(scan, model, opts)
         with _stage(timings, "posture"):
             outcomes = screen_postures(predicted, template, scan, opts, progress)
         outcomes = prune(outcomes, opts)
@@ -399,13 +399,16 @@ def correspond(scan, template: Template | None = None, model=None,
                           confidence=confidence, flags=tuple(flags), timings=timings)
 
 
-def predict_options(scan: Scan, model, opts: PipelineOptions) -> list:
-    """The landmark model's options, best-ranked first, at most ``opts.max_options``."""
-    predicted = partial.landmark_options(model, scan)[: max(1, opts.max_options)]
+def predict_options(scan: Scan, model, opts: PipelineOptions) -> tuple[Scan, list]:
+    """The landmark model's options, best-ranked first, at most ``opts.max_options``, and the scan they
+    were predicted on: a reconstructed scan whose joined parts had to be cut off for the model to read
+    it (:func:`bodycorr.joined.read_joined`) is fitted without them."""
+    scan, predicted = joined.read_joined(model, scan)
+    predicted = predicted[: max(1, opts.max_options)]
     if not predicted:
         raise NotHumanError("no landmark option could be predicted", path=scan.path,
                             hint="is this a scan of one whole human body?")
-    return predicted
+    return scan, predicted
 
 
 def screen_postures(predicted: list, template: Template, scan: Scan, opts: PipelineOptions,
@@ -455,7 +458,8 @@ def _fit_posture_partial(template: Template, scan: Scan, points: np.ndarray, set
     missing = partial.scan_missing_landmarks(scan, points, loops)
     targets, factor, without = (partial.cut_limb_targets(points, missing, scan.vertices, loops, template,
                                                          legs=opts.cut_legs, arms=opts.cut_arms,
-                                                         long_stumps=not scan.meta.get("reconstructed"))
+                                                         long_stumps=not scan.meta.get("reconstructed"),
+                                                         cut_rims=scan.meta.get("cut_rims", ()))
                                 if (opts.cut_legs or opts.cut_arms) and missing else (None, None, None))
     if without is not None and not without.any():
         without = None

@@ -59,6 +59,14 @@ CONTACT_CUT_CELLS = (3.3, 2.0, 1.3)
 MAX_DETACHED_SHARE = 0.002
 #: Largest hole (in border edges) closed after the cut: any the cut makes (Poisson's surface is closed).
 MAX_CLOSED_HOLE_EDGES = 100_000
+#: Parts joined beyond such a cut (FAUST pose 6: fingers interlaced, palms pressed together, the wrists
+#: joined too) can only be cut off whole. Their points are found more loosely than a contact's: over
+#: ``JOINED_OFF_CELLS`` from the surface, linked within ``JOINED_LINK_CELLS`` (FAUST pose 6: the two
+#: hands' points then form the largest group in all five bodies, the strict rule found none on two of
+#: them), the ``JOINED_GROUPS`` largest groups kept for ``bodycorr.joined`` to try.
+JOINED_OFF_CELLS = 0.5
+JOINED_LINK_CELLS = 6.0
+JOINED_GROUPS = 3
 
 
 @dataclass(frozen=True)
@@ -71,12 +79,17 @@ class Reconstruction:
     faces : int64 (m, 3).
     nearest_point : int64 (n,), index of the input point nearest each vertex.
     notes : what was done, one sentence each (for the scan's repair list).
+    joined : the :func:`joined_groups` of the input points, their coordinates ((c, 3) each, the points'
+        units), largest first: where body parts may be joined beyond what :func:`separate_contacts` cut.
+    cell : the reconstruction's resolution (Poisson cell size), in the points' units.
     """
 
     vertices: np.ndarray
     faces: np.ndarray
     nearest_point: np.ndarray
     notes: tuple[str, ...]
+    joined: tuple[np.ndarray, ...] = ()
+    cell: float = 0.0
 
 
 def reconstruct_surface(points: np.ndarray, normals: np.ndarray | None = None) -> Reconstruction:
@@ -157,7 +170,9 @@ def reconstruct_surface(points: np.ndarray, normals: np.ndarray | None = None) -
     v = np.asarray(mesh.vertex_matrix(), dtype=np.float64)
     f = np.asarray(mesh.face_matrix(), dtype=np.int64)
     cell = extent / 2 ** POISSON_DEPTH
-    v, f, contact_note = separate_contacts(v, f, unique, ms.mesh(0).vertex_scalar_array(), cell)
+    distances = ms.mesh(0).vertex_scalar_array()
+    joined = tuple(unique[g] for g in joined_groups(unique, distances, cell))
+    v, f, contact_note = separate_contacts(v, f, unique, distances, cell)
     if contact_note:
         notes.append(contact_note)
     tree = cKDTree(p)
@@ -173,7 +188,35 @@ def reconstruct_surface(points: np.ndarray, normals: np.ndarray | None = None) -
                          f"spacings ({limit:.3g} file units) from every point were trimmed")
     if len(f) == 0:
         raise ValueError("no surface was left near the points after reconstruction")
-    return Reconstruction(vertices=v, faces=f, nearest_point=keep[nearest].astype(np.int64), notes=tuple(notes))
+    return Reconstruction(vertices=v, faces=f, nearest_point=keep[nearest].astype(np.int64), notes=tuple(notes),
+                          joined=joined, cell=cell)
+
+
+def _groups(points: np.ndarray, inside: np.ndarray, link: float) -> tuple[np.ndarray, np.ndarray]:
+    """The ``points[inside]`` linked within ``link`` of each other: ``(label per inside point, count)``."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    q = points[inside]
+    pairs = cKDTree(q).query_pairs(link, output_type="ndarray")
+    graph = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(q), len(q)))
+    _, label = connected_components(graph, directed=False)
+    return label, np.bincount(label)
+
+
+def joined_groups(points: np.ndarray, distances: np.ndarray, cell: float) -> list[np.ndarray]:
+    """The largest groups of points inside the surface reconstructed from them, found loosely
+    (``JOINED_OFF_CELLS``, ``JOINED_LINK_CELLS``): where parts may be joined beyond a contact's cut.
+
+    Parameters and returns as :func:`contact_points`: at most ``JOINED_GROUPS`` index arrays into
+    ``points``, the most points first.
+    """
+    inside = np.flatnonzero(np.asarray(distances) > JOINED_OFF_CELLS * cell)
+    if len(inside) < 2:
+        return []
+    label, count = _groups(points, inside, JOINED_LINK_CELLS * cell)
+    return [inside[label == k].astype(np.int64) for k in np.argsort(-count, kind="stable")[:JOINED_GROUPS]]
 
 
 def contact_points(points: np.ndarray, distances: np.ndarray, cell: float) -> list[np.ndarray]:
@@ -191,17 +234,12 @@ def contact_points(points: np.ndarray, distances: np.ndarray, cell: float) -> li
     over ``CONTACT_OFF_CELLS`` from the surface, in groups (linked within ``CONTACT_LINK_CELLS``)
     spanning at least ``CONTACT_MIN_EXTENT_CELLS``.
     """
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
-
     inside = np.flatnonzero(np.asarray(distances) > CONTACT_OFF_CELLS * cell)
     if len(inside) < 2:
         return []
     q = points[inside]
-    pairs = cKDTree(q).query_pairs(CONTACT_LINK_CELLS * cell, output_type="ndarray")
-    graph = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(q), len(q)))
-    n, label = connected_components(graph, directed=False)
+    label, count = _groups(points, inside, CONTACT_LINK_CELLS * cell)
+    n = len(count)
     lo = np.full((n, 3), np.inf)
     hi = np.full((n, 3), -np.inf)
     np.minimum.at(lo, label, q)
@@ -282,5 +320,6 @@ def separate_contacts(vertices: np.ndarray, faces: np.ndarray, points: np.ndarra
     return closed[0], closed[1], note
 
 
-__all__ = ["Reconstruction", "reconstruct_surface", "separate_contacts", "contact_points", "TRIM_SPACINGS",
+__all__ = ["Reconstruction", "reconstruct_surface", "separate_contacts", "contact_points", "joined_groups",
+           "TRIM_SPACINGS",
            "POISSON_DEPTH"]

@@ -46,7 +46,10 @@ class Scan:
         vertex (``meta["reconstructed"]`` is then True).
     path : the file it came from ('' for arrays).
     report : what was repaired or noticed, one sentence each.
-    meta : ``"reconstructed"`` / ``"input_points"`` for a point cloud's surface; ``"single_view"`` for a
+    meta : ``"reconstructed"`` / ``"input_points"`` for a point cloud's surface, with ``"cell"`` (meters,
+        the reconstruction's resolution) and ``"joined"`` (:attr:`data_schema.reconstruct.Reconstruction.joined`
+        in meters), and ``"cut_rims"`` (vertex ids on the rims where :func:`cut_away` cut parts off);
+        ``"single_view"`` for a
         body seen from one side (:mod:`data_schema.single_view`): ``{"vertices", "faces", "invented"}``,
         the body completed behind it, whose first ``n`` vertices are these, and ``"camera"``, the unit
         direction (3,) towards the camera.
@@ -391,7 +394,7 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
         raise CorruptFileError(f"vertices or faces are not a numeric array ({e})", path=name) from None
     if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0:
         raise EmptyMeshError("has no vertices", path=name)
-    nearest_point, n_points = None, 0
+    nearest_point, n_points, joined, cell = None, 0, (), 0.0
     if f.size == 0:
         from .reconstruct import reconstruct_surface
 
@@ -402,6 +405,7 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
                                   path=name, hint="give a triangle mesh or a denser point cloud of the body") from None
         n_points = len(v)
         v, f, nearest_point = rec.vertices, rec.faces, rec.nearest_point
+        joined, cell = rec.joined, rec.cell
         report += list(rec.notes)
     if f.ndim != 2 or f.shape[1] < 3:
         raise CorruptFileError(f"faces have shape {f.shape}, expected (m, 3)", path=name)
@@ -481,11 +485,7 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
             report.append(f"{n_unref} unreferenced or debris vertices were dropped")
     if nearest_point is not None:
         source_ids = nearest_point[source_ids]
-        loops = handles(f)
-        if loops >= MAX_RECONSTRUCTED_HANDLES:
-            report.append(f"warning: the surface reconstructed from the points has {loops} handles: where body "
-                          "parts touch (hands together, a foot against a knee) their points were joined into one "
-                          "surface, and the landmarks and the fit may be wrong there")
+        report += _handles_warning(f)
     # Units.
     if units == "auto" or units is None:
         u = detect_units(v, path=name)
@@ -530,8 +530,59 @@ def scan_from_arrays(vertices, faces, units: str = "auto", path: str = "", repor
         log.info("%s: %s", name, line)
     return Scan(vertices=np.ascontiguousarray(v), faces=np.ascontiguousarray(f), normals=normals, units=u,
                 source_ids=source_ids, path=path, report=tuple(report),
-                meta={**({"reconstructed": True, "input_points": n_points} if nearest_point is not None else {}),
+                meta={**({"reconstructed": True, "input_points": n_points, "cell": cell * UNIT_SCALE[u],
+                          "joined": tuple(np.asarray(g) * UNIT_SCALE[u] for g in joined)}
+                         if nearest_point is not None else {}),
                       **({"single_view": single_view} if single_view is not None else {})})
+
+
+HANDLES_WARNING = "warning: the surface reconstructed from the points has"
+
+
+def _handles_warning(faces: np.ndarray) -> list[str]:
+    """The loader's warning about a reconstructed surface's handles (none under
+    ``MAX_RECONSTRUCTED_HANDLES``)."""
+    loops = handles(faces)
+    if loops < MAX_RECONSTRUCTED_HANDLES:
+        return []
+    return [f"{HANDLES_WARNING} {loops} handles: where body parts touch (hands together, a foot against a knee) "
+            "their points were joined into one surface, and the landmarks and the fit may be wrong there"]
+
+
+def cut_away(scan: Scan, around: np.ndarray, radius: float, note: str) -> Scan:
+    """The scan without its surface within ``radius`` (meters) of the points ``around`` (c, 3), and
+    without the pieces this cuts off the body (the largest piece by area is kept); the cut's rims are
+    left open, their vertex ids in ``meta["cut_rims"]``, and ``note`` is added to the report (whose
+    warning about a reconstructed surface's handles is counted again).
+
+    For a part that cannot be told apart from another, such as two hands a point cloud's surface
+    joined into one (:mod:`bodycorr.joined`): without it the scan is a body that lacks the part.
+    """
+    v = scan.vertices
+    near = cKDTree(np.asarray(around, float).reshape(-1, 3)).query(v, distance_upper_bound=radius)[0] < radius
+    cut = np.any(near[scan.faces], axis=1)
+    on_cut = np.zeros(len(v), bool)
+    on_cut[scan.faces[cut].ravel()] = True
+    f = scan.faces[~cut]
+    if len(f) == 0:
+        raise EmptyMeshError("has no surface left after the cut", path=scan.path)
+    ncomp, label = mesh_components(f, len(v))
+    face_label = label[f[:, 0]]
+    f = f[face_label == np.argmax(np.bincount(face_label, weights=triangle_areas(v, f), minlength=ncomp))]
+    used = np.unique(f)
+    remap = -np.ones(len(v), np.int64)
+    remap[used] = np.arange(len(used))
+    f = remap[f]
+    kept = remap >= 0
+    rims = remap[on_cut & kept]  # the kept corners of the faces cut away stand on the new rims
+    previous = np.asarray(scan.meta.get("cut_rims", ()), np.int64)
+    previous = remap[previous[kept[previous]]]
+    vv = v[used]
+    return Scan(vertices=np.ascontiguousarray(vv), faces=np.ascontiguousarray(f), normals=vertex_normals(vv, f),
+                units=scan.units, source_ids=None if scan.source_ids is None else scan.source_ids[used],
+                path=scan.path, report=tuple(line for line in scan.report if not line.startswith(HANDLES_WARNING))
+                + (note,) + tuple(_handles_warning(f) if scan.meta.get("reconstructed") else ()),
+                meta={**scan.meta, "cut_rims": np.union1d(previous, rims)})
 
 
 def _orient_outward(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, str]:

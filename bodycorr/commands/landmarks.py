@@ -37,7 +37,8 @@ def run(args) -> int:
     from data_schema.scan import load_scan
 
     from ..human import check_human
-    from ..partial import landmark_options
+    from ..joined import read_joined
+    from ..partial import scan_missing_landmarks
     from ..model_assets import load_model
 
     check_output_file(args.out)  # before the prediction, not after it
@@ -45,19 +46,24 @@ def run(args) -> int:
     t = time.perf_counter()
     scan = load_scan(args.scan, units=args.units)
     check_human(scan)
+    # a single view's on its completed body; a point cloud's hands its surface joined cut off if need be
+    scan, options = read_joined(model, scan)
     # Loader warnings (a file that may be truncated, a second body) are kept with the landmarks.
     warnings = [line[len("warning: "):] for line in scan.report if line.startswith("warning: ")]
     for line in warnings:
         log.warning("%s: %s", args.scan, line)
-    options = landmark_options(model, scan)   # a single view's on its completed body
     best = options[0]
+    missing = list(scan_missing_landmarks(scan, best.points))  # at a cut or hole's rim: no surface there
     write_landmarks(args.out, scan.to_file_units(best.points), scan.units,
                     options=[o.to_json(scan.scale) for o in options],
                     meta={"scan": str(args.scan), "model": str(args.model or "default"), "warnings": warnings,
+                          "missing": missing, "scan_repairs": list(scan.report),
                           "vertex_ids": [int(scan.source_ids[i]) if scan.source_ids is not None else int(i)
                                          for i in best.vertex_ids]})
     if not args.quiet:
         note = " (looks mirrored: check left/right)" if best.chirality < 0 else ""
+        if missing:
+            note += f"; missing (no surface there): {', '.join(missing)}"
         print(f"{args.scan}: 8 options in {time.perf_counter() - t:.1f} s; best score {best.score:.1f}, "
               f"flip {[int(s) for s in best.flip]}{note}; wrote {args.out}")
     return 0

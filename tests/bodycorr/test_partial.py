@@ -50,7 +50,8 @@ def test_a_missing_hand_is_reported_and_flagged(hand_cut):
     no_data = report["no_data"]
     assert 0.005 < no_data["fraction"] < 0.1, no_data["fraction"]
     assert "r_forearm" in no_data["regions"] and set(no_data["regions"]) <= {"r_forearm", "r_upper_arm"}, no_data
-    assert len(no_data["vertices"]) == round(no_data["fraction"] * len(res.fitted_vertices))
+    # the report rounds the share to 4 digits
+    assert len(no_data["vertices"]) / len(res.fitted_vertices) == pytest.approx(no_data["fraction"], abs=5e-5)
     assert whole.report()["no_data"]["fraction"] == 0.0
 
 
@@ -71,13 +72,17 @@ def test_the_fit_follows_the_scan_where_it_has_data(hand_cut, default_template):
 
 def test_a_hand_cut_at_the_wrist_is_left_to_the_skeleton(hand_cut, default_template):
     """The template's hand past the stump has no data (the fits neither pull it nor let the scan pull it)
-    and no landmark target; the forearm before the stump keeps its data."""
+    and its landmark target goes on along the forearm past the stump, to the forearm's length, not on
+    the stump where the model put it; the forearm before the stump keeps its data."""
     from data_schema.skeleton import BONE_NAMES
 
     _, res, _ = hand_cut
     h, e = (default_template.landmark_ids[LANDMARK_INDEX[n]] for n in ("r_hand", "r_elbow"))
     without = res.best.without_data
-    assert without[h] and not without[e] and res.best.target_factor[LANDMARK_INDEX["r_hand"]] == 0.0
+    assert without[h] and not without[e] and res.best.target_factor[LANDMARK_INDEX["r_hand"]] == 1.0
+    hand, elbow = (res.best.targets[LANDMARK_INDEX[n]] for n in ("r_hand", "r_elbow"))
+    on_stump = res.best.predicted[LANDMARK_INDEX["r_hand"]]
+    assert np.linalg.norm(hand - elbow) > np.linalg.norm(on_stump - elbow) + 0.03
     forearm = np.argmax(default_template.weights, axis=1) == BONE_NAMES.index("r_forearm")
     assert 0.1 < without.sum() / forearm.sum() < 0.6 and not without[~forearm].any()
     assert np.array_equal(res.best.targets[LANDMARK_INDEX["r_elbow"]], res.best.predicted[LANDMARK_INDEX["r_elbow"]])
