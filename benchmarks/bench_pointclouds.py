@@ -303,7 +303,7 @@ def main(argv=None) -> int:
                                     "scan_vertices": scan.n_vertices, "flags": list(res.flags),
                                     "gt_vertices": int((ids >= 0).sum()),
                                     "mirrored": is_mirrored(res.landmarks, clean[lm_ids] @ turn.T),
-                                    "repairs": list(scan.report),
+                                    "repairs": list(res.scan.report),
                                     # the partial-scan report (absent in code before the trimmed data term)
                                     "landmarks_missing": list(getattr(res.best, "missing", ())),
                                     "no_data": (res.no_data_summary()["fraction"]

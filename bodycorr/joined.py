@@ -14,14 +14,18 @@ So when the best option of a reconstructed scan scores under :data:`UNREAD_SCORE
 each group of points the reconstruction found joined (``Scan.meta["joined"]``, the largest first) is cut
 away at each of :data:`JOINED_CUT_CELLS`, and the first cut whose best option scores at least
 :data:`READ_SCORE` is kept (:func:`data_schema.scan.cut_away`; the report says what was cut). A scan no
-cut makes readable is left as it was. Each try costs one landmark prediction (4-6 s for a 10k-point
-body), and only scans the model could not read pay it.
+cut makes readable is left as it was, with a warning (a flag of the result). Each try costs one
+landmark prediction (4-6 s for a 10k-point body; at most 6 groups x 3 cuts), and only scans the model
+could not read pay it.
 """
 from __future__ import annotations
 
+import logging
 from dataclasses import replace
 
 from . import partial
+
+log = logging.getLogger(__name__)
 
 #: A best option scoring below this is a body the landmark model could not read (FAUST point clouds:
 #: the 85 of 100 it read scored 241-381, the 15 it could not -644 to -47, noisy and not; benchmarks/RESULTS.md).
@@ -59,12 +63,17 @@ def read_joined(model, scan) -> tuple:
             note = (f"the landmark model could not read the body (best score {float(options[0].score):.0f}, under "
                     f"{UNREAD_SCORE:g}): the surface within {100 * cells * cell:.1f} cm of {len(group)} points where "
                     f"body parts were joined (group {k + 1} of {len(groups)}) was cut off, rims left open")
+            log.info("%s: landmark score %.0f; cutting off joined parts (group %d of %d, %.1f cm)", scan.path or "scan",
+                     float(options[0].score), k + 1, len(groups), 100 * cells * cell)
             try:
                 cut = cut_away(scan, group, cells * cell, note)
             except ValueError:  # nothing left: not this cut
                 continue
             tried = partial.landmark_options(model, cut)
             if tried and float(tried[0].score) >= READ_SCORE:
-                note += f"; the best option then scored {float(tried[0].score):.0f}"
-                return replace(cut, report=cut.report[:-1] + (note,)), tried
-    return scan, options
+                said = f"{note}; the best option then scored {float(tried[0].score):.0f}"
+                return replace(cut, report=tuple(said if line == note else line for line in cut.report)), tried
+    warning = (f"warning: the landmark model could not read the body (best score {float(options[0].score):.0f}; the "
+               f"bodies it reads score over {READ_SCORE:g}) and no cut of the parts its surface joined made it readable: "
+               "the landmarks and the fit are likely wrong")
+    return replace(scan, report=scan.report + (warning,)), options

@@ -61,11 +61,13 @@ MAX_DETACHED_SHARE = 0.002
 MAX_CLOSED_HOLE_EDGES = 100_000
 #: Parts joined beyond such a cut (FAUST pose 6: fingers interlaced, palms pressed together, the wrists
 #: joined too) can only be cut off whole. Their points are found more loosely than a contact's: over
-#: ``JOINED_OFF_CELLS`` from the surface, linked within ``JOINED_LINK_CELLS`` (FAUST pose 6: the two
-#: hands' points then form the largest group in all five bodies, the strict rule found none on two of
-#: them), the ``JOINED_GROUPS`` largest groups kept for ``bodycorr.joined`` to try.
+#: ``JOINED_OFF_CELLS`` from the surface, linked within each of ``JOINED_LINK_CELLS`` (FAUST pose 6: at 6
+#: cells the two hands' points form the largest group in all five bodies, where the contacts' rule found
+#: none on two of them; with 1 mm noise the widest link joins them to an arm against the body, which the
+#: narrower one keeps apart), the ``JOINED_GROUPS`` largest groups of each link kept for
+#: ``bodycorr.joined`` to try, taking turns.
 JOINED_OFF_CELLS = 0.5
-JOINED_LINK_CELLS = 6.0
+JOINED_LINK_CELLS = (6.0, 3.3)
 JOINED_GROUPS = 3
 
 
@@ -209,14 +211,22 @@ def joined_groups(points: np.ndarray, distances: np.ndarray, cell: float) -> lis
     """The largest groups of points inside the surface reconstructed from them, found loosely
     (``JOINED_OFF_CELLS``, ``JOINED_LINK_CELLS``): where parts may be joined beyond a contact's cut.
 
-    Parameters and returns as :func:`contact_points`: at most ``JOINED_GROUPS`` index arrays into
-    ``points``, the most points first.
+    Parameters and returns as :func:`contact_points`: index arrays into ``points``, the largest group of
+    each link first, then the second ones..., at most ``JOINED_GROUPS`` per link, none twice.
     """
     inside = np.flatnonzero(np.asarray(distances) > JOINED_OFF_CELLS * cell)
     if len(inside) < 2:
         return []
-    label, count = _groups(points, inside, JOINED_LINK_CELLS * cell)
-    return [inside[label == k].astype(np.int64) for k in np.argsort(-count, kind="stable")[:JOINED_GROUPS]]
+    by_link = []
+    for link in JOINED_LINK_CELLS:
+        label, count = _groups(points, inside, link * cell)
+        by_link.append([inside[label == k] for k in np.argsort(-count, kind="stable")[:JOINED_GROUPS]])
+    out: list[np.ndarray] = []
+    for rank in range(JOINED_GROUPS):
+        for groups in by_link:
+            if rank < len(groups) and not any(np.array_equal(groups[rank], g) for g in out):
+                out.append(groups[rank].astype(np.int64))
+    return out
 
 
 def contact_points(points: np.ndarray, distances: np.ndarray, cell: float) -> list[np.ndarray]:

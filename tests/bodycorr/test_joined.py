@@ -53,7 +53,8 @@ def test_hands_a_point_cloud_joined_are_cut_off_for_the_landmarks(hands_together
     assert np.linalg.norm(before.points[LANDMARK_INDEX["head"]] - truth[LANDMARK_INDEX["head"]]) > 0.2
     cut, options = read_joined(model, scan)
     assert cut is not scan and options[0].score >= READ_SCORE
-    assert "could not read the body" in cut.report[-1] and len(cut.meta["cut_rims"])
+    said = [line for line in cut.report if "could not read the body" in line]
+    assert len(said) == 1 and "then scored" in said[0] and len(cut.meta["cut_rims"])
     assert not any("handles: where body parts touch" in line for line in cut.report)
     err = np.linalg.norm(np.asarray(options[0].points) - truth, axis=1)
     hands = [LANDMARK_INDEX["r_hand"], LANDMARK_INDEX["l_hand"]]
@@ -91,3 +92,20 @@ def test_arms_whose_hands_were_cut_off_are_fitted_without_them(hands_together, d
     hands = [LANDMARK_INDEX["r_hand"], LANDMARK_INDEX["l_hand"]]
     assert np.delete(err, hands).max() < 0.07 and err[hands].max() < 0.15, np.round(err, 3)
     assert any(f.startswith("partial scan") for f in res.flags)
+
+
+def test_a_body_no_cut_makes_readable_is_kept_and_warned_about(hands_together, monkeypatch):
+    """When no cut of the joined parts lifts the best option to a readable score (here the bar is set out
+    of reach, and one group tried), the scan keeps its surface and its report a warning."""
+    from dataclasses import replace
+
+    from bodycorr import joined
+    from bodycorr.model_assets import default_model
+
+    scan, _ = hands_together
+    one = replace(scan, meta={**scan.meta, "joined": scan.meta["joined"][:1]})
+    monkeypatch.setattr(joined, "READ_SCORE", 1e9)
+    monkeypatch.setattr(joined, "JOINED_CUT_CELLS", (5.0,))
+    kept, options = joined.read_joined(default_model(), one)
+    assert np.array_equal(kept.faces, scan.faces) and options[0].score < joined.UNREAD_SCORE
+    assert kept.report[-1].startswith("warning: the landmark model could not read the body")
