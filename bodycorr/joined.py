@@ -74,6 +74,6 @@ def read_joined(model, scan) -> tuple:
                 said = f"{note}; the best option then scored {float(tried[0].score):.0f}"
                 return replace(cut, report=tuple(said if line == note else line for line in cut.report)), tried
     warning = (f"warning: the landmark model could not read the body (best score {float(options[0].score):.0f}; the "
-               f"bodies it reads score over {READ_SCORE:g}) and no cut of the parts its surface joined made it readable: "
-               "the landmarks and the fit are likely wrong")
+               f"bodies it reads score over {READ_SCORE:g}) and no cut of the parts its surface joined made it "
+               "readable: the landmarks and the fit are likely wrong")
     return replace(scan, report=scan.report + (warning,)), options

@@ -28,6 +28,9 @@ log = logging.getLogger(__name__)
 SCAN_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".glb", ".gltf", ".xyz", ".pcd")
 #: How the accepted inputs are named to users (error hints, --help).
 SCAN_FORMATS_TEXT = "a PLY, OBJ, OFF, STL, GLB or glTF triangle mesh, or a PLY, OBJ, XYZ or PCD point cloud"
+#: The scan argument's help of the commands that read one.
+SCAN_HELP = (f"{SCAN_FORMATS_TEXT} of one person (a point cloud's surface is reconstructed; parts it joins "
+             "that keep the landmarks from being read, such as palms pressed together, are cut off)")
 
 
 @dataclass(frozen=True, eq=False)

@@ -59,10 +59,9 @@ def pipeline_options(args):
 
 
 def add_arguments(p) -> None:
-    from data_schema.scan import SCAN_FORMATS_TEXT
+    from data_schema.scan import SCAN_HELP
 
-    p.add_argument("scan", help=f"{SCAN_FORMATS_TEXT} of one person (a point cloud's\n"
-                   "surface is reconstructed)")
+    p.add_argument("scan", help=SCAN_HELP)
     p.add_argument("--out", required=True, metavar="DIR",
                    help="output folder (created; an existing one must be empty, or a bodycorr result with --overwrite)")
     p.add_argument("--overwrite", action="store_true",

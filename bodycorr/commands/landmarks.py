@@ -22,10 +22,9 @@ log = logging.getLogger(__name__)
 
 
 def add_arguments(p):
-    from data_schema.scan import SCAN_FORMATS_TEXT
+    from data_schema.scan import SCAN_HELP
 
-    p.add_argument("scan", metavar="SCAN", help=f"{SCAN_FORMATS_TEXT} of one person (a point cloud's\n"
-                   "surface is reconstructed)")
+    p.add_argument("scan", metavar="SCAN", help=SCAN_HELP)
     p.add_argument("--out", required=True, metavar="FILE.json", help="landmark file to write")
     p.add_argument("--model", metavar="MODEL", help="landmark model (default: the shipped model)")
     p.add_argument("--units", default="auto", help="units of the scan: auto, m, cm, mm, in (default auto)")
