@@ -4,8 +4,9 @@ Body scanners and depth cameras deliver points, the fitting needs a surface. pym
 geometric step: normals estimated from the ``NORMAL_NEIGHBOURS`` nearest points and oriented
 consistently (when the file has none), screened Poisson reconstruction, and its output trimmed where
 Poisson closes the surface far from any input point (open soles, the top of the head, missing parts):
-faces with a corner farther than ``TRIM_SPACINGS`` times the points' median spacing from the nearest
-input point are dropped. Where body parts touch (a foot against a knee, hands together) Poisson joins
+faces with a corner farther than ``TRIM_SPACINGS`` times the points' spacing around it (their nearest
+neighbours' distances, at least the cloud's median: a cloud sampled unevenly keeps its sparse parts)
+from the nearest input point are dropped. Where body parts touch (a foot against a knee, hands together) Poisson joins
 their points into one surface, which changes the body's geodesics and pulls the fit across the gap;
 :func:`separate_contacts` cuts the surface there and closes each side on its own. The loader
 (:mod:`data_schema.scan`) then validates the result like any mesh.
@@ -26,6 +27,8 @@ POISSON_THREADS = 1
 #: Reconstructed corners farther than this many median point spacings from every input point are
 #: invented surface (Poisson closes all holes); on FAUST's 10k points the true surface stays within 2.
 TRIM_SPACINGS = 3.0
+#: ... the spacing of the points around: the mean over this many neighbours of their own nearest distance.
+LOCAL_NEIGHBOURS = 8
 #: The points must lie on the surface made of them: 90% within this share of the cloud's largest extent
 #: (FAUST's 10k points: 0.1%, with 1 mm noise 0.13%; points filling a volume at random: 3-10%).
 MAX_OFF_SURFACE = 0.01
@@ -167,7 +170,13 @@ def reconstruct_surface(points: np.ndarray, normals: np.ndarray | None = None) -
                              f"{100 * MAX_OFF_SURFACE:g}%)")
     except pymeshlab.PyMeshLabException as e:  # e.g. points all on one line: nothing to orient or solve
         raise ValueError(f"pymeshlab could not reconstruct it ({e})") from None
-    spacing = float(np.median(cKDTree(unique).query(unique, k=2)[0][:, 1]))
+    unique_tree = cKDTree(unique)
+    neighbour = unique_tree.query(unique, k=LOCAL_NEIGHBOURS + 1)
+    own = neighbour[0][:, 1]
+    spacing = float(np.median(own))
+    # each point's spacing among its neighbours: a cloud sampled unevenly (an artist's mesh, a depth
+    # camera's falling density) is trimmed at its own sparse parts' spacing, never tighter than the median
+    local = np.maximum(spacing, own[neighbour[1]].mean(axis=1))
     mesh = ms.mesh(1)
     v = np.asarray(mesh.vertex_matrix(), dtype=np.float64)
     f = np.asarray(mesh.face_matrix(), dtype=np.int64)
@@ -180,14 +189,15 @@ def reconstruct_surface(points: np.ndarray, normals: np.ndarray | None = None) -
     tree = cKDTree(p)
     dist, nearest = tree.query(v)
     limit = TRIM_SPACINGS * spacing
-    far = dist > limit
+    far = dist > TRIM_SPACINGS * local[unique_tree.query(v)[1]]
     if len(f):
         kept = ~np.any(far[f], axis=1)
         n_cut = int((~kept).sum())
         f = f[kept]
         if n_cut:
             notes.append(f"{n_cut} of {len(kept)} reconstructed faces farther than {TRIM_SPACINGS:g} point "
-                         f"spacings ({limit:.3g} file units) from every point were trimmed")
+                         f"spacings (the points' around them, at least {limit:.3g} file units) from every point "
+                         "were trimmed")
     if len(f) == 0:
         raise ValueError("no surface was left near the points after reconstruction")
     return Reconstruction(vertices=v, faces=f, nearest_point=keep[nearest].astype(np.int64), notes=tuple(notes),

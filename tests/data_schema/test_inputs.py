@@ -189,3 +189,17 @@ def test_touching_parts_of_a_point_cloud_are_cut_apart(shared_data, tmp_path, mo
     monkeypatch.setattr(reconstruct, "separate_contacts", lambda v, f, *rest: (v, f, ""))
     fused = load_scan(path)
     assert heel_to_knee(fused.vertices, fused.faces) < 0.8 * on_mesh
+
+
+def test_an_unevenly_sampled_point_cloud_keeps_its_surface(shared_data, tmp_path):
+    # TOSCA david0's vertices as points: an artist's mesh, dense on the face and hands, sparse on the trunk
+    # and limbs (a depth camera's density falls off the same way). Trimmed at the cloud's median spacing,
+    # 57% of the surface went (the sparse parts), leaving pieces taken for a single view in inches; at the
+    # points' own spacing around each face the body stays whole.
+    mesh_path = shared_data / "tosca" / "david0.ply"
+    path = tmp_path / "cloud.ply"
+    trimesh.PointCloud(trimesh.load(mesh_path, process=False).vertices).export(path)
+    cloud, mesh = load_scan(path), load_scan(mesh_path)
+    assert cloud.units == "cm" and "single_view" not in cloud.meta
+    assert abs(cloud.area / mesh.area - 1.0) < 0.1, (cloud.area, mesh.area)
+    assert not [line for line in cloud.report if line.startswith("warning:")], cloud.report
