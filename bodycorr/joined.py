@@ -14,9 +14,10 @@ So when the best option of a reconstructed scan scores under :data:`UNREAD_SCORE
 each group of points the reconstruction found joined (``Scan.meta["joined"]``, the largest first) is cut
 away at each of :data:`JOINED_CUT_CELLS`, and the first cut whose best option scores at least
 :data:`READ_SCORE` is kept (:func:`data_schema.scan.cut_away`; the report says what was cut). A scan no
-cut makes readable is left as it was, with a warning (a flag of the result). Each try costs one
-landmark prediction (4-6 s for a 10k-point body; at most 6 groups x 3 cuts), and only scans the model
-could not read pay it.
+cut makes readable (or one without such groups) is left as it was, with a warning (a flag of the
+result; SCAPE's bodies, which the model reads poorly as meshes too, score 67-145, so some of them get
+it). Each try costs one landmark prediction (4-6 s for a 10k-point body; at most 6 groups x 3 cuts),
+and only scans the model could not read pay it.
 """
 from __future__ import annotations
 
@@ -54,9 +55,10 @@ def read_joined(model, scan) -> tuple:
     from data_schema.scan import cut_away
 
     options = partial.landmark_options(model, scan)
-    groups = scan.meta.get("joined", ())
-    if not options or float(options[0].score) >= UNREAD_SCORE or not groups or scan.meta.get("single_view"):
+    if (not options or float(options[0].score) >= UNREAD_SCORE or not scan.meta.get("reconstructed")
+            or scan.meta.get("single_view")):
         return scan, options
+    groups = scan.meta.get("joined", ())
     cell = float(scan.meta.get("cell", 0.0))
     for k, group in enumerate(groups):
         for cells in JOINED_CUT_CELLS:
@@ -73,7 +75,8 @@ def read_joined(model, scan) -> tuple:
             if tried and float(tried[0].score) >= READ_SCORE:
                 said = f"{note}; the best option then scored {float(tried[0].score):.0f}"
                 return replace(cut, report=tuple(said if line == note else line for line in cut.report)), tried
-    warning = (f"warning: the landmark model could not read the body (best score {float(options[0].score):.0f}; the "
-               f"bodies it reads score over {READ_SCORE:g}) and no cut of the parts its surface joined made it "
-               "readable: the landmarks and the fit are likely wrong")
+    warning = (f"warning: the landmark model could not read the body made of the points (best score "
+               f"{float(options[0].score):.0f}; on FAUST the bodies it reads score over {READ_SCORE:g}, those it "
+               f"cannot under {UNREAD_SCORE:g}) and no cut of parts its surface may have joined made it readable: "
+               "check the landmarks and the fit")
     return replace(scan, report=scan.report + (warning,)), options
