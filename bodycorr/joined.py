@@ -16,7 +16,7 @@ away at each of :data:`JOINED_CUT_CELLS`, and the first cut whose best option sc
 :data:`READ_SCORE` is kept (:func:`data_schema.scan.cut_away`; the report says what was cut). A scan no
 cut makes readable (or one without such groups) is left as it was, with a warning (a flag of the
 result; SCAPE's bodies, which the model reads poorly as meshes too, score 67-145, so some of them get
-it). Each try costs one landmark prediction (4-6 s for a 10k-point body; at most 6 groups x 3 cuts),
+it). Each try costs one landmark prediction (4-6 s for a 10k-point body; at most 2 groups x 3 cuts),
 and only scans the model could not read pay it.
 """
 from __future__ import annotations

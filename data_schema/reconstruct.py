@@ -68,10 +68,11 @@ MAX_CLOSED_HOLE_EDGES = 100_000
 #: cells the two hands' points form the largest group in all five bodies, where the contacts' rule found
 #: none on two of them; with 1 mm noise the widest link joins them to an arm against the body, which the
 #: narrower one keeps apart), the ``JOINED_GROUPS`` largest groups of each link kept for
-#: ``bodycorr.joined`` to try, taking turns.
+#: ``bodycorr.joined`` to try, taking turns (on FAUST every body a cut made readable was made so by the
+#: largest group of one link or the other; each group tried costs up to 3 landmark predictions).
 JOINED_OFF_CELLS = 0.5
 JOINED_LINK_CELLS = (6.0, 3.3)
-JOINED_GROUPS = 3
+JOINED_GROUPS = 1
 
 
 @dataclass(frozen=True)
