@@ -4,9 +4,9 @@ Body scanners and depth cameras deliver points, the fitting needs a surface. pym
 geometric step: normals estimated from the ``NORMAL_NEIGHBOURS`` nearest points and oriented
 consistently (when the file has none), screened Poisson reconstruction, and its output trimmed where
 Poisson closes the surface far from any input point (open soles, the top of the head, missing parts):
-faces with a corner farther than ``TRIM_SPACINGS`` times the points' spacing around it (their nearest
-neighbours' distances, at least the cloud's median: a cloud sampled unevenly keeps its sparse parts)
-from the nearest input point are dropped. Where body parts touch (a foot against a knee, hands together) Poisson joins
+faces with a corner farther than ``TRIM_SPACINGS`` times the points' median spacing from the nearest
+input point are dropped (in a cloud sampled unevenly, times the spacing of the points around it, so that
+its sparse parts stay). Where body parts touch (a foot against a knee, hands together) Poisson joins
 their points into one surface, which changes the body's geodesics and pulls the fit across the gap;
 :func:`separate_contacts` cuts the surface there and closes each side on its own. The loader
 (:mod:`data_schema.scan`) then validates the result like any mesh.
@@ -27,8 +27,13 @@ POISSON_THREADS = 1
 #: Reconstructed corners farther than this many median point spacings from every input point are
 #: invented surface (Poisson closes all holes); on FAUST's 10k points the true surface stays within 2.
 TRIM_SPACINGS = 3.0
-#: ... the spacing of the points around: the mean over this many neighbours of their own nearest distance.
+#: ... the spacing of the points around: the mean over this many neighbours of their own nearest distance,
 LOCAL_NEIGHBOURS = 8
+#: ... when the cloud is uneven: this percentile of it over this many median spacings (FAUST's 10k points, with
+#: noise and drops or not: 1.26-1.34; TOSCA's artist meshes 2.3-4.5, their faces and hands dense); an even cloud
+#: is trimmed at its median spacing.
+UNEVEN_PERCENTILE = 90
+UNEVEN_SPACING = 2.0
 #: The points must lie on the surface made of them: 90% within this share of the cloud's largest extent
 #: (FAUST's 10k points: 0.1%, with 1 mm noise 0.13%; points filling a volume at random: 3-10%).
 MAX_OFF_SURFACE = 0.01
@@ -176,8 +181,12 @@ def reconstruct_surface(points: np.ndarray, normals: np.ndarray | None = None) -
     own = neighbour[0][:, 1]
     spacing = float(np.median(own))
     # each point's spacing among its neighbours: a cloud sampled unevenly (an artist's mesh, a depth
-    # camera's falling density) is trimmed at its own sparse parts' spacing, never tighter than the median
+    # camera's falling density) is trimmed at its own sparse parts' spacing, never tighter than the median;
+    # an even one at the median (looser where 20% of its points are missing, a hand's Poisson bulge stayed
+    # joined to the hip: FAUST tr_reg_004 with noise, 2.0 -> 48.7 cm)
     local = np.maximum(spacing, own[neighbour[1]].mean(axis=1))
+    if np.percentile(local, UNEVEN_PERCENTILE) <= UNEVEN_SPACING * spacing:
+        local = np.full(len(unique), spacing)
     mesh = ms.mesh(1)
     v = np.asarray(mesh.vertex_matrix(), dtype=np.float64)
     f = np.asarray(mesh.face_matrix(), dtype=np.int64)
