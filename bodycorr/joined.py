@@ -15,8 +15,7 @@ each group of points the reconstruction found joined (``Scan.meta["joined"]``, t
 away at each of :data:`JOINED_CUT_CELLS`, and the first cut whose best option scores at least
 :data:`READ_SCORE` is kept (:func:`data_schema.scan.cut_away`; the report says what was cut). A scan no
 cut makes readable (or one without such groups) is left as it was, with a warning (a flag of the
-result; SCAPE's bodies, which the model reads poorly as meshes too, score 67-145, so some of them get
-it). Each try costs one landmark prediction (4-6 s for a 10k-point body; at most 2 groups x 3 cuts),
+result). Each try costs one landmark prediction (4-6 s for a 10k-point body; at most 2 groups x 3 cuts),
 and only scans the model could not read pay it.
 """
 from __future__ import annotations
@@ -29,8 +28,9 @@ from . import partial
 log = logging.getLogger(__name__)
 
 #: A best option scoring below this is a body the landmark model could not read (FAUST point clouds:
-#: the 85 of 100 it read scored 241-381, the 15 it could not -644 to -47, noisy and not; benchmarks/RESULTS.md).
-UNREAD_SCORE = 100.0
+#: the 85 of 100 it read scored 241-381, the 15 it could not -644 to -47, noisy and not; SCAPE's bodies,
+#: which it reads less well as meshes too but reads, 67-145; benchmarks/RESULTS.md).
+UNREAD_SCORE = 0.0
 #: ... and a cut is kept when its best option scores at least this: as the bodies it reads.
 READ_SCORE = 240.0
 #: The cuts tried around a group of joined points, in reconstruction cells (7 mm on a 1.8 m body), the
