@@ -8,7 +8,8 @@ the landmark model, whose features are a body's geodesics, then reads no body at
 its best option scores below zero (the head put on an arm 41-44 cm from the truth), where every body
 it reads scores over 240. Cut off, the hands are missing from a body the model reads again (scores
 over 330, the other landmarks within a few centimetres), and the fit treats the arms as cut at the
-wrists (:func:`bodycorr.partial.cut_arm_targets`: the template's hands go where the skeleton puts them).
+wrists (:func:`bodycorr.partial.cut_arm_targets`: the template's hands have no data and their targets
+go on along the forearms).
 
 So when the best option of a reconstructed scan scores under :data:`UNREAD_SCORE`, the surface around
 each group of points the reconstruction found joined (``Scan.meta["joined"]``, the largest first) is cut
