@@ -335,7 +335,8 @@ def cut_arm_targets(points: np.ndarray, missing, vertices: np.ndarray, loops: li
     centres = large_rim_centres(vertices, loops) if arms else np.zeros((0, 3))
     if not len(centres):
         return targets, factor, without
-    cut = np.isin(np.arange(len(vertices)), np.asarray(cut_rims, np.int64))
+    cut = np.zeros(len(vertices), bool)
+    cut[np.asarray(cut_rims, np.int64)] = True
     is_cut = [bool(cut[ids].any()) for ids, perimeter in loops if perimeter >= LARGE_RIM_M]
     rest = tv[template.landmark_ids]
     at = LANDMARK_INDEX

@@ -185,8 +185,7 @@ def reconstruct_surface(points: np.ndarray, normals: np.ndarray | None = None) -
     # an even one at the median (looser where 20% of its points are missing, a hand's Poisson bulge stayed
     # joined to the hip: FAUST tr_reg_004 with noise, 2.0 -> 48.7 cm)
     local = np.maximum(spacing, own[neighbour[1]].mean(axis=1))
-    if np.percentile(local, UNEVEN_PERCENTILE) <= UNEVEN_SPACING * spacing:
-        local = np.full(len(unique), spacing)
+    uneven = np.percentile(local, UNEVEN_PERCENTILE) > UNEVEN_SPACING * spacing
     mesh = ms.mesh(1)
     v = np.asarray(mesh.vertex_matrix(), dtype=np.float64)
     f = np.asarray(mesh.face_matrix(), dtype=np.int64)
@@ -199,7 +198,7 @@ def reconstruct_surface(points: np.ndarray, normals: np.ndarray | None = None) -
     tree = cKDTree(p)
     dist, nearest = tree.query(v)
     limit = TRIM_SPACINGS * spacing
-    far = dist > TRIM_SPACINGS * local[unique_tree.query(v)[1]]
+    far = dist > (TRIM_SPACINGS * local[unique_tree.query(v)[1]] if uneven else limit)
     if len(f):
         kept = ~np.any(far[f], axis=1)
         n_cut = int((~kept).sum())
