@@ -13,6 +13,7 @@ Beyond the paper:
 """
 from __future__ import annotations
 
+import copy
 import logging
 import time
 from contextlib import contextmanager
@@ -399,11 +400,29 @@ def correspond(scan, template: Template | None = None, model=None,
                           confidence=confidence, flags=tuple(flags), timings=timings)
 
 
+def fitting_model(model):
+    """The landmark model as the fit uses it: without the bent-elbow step (``bent_elbows``).
+
+    That step puts a bent arm's elbow on the lateral end of its hinge's axis, a point of the upper
+    arm's bone, while the template's elbow vertex is skinned to the forearm (96%), so the fit turns
+    the forearm about its axis to bring that vertex to the landmark: on FAUST (50 scans) the 16 scans
+    whose elbows the step moved came out at 1.87 cm inter-subject instead of 1.71 (tr_reg_041's
+    forearms 2.3 and 1.5 -> 5.1 and 6.4 cm). The fit keeps the network's elbows; ``bodycorr landmarks``
+    and :meth:`lmnet.LandmarkModel.predict` give the step's.
+    """
+    if not getattr(model, "bent_elbows", False):
+        return model
+    fit_model = copy.copy(model)   # shares the learnt tables, which prediction only reads
+    fit_model.bent_elbows = False
+    return fit_model
+
+
 def predict_options(scan: Scan, model, opts: PipelineOptions) -> tuple[Scan, list]:
-    """The landmark model's options, best-ranked first, at most ``opts.max_options``, and the scan they
-    were predicted on: a reconstructed scan whose joined parts had to be cut off for the model to read
-    it (:func:`bodycorr.joined.read_joined`) is fitted without them."""
-    scan, predicted = joined.read_joined(model, scan)
+    """The landmark model's options (:func:`fitting_model`), best-ranked first, at most
+    ``opts.max_options``, and the scan they were predicted on: a reconstructed scan whose joined parts
+    had to be cut off for the model to read it (:func:`bodycorr.joined.read_joined`) is fitted without
+    them."""
+    scan, predicted = joined.read_joined(fitting_model(model), scan)
     predicted = predicted[: max(1, opts.max_options)]
     if not predicted:
         raise NotHumanError("no landmark option could be predicted", path=scan.path,

@@ -1,5 +1,5 @@
-"""Joint landmarks placed from the limbs' own geometry: elbows and knees along the limb, the crotch
-where the legs meet.
+"""Joint landmarks placed from the limbs' own geometry: elbows and knees along the limb, bent
+elbows on their hinges, the crotch where the legs meet, the shoulders along and around the arm.
 
 Once the middle-finger tip is found almost exactly (:mod:`lmnet.extremes`), it is a reference
 point on the arm: the lateral elbow lies at a nearly fixed geodesic distance from it, the length
@@ -22,6 +22,14 @@ whose geodesic distance from the tip is the average of the network joint's own d
 expected one (the average of two estimates with similar errors; the expected distance alone was
 worse on SCAPE, ``benchmarks/RESULTS.md``).
 Geodesic distances are Dijkstra distances along the mesh's edges (scipy), as for the constants.
+
+:func:`place_bent_elbows` then moves the elbow of a bent arm onto its hinge: the forearm's and the
+upper arm's axes (lines through the centres of their rings) meet at the joint, the elbow bends
+about their cross product, and the lateral epicondyle is that axis's lateral end, which end
+following from the side alone because an elbow bends one way only. Along the arm this replaces the
+fingertip distance, around it the network's guess; on FAUST the network's elbows were off around
+the arm by 20-26 mm at random and the bent arms' elbows are the ones it missed most. An arm bent
+less than :data:`ELBOW_MIN_BEND_DEG` keeps the elbow placed along it (its hinge axis is ill-defined).
 
 :func:`place_crotch` puts the crotch at the front end of the saddle between the legs, the point
 first reached from both heels (see the function).
@@ -98,6 +106,31 @@ MIN_CROSS = 0.3
 #: ``bodycorr.partial``): its path to the head is then short by the missing hand and the ratio does
 #: not hold, so that arm's shoulder keeps its own distance.
 TIP_RIM_REACH = 0.08
+#: Least angle (degrees) between the upper arm's and the forearm's axes for an elbow to be put on
+#: its hinge (:func:`place_bent_elbows`); a straighter arm's hinge axis is ill-defined (chosen on
+#: held-out synthetic bodies: 25 / 45 / 60 degrees, ``benchmarks/RESULTS.md``).
+ELBOW_MIN_BEND_DEG = 45.0
+#: Edge-path range (m) from the elbow, towards the hand and towards the shoulder, of the rings
+#: whose centres give the forearm's and the upper arm's axes: clear of the elbow's own bulge and
+#: short of the wrist and the armpit on an adult.
+HINGE_AXIS_NEAR = 0.04
+HINGE_AXIS_FAR = 0.15
+#: Spacing (m) of those rings along the limb.
+HINGE_AXIS_STEP = 0.01
+#: Least number of rings on each side for an axis to be fitted.
+HINGE_MIN_RINGS = 5
+#: Least number of vertices for a ring's centre to count (a ring has 20-40 on a 10k-vertex arm).
+HINGE_MIN_RING_VERTICES = 6
+#: The rings are taken within this distance (m) of the elbow, so a band that reaches another body
+#: part at the same distance from the fingertip (a hand on the hip) does not join them.
+HINGE_REACH = 0.20
+#: The two axes of a hinge's bones meet at the joint: axes passing further apart than this (m) saw
+#: something other than one bent arm, and the joint centre found from them this far (m) from the
+#: network's elbow is not its elbow.
+HINGE_AXES_GAP = 0.02
+HINGE_JOINT_REACH = 0.12
+#: Radius (m) around the joint centre in which the hinge's lateral end is sought on the surface.
+HINGE_SURFACE_REACH = 0.10
 #: (shoulder, hand) landmark names per side.
 SHOULDERS = (("r_shoulder", "r_hand"), ("l_shoulder", "l_hand"))
 #: (elbow, hand) landmark names per side.
@@ -167,6 +200,128 @@ def place_knees(vertices: np.ndarray, graph: csr_matrix, scale: float, points: n
                 rims: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The knees moved along the leg from the back of the heel (:func:`place_along` with :data:`LEGS`)."""
     return place_along(vertices, graph, scale, points, vertex_ids, LEGS, from_heel, blend, rims)
+
+
+def segment_axis(vertices: np.ndarray, from_tip: np.ndarray, near: np.ndarray, distances: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray] | None:
+    """A limb segment's axis from the centres of its rings at ``distances`` (m) from the tip.
+
+    Parameters
+    ----------
+    vertices : (n, 3) mesh vertices, meters.
+    from_tip : (n,) edge-path distances from the limb's tip.
+    near : (n,) bool, the vertices the rings may use.
+    distances : (k,) the rings' distances from the tip.
+
+    Returns
+    -------
+    ``(centre (3,), direction (3,))`` of the least-squares line through the ring centres, or None
+    with fewer than :data:`HINGE_MIN_RINGS` rings of :data:`HINGE_MIN_RING_VERTICES` vertices.
+    """
+    centres = []
+    for d in distances:
+        ring = near & (np.abs(from_tip - d) < RING_HALF_WIDTH)
+        if ring.sum() >= HINGE_MIN_RING_VERTICES:
+            centres.append(vertices[ring].mean(axis=0))
+    if len(centres) < HINGE_MIN_RINGS:
+        return None
+    c = np.asarray(centres)
+    mid = c.mean(axis=0)
+    return mid, np.linalg.svd(c - mid, full_matrices=False)[2][0]
+
+
+def hinge_point(vertices: np.ndarray, from_tip: np.ndarray, joint: int, lateral_sign: float,
+                min_bend_deg: float = ELBOW_MIN_BEND_DEG) -> int | None:
+    """The lateral end of a bent hinge joint's axis on the surface (the lateral epicondyle).
+
+    The axes of the two segments (:func:`segment_axis`, rings from :data:`HINGE_AXIS_NEAR` to
+    :data:`HINGE_AXIS_FAR` on either side of the joint's distance from the tip) span the plane the
+    joint bends in; the hinge's axis is their cross product and passes through the point where they
+    meet (the joint centre). An elbow bends only one way, so which end of that axis is lateral
+    follows from the side alone, whatever the posture.
+
+    Parameters
+    ----------
+    vertices : (n, 3) mesh vertices, meters.
+    from_tip : (n,) edge-path distances from the limb's tip (the middle-finger tip).
+    joint : vertex id of the joint landmark as placed so far.
+    lateral_sign : +1 when ``proximal x distal`` (upper arm x forearm, both pointing away from the
+        body) points laterally (the right elbow), -1 when it points medially (the left).
+    min_bend_deg : least angle between the two axes.
+
+    Returns
+    -------
+    The vertex within :data:`HINGE_SURFACE_REACH` of the joint centre whose direction from it is
+    nearest the hinge's lateral end, or None when the limb is too straight, a segment has too few
+    rings, or the axes do not meet near the joint (:data:`HINGE_AXES_GAP`, :data:`HINGE_JOINT_REACH`).
+    """
+    v = np.asarray(vertices, float)
+    at = float(from_tip[joint])
+    if not np.isfinite(at):
+        return None
+    near = np.linalg.norm(v - v[joint], axis=1) < HINGE_REACH
+    steps = np.arange(HINGE_AXIS_NEAR, HINGE_AXIS_FAR + 1e-9, HINGE_AXIS_STEP)
+    distal = segment_axis(v, from_tip, near, at - steps)
+    proximal = segment_axis(v, from_tip, near, at + steps)
+    if distal is None or proximal is None:
+        return None
+    (cd, ud), (cp, up) = distal, proximal
+    up = -up if (cd - cp) @ up < 0 else up      # both pointing away from the body
+    ud = ud if (cd - cp) @ ud > 0 else -ud
+    if np.degrees(np.arccos(np.clip(up @ ud, -1.0, 1.0))) < min_bend_deg:
+        return None
+    # the closest points of the two lines
+    w = cp - cd
+    b, dp, dd = up @ ud, up @ w, ud @ w
+    den = 1.0 - b * b
+    on_p = cp + ((b * dd - dp) / den) * up
+    on_d = cd + ((dd - b * dp) / den) * ud
+    if np.linalg.norm(on_p - on_d) > HINGE_AXES_GAP:
+        return None
+    centre = 0.5 * (on_p + on_d)
+    if np.linalg.norm(centre - v[joint]) > HINGE_JOINT_REACH:
+        return None
+    axis = lateral_sign * np.cross(up, ud)
+    axis /= np.linalg.norm(axis)
+    cand = np.flatnonzero(np.linalg.norm(v - centre, axis=1) < HINGE_SURFACE_REACH)
+    r = v[cand] - centre
+    return int(cand[np.argmax((r @ axis) / np.maximum(np.linalg.norm(r, axis=1), 1e-12))])
+
+
+def place_bent_elbows(vertices: np.ndarray, graph: csr_matrix, points: np.ndarray, vertex_ids: np.ndarray,
+                      paths: dict | None = None, min_bend_deg: float = ELBOW_MIN_BEND_DEG
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Put the elbows of one option's bent arms on their hinges' lateral ends (:func:`hinge_point`).
+
+    A bent arm shows where its elbow is: the forearm's and the upper arm's axes meet at the joint,
+    and the lateral epicondyle is the lateral end of the axis the elbow bends about. Arms straighter
+    than ``min_bend_deg`` keep the elbow placed along the arm (:func:`place_elbows`).
+
+    Parameters
+    ----------
+    vertices : (n, 3) mesh vertices, meters.
+    graph : (n, n) edge-length graph of the mesh (:func:`lmnet.extremes.edge_graph`).
+    points : (14, 3) the option's landmarks (fingertips refined, elbows placed along the arm), meters.
+    vertex_ids : (14,) their vertex indices.
+    paths : the fingertips' edge-path distances shared by the options (:func:`place_shoulders`).
+    min_bend_deg : least bend, degrees.
+
+    Returns
+    -------
+    points : (14, 3), vertex_ids : (14,) with the bent arms' elbows moved (the rest unchanged).
+    """
+    v = np.asarray(vertices, float)
+    pts, vids = np.asarray(points, float).copy(), np.asarray(vertex_ids, np.int64).copy()
+    paths = {} if paths is None else paths
+    for (joint, tip), sign in zip(ARMS, (1.0, -1.0)):
+        t = int(vids[LANDMARK_INDEX[tip]])
+        if t not in paths:
+            paths[t] = dijkstra(graph, directed=False, indices=t, limit=HEAD_REACH)
+        i = LANDMARK_INDEX[joint]
+        best = hinge_point(v, paths[t], int(vids[i]), sign, min_bend_deg)
+        if best is not None:
+            pts[i], vids[i] = v[best], best
+    return pts, vids
 
 
 def place_crotch(vertices: np.ndarray, graph: csr_matrix, points: np.ndarray, vertex_ids: np.ndarray,

@@ -28,9 +28,9 @@ the MAP is solved once more. Last, when the mesh is at hand (always in :meth:`pr
 their definition names, within a geodesic neighbourhood of the prediction
 (:mod:`lmnet.extremes`), the elbows and knees are moved along the limb to their expected geodesic
 distance from the fingertip and the heel, the crotch to the front of the saddle between the
-legs, and the shoulders along the arm and half-way around it to the top of the arm's root
-(:mod:`lmnet.limbs`); all after the ranking, so the ranking and the
-automatic choice are those of the network alone. The 8 options are ranked by
+legs, the elbow of a bent arm onto the lateral end of its hinge's axis, and the shoulders along
+the arm and half-way around it to the top of the arm's root (:mod:`lmnet.limbs`); all after the
+ranking, so the ranking and the automatic choice are those of the network alone. The 8 options are ranked by
 ``score = map_score + chirality_weight * chirality`` where ``chirality`` (see
 :mod:`lmnet.chirality`) tells the body from its mirror image using the surface's orientation.
 """
@@ -54,7 +54,7 @@ from .alignment import generalized_procrustes, icp, procrustes
 from .canonical import FLIPS
 from .chirality import chirality
 from .extremes import ExtremeParams, edge_graph, refine_extremes
-from .limbs import place_crotch, place_elbows, place_knees, place_shoulders, surface_scale
+from .limbs import place_bent_elbows, place_crotch, place_elbows, place_knees, place_shoulders, surface_scale
 from .features import FeatureCache, FeatureParams, ScanFeatures, add_queries, compute_features
 from .gaussians import COVARIANCES, ConditionalGaussian, Gaussian, fit_gaussian
 from .graph import graph_from_edges, load_graph
@@ -158,6 +158,10 @@ class LandmarkModel:
         the fingertip's path to the head top) and around it (half-way to the top of the arm's
         root) (:func:`lmnet.limbs.place_shoulders`); geometry and one ratio of the synthetic
         population, so model files that do not name it use it too.
+    bent_elbows : with ``elbows``, also put the elbow of an arm bent at least
+        :data:`~lmnet.limbs.ELBOW_MIN_BEND_DEG` on the lateral end of its hinge's axis, where the
+        forearm's and the upper arm's axes meet (:func:`lmnet.limbs.place_bent_elbows`); geometry
+        only, so model files that do not name it use it too.
     inference : ``numpy`` (max-sum, fast) or ``pgmpy`` (reference junction tree).
     seed : for the reference-cloud subsample.
     train_features : feature parameters for the training meshes (default: ``features``). A smaller
@@ -183,6 +187,7 @@ class LandmarkModel:
     knees: bool = True
     crotch: bool = True
     shoulders: bool = True
+    bent_elbows: bool = True
     mirror_augment: bool = True
     covariance: str = "fixed"
     inference: str = "numpy"
@@ -352,6 +357,8 @@ class LandmarkModel:
                 pts, vids = refine_extremes(mesh_v, graph, pts, vids, ExtremeParams())
                 if self.elbows:
                     pts, vids = place_elbows(mesh_v, graph, scale, pts, vids, rims=rims)
+                    if self.bent_elbows:
+                        pts, vids = place_bent_elbows(mesh_v, graph, pts, vids, paths=paths)
                 if self.knees:
                     pts, vids = place_knees(mesh_v, graph, scale, pts, vids, rims=rims)
                 if self.crotch:
@@ -488,7 +495,7 @@ class LandmarkModel:
                 "orient_rounds": self.orient_rounds, "orient_limbs": self.orient_cond_ is not None,
                 "dense_candidates": self.dense_candidates, "refine": self.refine, "refine_options": self.refine_options,
                 "extremes": self.extremes, "elbows": self.elbows, "knees": self.knees, "crotch": self.crotch,
-                "shoulders": self.shoulders,
+                "shoulders": self.shoulders, "bent_elbows": self.bent_elbows,
                 "mirror_augment": self.mirror_augment, "covariance": self.covariance, "seed": self.seed,
                 "info": self.info_,
                 "landmark_order": list(LANDMARK_NAMES)}
@@ -546,7 +553,7 @@ class LandmarkModel:
                 refine_options=header.get("refine_options", 4),
                 extremes=header.get("extremes", True), elbows=header.get("elbows", True),
                 knees=header.get("knees", False), crotch=header.get("crotch", True),
-                shoulders=header.get("shoulders", True),
+                shoulders=header.get("shoulders", True), bent_elbows=header.get("bent_elbows", True),
                 mirror_augment=header["mirror_augment"], covariance=header.get("covariance", "fixed"),
                 seed=header["seed"])
         m.info_ = header.get("info", {})

@@ -257,3 +257,32 @@ def test_options_far_below_the_best_landmark_score_are_not_fitted(default_templa
     # without a margin every option is fitted
     every = screen_postures(options, default_template, scan, PipelineOptions(score_margin=None))
     assert all(o.posture is not None for o in every)
+
+
+def test_the_fit_is_given_the_networks_elbows_and_the_landmarks_command_the_hinges(shared_data):
+    """FAUST tr_reg_041 (both arms bent): the landmark model puts its elbows on the hinges, the fit
+    is given the options of the same model without that step (the template's elbow vertex is skinned
+    to the forearm, so a hinge elbow would turn the fitted forearm), and the model passed in is left
+    as it was."""
+    from bodycorr.model_assets import default_model
+    from bodycorr.pipeline import fitting_model, predict_options
+    from data_schema.database import shared_database
+    from data_schema.landmarks import LANDMARK_INDEX
+
+    model = default_model()
+    assert model.bent_elbows
+    item = shared_database("faust_dev/remeshed_10k")["tr_reg_041"]
+    scan = item.load_scan()
+    _, fitted = predict_options(scan, model, PipelineOptions())
+    assert model.bent_elbows and not fitting_model(model).bent_elbows
+    hinged = model.predict(scan)
+    elbows = [LANDMARK_INDEX["r_elbow"], LANDMARK_INDEX["l_elbow"]]
+    plain = fitting_model(model).predict(scan)
+    assert np.array_equal(fitted[0].points, plain[0].points)
+    moved = np.linalg.norm(hinged[0].points[elbows] - fitted[0].points[elbows], axis=1)
+    assert np.all(moved > 0.01), moved
+    others = [i for i in range(14) if i not in elbows]
+    assert np.array_equal(hinged[0].points[others], fitted[0].points[others])
+    truth = item.landmarks_m[elbows]     # and the hinges are the truer elbows on this body
+    assert np.all(np.linalg.norm(hinged[0].points[elbows] - truth, axis=1)
+                  < np.linalg.norm(fitted[0].points[elbows] - truth, axis=1))

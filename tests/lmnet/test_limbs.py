@@ -1,5 +1,6 @@
-"""Shoulders placed along and around the arm (lmnet.limbs.place_shoulders, ring_point), on a
-generated cylinder, the shipped synthetic demo body and a real FAUST body."""
+"""Shoulders placed along and around the arm (lmnet.limbs.place_shoulders, ring_point) and bent
+elbows on their hinges (hinge_point, place_bent_elbows), on generated tubes, the shipped synthetic
+demo body and real FAUST bodies."""
 import numpy as np
 import pytest
 import trimesh
@@ -8,12 +9,13 @@ from scipy.spatial import cKDTree
 
 from data_schema.landmarks import LANDMARK_INDEX
 from lmnet.extremes import edge_graph
-from lmnet.limbs import SHOULDER_FROM_TIP, SHOULDERS, place_shoulders, ring_point
+from lmnet.limbs import ARMS, SHOULDER_FROM_TIP, SHOULDERS, hinge_point, place_bent_elbows, place_shoulders, ring_point
 from lmnet.orientation import body_frame
 from lmnet_bodies import demo_body, faust_body
 
 SHOULDER_IDS = [LANDMARK_INDEX[j] for j, _ in SHOULDERS]
 HAND_IDS = [LANDMARK_INDEX[t] for _, t in SHOULDERS]
+ELBOW_IDS = [LANDMARK_INDEX[j] for j, _ in ARMS]
 #: How far (degrees) the shoulders are turned around the arm's root, front or back, before placing.
 TURN_DEG = 90.0
 
@@ -163,3 +165,114 @@ def test_a_foot_cut_at_the_ankle_keeps_its_knee(shared_data):
         k = LANDMARK_INDEX[knee]
         assert ids[k] == start[k]                                               # kept at the truth
         assert np.linalg.norm(v[ids_without[k]] - truth[k]) > 0.02              # moved off it
+
+
+def _bent_tube(bend_deg: float, radius: float = 0.04, segment: float = 0.3, sections: int = 48):
+    """A closed tube of two straight segments (an upper arm along -z from (0, 0, segment) to the
+    origin, a forearm turned ``bend_deg`` towards +x), each ring of ``sections`` vertices, the far
+    end capped by one vertex (the "fingertip", returned as the last vertex). Joint at the origin."""
+    t = np.radians(bend_deg)
+    up, fore = np.array([0.0, 0.0, -1.0]), np.array([np.sin(t), 0.0, -np.cos(t)])
+    angles = np.linspace(0.0, 2 * np.pi, sections, endpoint=False)
+    rings = []
+    for s in np.arange(-segment, segment + 1e-9, 0.005):
+        d = up if s < 0 else fore
+        mid = s * d          # s < 0 on the upper arm: above the joint
+        # the ring's plane bisects the bend at the joint so that the two segments meet without overlap
+        n = up + fore if abs(s) < 1e-12 else d
+        n = n / np.linalg.norm(n)
+        a = np.array([0.0, 1.0, 0.0])
+        b = np.cross(n, a)
+        rings.append(mid + radius * (np.outer(np.cos(angles), a) + np.outer(np.sin(angles), b)))
+    v = np.vstack(rings + [segment * fore + radius * fore, -segment * up - radius * up])
+    faces = []
+    m, k = len(rings), sections
+    for r in range(m - 1):
+        for j in range(k):
+            a0, a1, b0, b1 = r * k + j, r * k + (j + 1) % k, (r + 1) * k + j, (r + 1) * k + (j + 1) % k
+            faces += [[a0, a1, b1], [a0, b1, b0]]
+    tip, top = m * k, m * k + 1
+    faces += [[(m - 1) * k + j, (m - 1) * k + (j + 1) % k, tip] for j in range(k)]
+    faces += [[top, (j + 1) % k, j] for j in range(k)]
+    return v, np.array(faces), tip
+
+
+@pytest.mark.parametrize("bend", [60.0, 100.0])
+def test_hinge_point_on_a_bent_tube(bend):
+    """On a generated tube bent at the origin: the hinge's lateral end is the surface point on the
+    joint's bending axis (within 25 degrees of it, seen from the joint), on the side the sign names
+    (-y for a right elbow bending towards +x, +y for a left one), wherever on the elbow's ring the
+    search starts; a tube bent 20 degrees gives none."""
+    v, f, tip = _bent_tube(bend)
+    graph = edge_graph(v, f)
+    from_tip = dijkstra(graph, directed=False, indices=tip)
+    at = np.flatnonzero(np.linalg.norm(v, axis=1) < 0.041)      # the ring through the joint
+    for start in at[:: len(at) // 4]:
+        right = hinge_point(v, from_tip, int(start), 1.0)
+        left = hinge_point(v, from_tip, int(start), -1.0)
+        for got, side in ((right, -1.0), (left, 1.0)):     # within 25 degrees of the axis's end
+            assert side * v[got, 1] > np.cos(np.radians(25.0)) * np.linalg.norm(v[got]), v[got]
+    v, f, tip = _bent_tube(20.0)
+    from_tip = dijkstra(edge_graph(v, f), directed=False, indices=tip)
+    start = int(np.argmin(np.linalg.norm(v - [0.04, 0.0, 0.0], axis=1)))
+    assert hinge_point(v, from_tip, start, 1.0) is None
+
+
+def _elbows_displaced(v: np.ndarray, graph, vid: np.ndarray, down: float = 0.03) -> np.ndarray:
+    """``vid`` with each elbow moved ``down`` (m, edge path from the fingertip) down the forearm
+    and to the far side of the arm."""
+    moved = vid.copy()
+    for joint, tip in ARMS:
+        e, h = LANDMARK_INDEX[joint], LANDMARK_INDEX[tip]
+        d = dijkstra(graph, directed=False, indices=vid[h], limit=1.0)
+        ring = np.flatnonzero((np.abs(d - (d[vid[e]] - down)) < 0.005)
+                              & (np.linalg.norm(v - v[vid[e]], axis=1) < 0.15))
+        c = v[ring].mean(axis=0)
+        away = c - (v[vid[e]] - c)
+        moved[e] = ring[np.argmin(np.linalg.norm(v[ring] - away, axis=1))]
+    return moved
+
+
+def test_bent_elbows_come_back_to_the_hinge(shared_data):
+    """FAUST registrations with both arms bent (tr_reg_041, tr_reg_049): elbows moved 3 cm down the
+    forearm and to its far side come back to the lateral elbow (within 3 cm of FAUST's, nearer
+    than they were); a straight arm (tr_reg_000) keeps its elbow; only the elbows move."""
+    for name, bent in (("tr_reg_041", True), ("tr_reg_049", True), ("tr_reg_000", False)):
+        scan, truth = faust_body(name)
+        v = scan.vertices
+        graph = edge_graph(v, scan.faces)
+        _, vid = cKDTree(v).query(truth)
+        moved = _elbows_displaced(v, graph, vid)
+        pts, ids = place_bent_elbows(v, graph, v[moved], moved)
+        others = [i for i in range(14) if i not in ELBOW_IDS]
+        assert np.array_equal(ids[others], moved[others]) and np.array_equal(v[ids], pts)
+        before = np.linalg.norm(v[moved] - truth, axis=1)[ELBOW_IDS]
+        after = np.linalg.norm(pts - truth, axis=1)[ELBOW_IDS]
+        if bent:
+            assert np.all(after < 0.03) and np.all(after < before - 0.02), (name, before, after)
+        else:
+            assert np.array_equal(ids, moved), name
+
+
+def test_bent_elbows_of_a_synthetic_body_come_back(tmp_path):
+    """A body of bodycorr's generator in a boxing guard (both elbows bent; its truth is the
+    template's elbow vertex, which lies about 26 degrees in front of the hinge's lateral end):
+    elbows moved 1 cm down the forearm and to its far side come back to within 3.5 cm of the
+    truth, nearer by at least 4 cm (a bend this deep puts 3 cm down the forearm past where the
+    upper arm's rings start)."""
+    from bodycorr.synth.population import make_demo_scan
+    from data_schema.landmark_io import read_landmarks
+    from data_schema.scan import load_scan
+
+    path = tmp_path / "guard.ply"
+    make_demo_scan(path, seed=3, posture="boxing_guard")
+    scan = load_scan(path)
+    truth, _, _ = read_landmarks(tmp_path / "guard.landmarks.json")
+    v = scan.vertices
+    graph = edge_graph(v, scan.faces)
+    _, vid = cKDTree(v).query(truth)
+    moved = _elbows_displaced(v, graph, vid, down=0.01)
+    pts, _ = place_bent_elbows(v, graph, v[moved], moved)
+    before = np.linalg.norm(v[moved] - truth, axis=1)[ELBOW_IDS]
+    after = np.linalg.norm(pts - truth, axis=1)[ELBOW_IDS]
+    assert np.all(after < 0.035) and np.all(after < before - 0.04), (before, after)
