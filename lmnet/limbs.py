@@ -131,6 +131,8 @@ HINGE_AXES_GAP = 0.02
 HINGE_JOINT_REACH = 0.12
 #: Radius (m) around the joint centre in which the hinge's lateral end is sought on the surface.
 HINGE_SURFACE_REACH = 0.10
+#: Below this ``sin^2`` of the angle between the two axes they count as parallel.
+PARALLEL_TOL = 1e-9
 #: (shoulder, hand) landmark names per side.
 SHOULDERS = (("r_shoulder", "r_hand"), ("l_shoulder", "l_hand"))
 #: (elbow, hand) landmark names per side.
@@ -274,6 +276,8 @@ def hinge_point(vertices: np.ndarray, from_tip: np.ndarray, joint: int, lateral_
     w = cp - cd
     b, dp, dd = up @ ud, up @ w, ud @ w
     den = 1.0 - b * b
+    if den < PARALLEL_TOL:
+        return None   # parallel axes (only with no least bend): they do not meet
     on_p = cp + ((b * dd - dp) / den) * up
     on_d = cd + ((dd - b * dp) / den) * ud
     if np.linalg.norm(on_p - on_d) > HINGE_AXES_GAP:
@@ -284,6 +288,8 @@ def hinge_point(vertices: np.ndarray, from_tip: np.ndarray, joint: int, lateral_
     axis = lateral_sign * np.cross(up, ud)
     axis /= np.linalg.norm(axis)
     cand = np.flatnonzero(np.linalg.norm(v - centre, axis=1) < HINGE_SURFACE_REACH)
+    if len(cand) == 0:
+        return None
     r = v[cand] - centre
     return int(cand[np.argmax((r @ axis) / np.maximum(np.linalg.norm(r, axis=1), 1e-12))])
 

@@ -216,6 +216,11 @@ def test_hinge_point_on_a_bent_tube(bend):
     from_tip = dijkstra(edge_graph(v, f), directed=False, indices=tip)
     start = int(np.argmin(np.linalg.norm(v - [0.04, 0.0, 0.0], axis=1)))
     assert hinge_point(v, from_tip, start, 1.0) is None
+    # a straight tube asked for no least bend: parallel axes meet nowhere, no answer and no error
+    v, f, tip = _bent_tube(0.0)
+    from_tip = dijkstra(edge_graph(v, f), directed=False, indices=tip)
+    start = int(np.argmin(np.linalg.norm(v - [0.04, 0.0, 0.0], axis=1)))
+    assert hinge_point(v, from_tip, start, 1.0, min_bend_deg=0.0) is None
 
 
 def _elbows_displaced(v: np.ndarray, graph, vid: np.ndarray, down: float = 0.03) -> np.ndarray:
