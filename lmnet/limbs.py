@@ -204,16 +204,15 @@ def place_knees(vertices: np.ndarray, graph: csr_matrix, scale: float, points: n
     return place_along(vertices, graph, scale, points, vertex_ids, LEGS, from_heel, blend, rims)
 
 
-def segment_axis(vertices: np.ndarray, from_tip: np.ndarray, near: np.ndarray, distances: np.ndarray
+def segment_axis(points: np.ndarray, from_tip: np.ndarray, distances: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray] | None:
     """A limb segment's axis from the centres of its rings at ``distances`` (m) from the tip.
 
     Parameters
     ----------
-    vertices : (n, 3) mesh vertices, meters.
-    from_tip : (n,) edge-path distances from the limb's tip.
-    near : (n,) bool, the vertices the rings may use.
-    distances : (k,) the rings' distances from the tip.
+    points : (k, 3) the mesh vertices the rings may use, meters.
+    from_tip : (k,) their edge-path distances from the limb's tip.
+    distances : (r,) the rings' distances from the tip.
 
     Returns
     -------
@@ -222,9 +221,9 @@ def segment_axis(vertices: np.ndarray, from_tip: np.ndarray, near: np.ndarray, d
     """
     centres = []
     for d in distances:
-        ring = near & (np.abs(from_tip - d) < RING_HALF_WIDTH)
+        ring = np.abs(from_tip - d) < RING_HALF_WIDTH
         if ring.sum() >= HINGE_MIN_RING_VERTICES:
-            centres.append(vertices[ring].mean(axis=0))
+            centres.append(points[ring].mean(axis=0))
     if len(centres) < HINGE_MIN_RINGS:
         return None
     c = np.asarray(centres)
@@ -261,10 +260,11 @@ def hinge_point(vertices: np.ndarray, from_tip: np.ndarray, joint: int, lateral_
     at = float(from_tip[joint])
     if not np.isfinite(at):
         return None
-    near = np.linalg.norm(v - v[joint], axis=1) < HINGE_REACH
+    near = np.flatnonzero(np.linalg.norm(v - v[joint], axis=1) < HINGE_REACH)
     steps = np.arange(HINGE_AXIS_NEAR, HINGE_AXIS_FAR + 1e-9, HINGE_AXIS_STEP)
-    distal = segment_axis(v, from_tip, near, at - steps)
-    proximal = segment_axis(v, from_tip, near, at + steps)
+    around, around_tip = v[near], from_tip[near]
+    distal = segment_axis(around, around_tip, at - steps)
+    proximal = segment_axis(around, around_tip, at + steps)
     if distal is None or proximal is None:
         return None
     (cd, ud), (cp, up) = distal, proximal
