@@ -16,13 +16,18 @@ each group of points the reconstruction found joined (``Scan.meta["joined"]``, t
 away at each of :data:`JOINED_CUT_CELLS`, and the first cut whose best option scores at least
 :data:`READ_SCORE` is kept (:func:`data_schema.scan.cut_away`; the report says what was cut). A scan no
 cut makes readable (or one without such groups) is left as it was, with a warning (a flag of the
-result). Each try costs one landmark prediction (4-6 s for a 10k-point body; at most 2 groups x 3 cuts),
-and only scans the model could not read pay it.
+result). The score judged is :func:`lmnet.model.readability`, the best unfloored one: the ranking
+counts each landmark's descriptor term at least ``lmnet.model.DESC_MIN``, which lifts a body the
+model cannot read as much as one with a single odd landmark. Each try costs one landmark
+prediction (4-6 s for a 10k-point body; at most 2 groups x 3 cuts), and only scans the model could
+not read pay it.
 """
 from __future__ import annotations
 
 import logging
 from dataclasses import replace
+
+from lmnet.model import readability
 
 from . import partial
 
@@ -56,28 +61,28 @@ def read_joined(model, scan) -> tuple:
     from data_schema.scan import cut_away
 
     options = partial.landmark_options(model, scan)
-    if (not options or float(options[0].score) >= UNREAD_SCORE or not scan.meta.get("reconstructed")
+    if (not options or readability(options) >= UNREAD_SCORE or not scan.meta.get("reconstructed")
             or scan.meta.get("single_view")):
         return scan, options
     groups = scan.meta.get("joined", ())
     cell = float(scan.meta.get("cell", 0.0))
     for k, group in enumerate(groups):
         for cells in JOINED_CUT_CELLS:
-            note = (f"the landmark model could not read the body (best score {float(options[0].score):.0f}, under "
+            note = (f"the landmark model could not read the body (best score {readability(options):.0f}, under "
                     f"{UNREAD_SCORE:g}): the surface within {100 * cells * cell:.1f} cm of {len(group)} points where "
                     f"body parts were joined (group {k + 1} of {len(groups)}) was cut off, rims left open")
             log.info("%s: landmark score %.0f; cutting off joined parts (group %d of %d, %.1f cm)", scan.path or "scan",
-                     float(options[0].score), k + 1, len(groups), 100 * cells * cell)
+                     readability(options), k + 1, len(groups), 100 * cells * cell)
             try:
                 cut = cut_away(scan, group, cells * cell, note)
             except ValueError:  # nothing left: not this cut
                 continue
             tried = partial.landmark_options(model, cut)
-            if tried and float(tried[0].score) >= READ_SCORE:
-                said = f"{note}; the best option then scored {float(tried[0].score):.0f}"
+            if tried and readability(tried) >= READ_SCORE:
+                said = f"{note}; the best option then scored {readability(tried):.0f}"
                 return replace(cut, report=tuple(said if line == note else line for line in cut.report)), tried
     warning = (f"warning: the landmark model could not read the body made of the points (best score "
-               f"{float(options[0].score):.0f}; on FAUST the bodies it reads score over {READ_SCORE:g}, those it "
+               f"{readability(options):.0f}; on FAUST the bodies it reads score over {READ_SCORE:g}, those it "
                f"cannot under {UNREAD_SCORE:g}) and no cut of parts its surface may have joined made it readable: "
                "check the landmarks and the fit")
     return replace(scan, report=scan.report + (warning,)), options

@@ -31,8 +31,11 @@ distance from the fingertip and the heel, the crotch to the front of the saddle 
 legs, the elbow of a bent arm onto the lateral end of its hinge's axis, and the shoulders along
 the arm and half-way around it to the top of the arm's root (:mod:`lmnet.limbs`); all after the
 ranking, so the ranking and the automatic choice are those of the network alone. The 8 options are ranked by
-``score = map_score + chirality_weight * chirality`` where ``chirality`` (see
-:mod:`lmnet.chirality`) tells the body from its mirror image using the surface's orientation.
+``score = map_score + chirality_weight * chirality + floor gain`` where ``chirality`` (see
+:mod:`lmnet.chirality`) tells the body from its mirror image using the surface's orientation, and
+the floor gain lifts each of the option's landmarks whose descriptor log-potential lies under
+``desc_min`` up to it (:data:`DESC_MIN`): the MAP assignments are the network's, but a landmark whose
+surface looks like nothing learnt costs its option no more than a bad candidate would.
 """
 from __future__ import annotations
 
@@ -79,11 +82,16 @@ class LandmarkOption:
     Attributes
     ----------
     points : (14, 3) landmark positions, meters, in the scan's frame (vertices of the scan).
-    score : ranking score, higher is better (``map_score + chirality_weight * chirality``).
+    score : ranking score, higher is better (``map_score + chirality_weight * chirality``, each
+        landmark's descriptor term counted at least ``desc_min``).
     flip : (3,) the signs applied to the scan's principal canonical axes.
     vertex_ids : (14,) indices of the landmark vertices in the scan.
     map_score : total log-potential of the MAP assignment.
     chirality : handedness in [-1, 1]; negative means this option looks like the mirror image.
+    unfloored_score : ``score`` with every descriptor term as learnt (no ``desc_min`` floor): how
+        likely the model finds the body. The floor makes the ranking robust to one landmark unlike
+        anything learnt, but it lifts the scores of bodies the model cannot read at all as much, so
+        whether a body was read is judged on this value (:func:`readability`). None: not computed.
     """
 
     points: np.ndarray
@@ -92,13 +100,24 @@ class LandmarkOption:
     vertex_ids: np.ndarray
     map_score: float = 0.0
     chirality: float = 0.0
+    unfloored_score: float | None = None
 
     def to_json(self, scale: float = 1.0) -> dict:
         """Dict for landmark files: points divided by ``scale`` (meters per output unit)."""
         from data_schema.landmarks import as_dict
-        return {"landmarks": as_dict(self.points / scale), "score": float(self.score),
-                "flip": [int(s) for s in self.flip], "map_score": float(self.map_score),
-                "chirality": float(self.chirality), "vertex_ids": [int(i) for i in self.vertex_ids]}
+        out = {"landmarks": as_dict(self.points / scale), "score": float(self.score),
+               "flip": [int(s) for s in self.flip], "map_score": float(self.map_score),
+               "chirality": float(self.chirality), "vertex_ids": [int(i) for i in self.vertex_ids]}
+        if self.unfloored_score is not None:
+            out["unfloored_score"] = float(self.unfloored_score)
+        return out
+
+
+def readability(options: list[LandmarkOption]) -> float:
+    """How well the landmark model reads a body: the best unfloored score of its options (their
+    ``score`` where that is not known). The MAP assignments do not depend on the floor, so this is
+    the score the ranking had before the floor existed, and the thresholds measured on it hold."""
+    return max(float(o.score if o.unfloored_score is None else o.unfloored_score) for o in options)
 
 
 #: Variance floor of the oriented-normal Gaussians (unit vectors: a std of at least ~0.15).
@@ -108,6 +127,15 @@ ORIENT_FLOOR = 0.02
 LOCATION_FLOOR = 0.015 ** 2
 #: Variance floor of the descriptor Gaussians (descriptors are area ratios near 1).
 DESCRIPTOR_FLOOR = 2e-3
+#: Lowest descriptor log-potential a landmark of an option counts for in the ranking (``desc_min``):
+#: a landmark whose surface looks like nothing the model learnt then costs its option no more than
+#: a bad candidate, instead of outweighing the rest of the body. SCAPE's hands are closed mittens:
+#: the descriptor log-potentials of its true hands were -150 and -198 (FAUST's and the synthetic
+#: bodies' +11 and +12), so its bodies scored 5-70 (FAUST's 350) and an option with the arms and
+#: legs exchanged, its "hands" on the toes, could rank first. Only the ranking: flooring inside the
+#: MAP search too let point clouds with joined hands be read with arms and legs exchanged (errors
+#: over 1 m where the unfloored search missed by 11-12 cm; ``benchmarks/RESULTS.md``).
+DESC_MIN = -50.0
 #: Points of the reference cloud new canonical forms are aligned to (a subsample of the pooled
 #: training samples: ICP's nearest-neighbour queries stay cheap).
 REFERENCE_CLOUD_POINTS = 4000
@@ -127,6 +155,8 @@ class LandmarkModel:
     features : :class:`FeatureParams` (sample size, descriptor radii, working-mesh size).
     chirality_weight : weight of the handedness term in the ranking score.
     loc_weight, desc_weight, edge_weight : weights of the location, descriptor and edge terms.
+    desc_min : lowest descriptor log-potential a landmark counts for in the options' ranking
+        (:data:`DESC_MIN`; None: no floor). Inference only, so model files that do not name it use it too.
     orient_limbs : condition the shoulders' and knees' oriented-normal Gaussians on the upper arm's
         and the shank's direction (``LIMB_PARTNERS``): which way a shoulder's surface faces depends
         on where the arm points. On by default (chosen on held-out synthetic bodies and SCAPE,
@@ -175,6 +205,7 @@ class LandmarkModel:
     chirality_weight: float = 30.0
     loc_weight: float = 1.0
     desc_weight: float = 1.0
+    desc_min: float | None = DESC_MIN
     edge_weight: float = 1.0
     orient_weight: float = 1.5
     dense_candidates: int = 60
@@ -350,8 +381,9 @@ class LandmarkModel:
             if self.orient_weight > 0 and orient_g is not None:
                 x, chosen, value = self._orient_pass(ft, x, chosen, orient_g)
             pts, normals, vids = ft.sample_points[chosen], ft.normals[chosen], ft.sample_vertex[chosen]
+            desc = ft.descriptors[chosen]
             if dense_tree is not None:
-                pts, normals, vids, value = self._dense_pass(ft, y, x, chosen, dense_tree, orient_g)
+                pts, normals, vids, value, desc = self._dense_pass(ft, y, x, chosen, dense_tree, orient_g)
             chi = chirality(pts, normals)
             if self.extremes and mesh is not None:
                 pts, vids = refine_extremes(mesh_v, graph, pts, vids, ExtremeParams())
@@ -365,9 +397,11 @@ class LandmarkModel:
                     pts, vids = place_crotch(mesh_v, graph, pts, vids)
                 if self.shoulders:
                     pts, vids = place_shoulders(mesh_v, graph, pts, vids, rims, paths=paths)
-            options.append(LandmarkOption(points=pts.copy(), score=float(value + self.chirality_weight * chi),
+            unfloored = float(value + self.chirality_weight * chi)
+            options.append(LandmarkOption(points=pts.copy(), score=unfloored + self._floor_gain(desc),
                                           flip=flip.copy(), vertex_ids=vids.copy(),
-                                          map_score=float(value), chirality=chi))
+                                          map_score=float(value), chirality=chi,
+                                          unfloored_score=unfloored))
         options.sort(key=lambda o: -o.score)
         return options
 
@@ -409,7 +443,7 @@ class LandmarkModel:
 
         ``y``: the sample's canonical coordinates, ``x``: the option's aligned ones (a rigid motion,
         possibly with a reflection, of ``y``), ``tree``: a KD-tree of ``ft.vertex_coords``.
-        Returns (points, normals, input-mesh vertex ids, MAP value).
+        Returns (points, normals, input-mesh vertex ids, MAP value, (14, R) descriptors of the choice).
         """
         r, t = procrustes(y, x, allow_reflection=True)
         k = min(self.dense_candidates, self.k_, len(ft.vertex_coords))   # k_: the table-size cap
@@ -423,7 +457,7 @@ class LandmarkModel:
         a, value = self._map(*self._tables(xv, dv, on, orient_g))
         w = cand[np.arange(N_LANDMARKS), a]
         vids = ft.vertex_ids[w]
-        return ft.vertex_points[w], ft.vertex_normals[w], vids, float(value)
+        return ft.vertex_points[w], ft.vertex_normals[w], vids, float(value), dv[np.arange(N_LANDMARKS), a]
 
     def _score(self, ft: ScanFeatures, chosen: np.ndarray, value: float) -> float:
         return value + self.chirality_weight * chirality(ft.sample_points[chosen], ft.normals[chosen])
@@ -444,6 +478,14 @@ class LandmarkModel:
             on = orient[cand]
             orient_g = orient_g if orient_g is not None else self.orient_
         return (cand, *self._tables(x[cand], desc[cand], on, orient_g))
+
+    def _floor_gain(self, desc: np.ndarray) -> float:
+        """What the ``desc_min`` floor added to the score of one assignment, whose 14 landmarks'
+        descriptors are ``desc`` (14, R): zero when every one lies above the floor."""
+        if self.desc_min is None:
+            return 0.0
+        raw = np.array([self.desc_[l].logpdf(desc[l][None])[0] for l in range(N_LANDMARKS)])
+        return float(self.desc_weight * np.maximum(self.desc_min - raw, 0.0).sum())
 
     def _tables(self, xc: np.ndarray, dc: np.ndarray, oc: np.ndarray | None = None,
                 orient_g: list[Gaussian] | None = None) -> tuple[list[np.ndarray], dict]:
@@ -490,7 +532,7 @@ class LandmarkModel:
                 "features": {"n_samples": self.features.n_samples, "radii": list(self.features.radii),
                              "max_vertices": self.features.max_vertices},
                 "chirality_weight": self.chirality_weight, "loc_weight": self.loc_weight,
-                "desc_weight": self.desc_weight, "edge_weight": self.edge_weight,
+                "desc_weight": self.desc_weight, "desc_min": self.desc_min, "edge_weight": self.edge_weight,
                 "orient_weight": self.orient_weight if self.orient_ is not None else 0.0,
                 "orient_rounds": self.orient_rounds, "orient_limbs": self.orient_cond_ is not None,
                 "dense_candidates": self.dense_candidates, "refine": self.refine, "refine_options": self.refine_options,
@@ -546,7 +588,8 @@ class LandmarkModel:
                 features=FeatureParams(n_samples=fp["n_samples"], radii=tuple(fp["radii"]),
                                        max_vertices=fp["max_vertices"]),
                 chirality_weight=header["chirality_weight"], loc_weight=header["loc_weight"],
-                desc_weight=header["desc_weight"], edge_weight=header["edge_weight"],
+                desc_weight=header["desc_weight"], desc_min=header.get("desc_min", DESC_MIN),
+                edge_weight=header["edge_weight"],
                 orient_weight=header.get("orient_weight", 0.0), orient_rounds=header.get("orient_rounds", 1),
                 orient_limbs=header.get("orient_limbs", False),
                 dense_candidates=header.get("dense_candidates", 60), refine=header["refine"],

@@ -5,6 +5,7 @@ import pytest
 import trimesh
 
 from data_schema.landmarks import LANDMARK_INDEX
+from lmnet.model import readability
 
 
 def test_cut_away_keeps_the_body_and_marks_the_rims():
@@ -48,11 +49,12 @@ def test_hands_a_point_cloud_joined_are_cut_off_for_the_landmarks(hands_together
 
     scan, truth = hands_together
     model = default_model()
-    before = landmark_options(model, scan)[0]
-    assert before.score < UNREAD_SCORE
+    first = landmark_options(model, scan)
+    before = first[0]
+    assert readability(first) < UNREAD_SCORE
     assert np.linalg.norm(before.points[LANDMARK_INDEX["head"]] - truth[LANDMARK_INDEX["head"]]) > 0.2
     cut, options = read_joined(model, scan)
-    assert cut is not scan and options[0].score >= READ_SCORE
+    assert cut is not scan and readability(options) >= READ_SCORE
     said = [line for line in cut.report if "could not read the body" in line]
     assert len(said) == 1 and "then scored" in said[0] and len(cut.meta["cut_rims"])
     assert not any("handles: where body parts touch" in line for line in cut.report)
@@ -107,5 +109,5 @@ def test_a_body_no_cut_makes_readable_is_kept_and_warned_about(hands_together, m
     monkeypatch.setattr(joined, "READ_SCORE", 1e9)
     monkeypatch.setattr(joined, "JOINED_CUT_CELLS", (5.0,))
     kept, options = joined.read_joined(default_model(), one)
-    assert np.array_equal(kept.faces, scan.faces) and options[0].score < joined.UNREAD_SCORE
+    assert np.array_equal(kept.faces, scan.faces) and readability(options) < joined.UNREAD_SCORE
     assert kept.report[-1].startswith("warning: the landmark model could not read the body")
