@@ -401,19 +401,24 @@ def correspond(scan, template: Template | None = None, model=None,
 
 
 def fitting_model(model):
-    """The landmark model as the fit uses it: without the bent-elbow step (``bent_elbows``).
+    """The landmark model as the fit uses it: without the elbow steps around the arm (``bent_elbows``,
+    ``hanging_elbows``).
 
     That step puts a bent arm's elbow on the lateral end of its hinge's axis, a point of the upper
     arm's bone, while the template's elbow vertex is skinned to the forearm (96%), so the fit turns
     the forearm about its axis to bring that vertex to the landmark: on FAUST (50 scans) the 16 scans
     whose elbows the step moved came out at 1.87 cm inter-subject instead of 1.71 (tr_reg_041's
-    forearms 2.3 and 1.5 -> 5.1 and 6.4 cm). The fit keeps the network's elbows; ``bodycorr landmarks``
-    and :meth:`lmnet.LandmarkModel.predict` give the step's.
+    forearms 2.3 and 1.5 -> 5.1 and 6.4 cm). The hanging arms' step turns the elbow around the arm
+    to the lateral epicondyle, behind the template's elbow vertex (which is 20 mm in front of the
+    lateral end), and would turn the forearm the same way. The fit keeps the network's elbows;
+    ``bodycorr landmarks`` and :meth:`lmnet.LandmarkModel.predict` give the steps'.
     """
-    if not getattr(model, "bent_elbows", False):
+    steps = [k for k in ("bent_elbows", "hanging_elbows") if getattr(model, k, False)]
+    if not steps:
         return model
     fit_model = copy.copy(model)   # shares the learnt tables, which prediction only reads
-    fit_model.bent_elbows = False
+    for k in steps:
+        setattr(fit_model, k, False)
     return fit_model
 
 

@@ -31,6 +31,14 @@ fingertip distance, around it the network's guess; on FAUST the network's elbows
 the arm by 20-26 mm at random and the bent arms' elbows are the ones it missed most. An arm bent
 less than :data:`ELBOW_MIN_BEND_DEG` keeps the elbow placed along it (its hinge axis is ill-defined).
 
+:func:`place_hanging_elbows` turns the elbow of such a straight arm, where it hangs at the side,
+around the arm on its ring to the lateral epicondyle: the arm's lateral side (perpendicular to the
+upper arm and to the body's front, away from the body) turned :data:`HANGING_ELBOW_BACK_DEG`
+towards the back, where the humerus of an arm hanging relaxed puts it. On FAUST the network's
+elbows of straight arms were 20-40 degrees in front of FAUST's, around the arm. A raised straight
+arm (its lateral side towards the head) keeps the network's guess: how its humerus is turned is
+not seen.
+
 :func:`place_crotch` puts the crotch at the front end of the saddle between the legs, the point
 first reached from both heels (see the function).
 
@@ -133,6 +141,14 @@ HINGE_JOINT_REACH = 0.12
 HINGE_SURFACE_REACH = 0.10
 #: Below this ``sin^2`` of the angle between the two axes they count as parallel.
 PARALLEL_TOL = 1e-9
+#: Turn (degrees) from the lateral direction towards the back at which the elbow of a straight arm
+#: hanging at the side lies around the arm (:func:`place_hanging_elbows`): a relaxed arm hangs with
+#: the palm towards the thigh, the humerus turned inwards, so its lateral epicondyle faces out and
+#: back. Chosen on SCAPE (0 / 30 / 60 degrees back: its hanging arms' elbows 78.9 / 65.8 / 80.9 mm
+#: against the network's 71.5, ``benchmarks/RESULTS.md``); TOSCA's (75.9 / 70.3 / 66.6 against 75.1)
+#: and FAUST's (30.2 / 25.4 / 34.0 against 32.4) agree; the synthetic bodies' elbows follow the
+#: template's landmark, in front of the lateral end, and do not.
+HANGING_ELBOW_BACK_DEG = 30.0
 #: (shoulder, hand) landmark names per side.
 SHOULDERS = (("r_shoulder", "r_hand"), ("l_shoulder", "l_hand"))
 #: (elbow, hand) landmark names per side.
@@ -325,6 +341,90 @@ def place_bent_elbows(vertices: np.ndarray, graph: csr_matrix, points: np.ndarra
             paths[t] = dijkstra(graph, directed=False, indices=t, limit=HEAD_REACH)
         i = LANDMARK_INDEX[joint]
         best = hinge_point(v, paths[t], int(vids[i]), sign, min_bend_deg)
+        if best is not None:
+            pts[i], vids[i] = v[best], best
+    return pts, vids
+
+
+def hanging_point(vertices: np.ndarray, from_tip: np.ndarray, joint: int, lateral_sign: float, frame: np.ndarray,
+                  outward: np.ndarray, back_deg: float = HANGING_ELBOW_BACK_DEG,
+                  min_bend_deg: float = ELBOW_MIN_BEND_DEG) -> int | None:
+    """The lateral elbow of a straight arm hanging at the side: on the elbow's ring, lateral and
+    ``back_deg`` towards the back.
+
+    A straight arm shows no hinge axis (:func:`hinge_point`); where it hangs, its lateral side is
+    known from the body: perpendicular to the upper arm and to the body's front, away from the body.
+
+    Parameters
+    ----------
+    vertices : (n, 3) mesh vertices, meters.
+    from_tip : (n,) edge-path distances from the limb's tip (the middle-finger tip).
+    joint : vertex id of the elbow as placed so far (its distance from the tip is kept).
+    lateral_sign : +1 for the right arm, -1 for the left (as :func:`hinge_point`).
+    frame : (3, 3) the option's body frame (rows left, up, front: :func:`lmnet.orientation.body_frame`).
+    outward : (3,) from the other shoulder to this arm's: an arm whose lateral side faces the other
+        way is raised (above the shoulder its lateral side faces the head), not hanging.
+    back_deg : turn from lateral towards the back, degrees.
+    min_bend_deg : an arm bent this much or more is left to :func:`hinge_point`.
+
+    Returns
+    -------
+    The vertex id, or None when the arm is bent, raised, or has too few rings for its axes.
+    """
+    v = np.asarray(vertices, float)
+    at = float(from_tip[joint])
+    if not np.isfinite(at):
+        return None
+    near = np.flatnonzero(np.linalg.norm(v - v[joint], axis=1) < HINGE_REACH)
+    steps = np.arange(HINGE_AXIS_NEAR, HINGE_AXIS_FAR + 1e-9, HINGE_AXIS_STEP)
+    around, around_tip = v[near], from_tip[near]
+    distal = segment_axis(around, around_tip, at - steps)
+    proximal = segment_axis(around, around_tip, at + steps)
+    if distal is None or proximal is None:
+        return None
+    (cd, ud), (cp, up) = distal, proximal
+    up = -up if (cd - cp) @ up < 0 else up      # shoulder -> elbow
+    ud = ud if (cd - cp) @ ud > 0 else -ud
+    if np.degrees(np.arccos(np.clip(up @ ud, -1.0, 1.0))) >= min_bend_deg:
+        return None
+    front = np.asarray(frame, float)[2]
+    lateral = _unit(-lateral_sign * np.cross(front, up))
+    back = _unit(-(front - up * (front @ up)))
+    if lateral is None or back is None or lateral @ np.asarray(outward, float) <= 0:
+        return None
+    ring = near[np.abs(around_tip - at) < RING_HALF_WIDTH]
+    turn = np.radians(back_deg)
+    return ring_point(v, ring, np.cos(turn) * lateral + np.sin(turn) * back)
+
+
+def place_hanging_elbows(vertices: np.ndarray, graph: csr_matrix, points: np.ndarray, vertex_ids: np.ndarray,
+                         paths: dict | None = None, back_deg: float = HANGING_ELBOW_BACK_DEG
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """Turn the elbows of one option's straight, hanging arms around the arm to their lateral
+    epicondyle (:func:`hanging_point`); bent and raised arms are left as they are.
+
+    Parameters
+    ----------
+    vertices, graph, points, vertex_ids, paths : as :func:`place_bent_elbows`.
+    back_deg : turn from lateral towards the back, degrees (:data:`HANGING_ELBOW_BACK_DEG`).
+
+    Returns
+    -------
+    points : (14, 3), vertex_ids : (14,) with the hanging arms' elbows moved (the rest unchanged).
+    """
+    v = np.asarray(vertices, float)
+    pts, vids = np.asarray(points, float).copy(), np.asarray(vertex_ids, np.int64).copy()
+    frame = body_frame(pts)
+    if frame is None:
+        return pts, vids
+    paths = {} if paths is None else paths
+    shoulders = pts[LANDMARK_INDEX["r_shoulder"]] - pts[LANDMARK_INDEX["l_shoulder"]]
+    for (joint, tip), sign in zip(ARMS, (1.0, -1.0)):
+        t = int(vids[LANDMARK_INDEX[tip]])
+        if t not in paths:
+            paths[t] = dijkstra(graph, directed=False, indices=t, limit=HEAD_REACH)
+        i = LANDMARK_INDEX[joint]
+        best = hanging_point(v, paths[t], int(vids[i]), sign, frame, sign * shoulders, back_deg)
         if best is not None:
             pts[i], vids[i] = v[best], best
     return pts, vids

@@ -57,7 +57,8 @@ from .alignment import generalized_procrustes, icp, procrustes
 from .canonical import FLIPS
 from .chirality import chirality
 from .extremes import ExtremeParams, edge_graph, refine_extremes
-from .limbs import place_bent_elbows, place_crotch, place_elbows, place_knees, place_shoulders, surface_scale
+from .limbs import (place_bent_elbows, place_crotch, place_elbows, place_hanging_elbows, place_knees, place_shoulders,
+                    surface_scale)
 from .features import FeatureCache, FeatureParams, ScanFeatures, add_queries, compute_features
 from .gaussians import COVARIANCES, ConditionalGaussian, Gaussian, fit_gaussian
 from .graph import graph_from_edges, load_graph
@@ -192,6 +193,10 @@ class LandmarkModel:
         :data:`~lmnet.limbs.ELBOW_MIN_BEND_DEG` on the lateral end of its hinge's axis, where the
         forearm's and the upper arm's axes meet (:func:`lmnet.limbs.place_bent_elbows`); geometry
         only, so model files that do not name it use it too.
+    hanging_elbows : with ``elbows``, also turn the elbow of a straight arm hanging at the side
+        around the arm to its lateral epicondyle, lateral and turned towards the back
+        (:func:`lmnet.limbs.place_hanging_elbows`); geometry and one angle, so model files that do
+        not name it use it too.
     inference : ``numpy`` (max-sum, fast) or ``pgmpy`` (reference junction tree).
     seed : for the reference-cloud subsample.
     train_features : feature parameters for the training meshes (default: ``features``). A smaller
@@ -219,6 +224,7 @@ class LandmarkModel:
     crotch: bool = True
     shoulders: bool = True
     bent_elbows: bool = True
+    hanging_elbows: bool = True
     mirror_augment: bool = True
     covariance: str = "fixed"
     inference: str = "numpy"
@@ -391,6 +397,8 @@ class LandmarkModel:
                     pts, vids = place_elbows(mesh_v, graph, scale, pts, vids, rims=rims)
                     if self.bent_elbows:
                         pts, vids = place_bent_elbows(mesh_v, graph, pts, vids, paths=paths)
+                    if self.hanging_elbows:
+                        pts, vids = place_hanging_elbows(mesh_v, graph, pts, vids, paths=paths)
                 if self.knees:
                     pts, vids = place_knees(mesh_v, graph, scale, pts, vids, rims=rims)
                 if self.crotch:
@@ -538,6 +546,7 @@ class LandmarkModel:
                 "dense_candidates": self.dense_candidates, "refine": self.refine, "refine_options": self.refine_options,
                 "extremes": self.extremes, "elbows": self.elbows, "knees": self.knees, "crotch": self.crotch,
                 "shoulders": self.shoulders, "bent_elbows": self.bent_elbows,
+                "hanging_elbows": self.hanging_elbows,
                 "mirror_augment": self.mirror_augment, "covariance": self.covariance, "seed": self.seed,
                 "info": self.info_,
                 "landmark_order": list(LANDMARK_NAMES)}
@@ -597,6 +606,7 @@ class LandmarkModel:
                 extremes=header.get("extremes", True), elbows=header.get("elbows", True),
                 knees=header.get("knees", False), crotch=header.get("crotch", True),
                 shoulders=header.get("shoulders", True), bent_elbows=header.get("bent_elbows", True),
+                hanging_elbows=header.get("hanging_elbows", True),
                 mirror_augment=header["mirror_augment"], covariance=header.get("covariance", "fixed"),
                 seed=header["seed"])
         m.info_ = header.get("info", {})

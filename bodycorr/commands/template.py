@@ -98,14 +98,19 @@ def _names():
 
 def template_from_file(path, model=None, units: str = "auto"):
     """A rigged template from a human mesh file: the landmark model's best option gives the 14
-    landmark vertices, :func:`fitting.template_from_mesh` the skeleton and the skinning weights."""
+    landmark vertices, :func:`fitting.template_from_mesh` the skeleton and the skinning weights.
+
+    The landmarks are predicted as the fit predicts them on a scan
+    (:func:`bodycorr.pipeline.fitting_model`: without the elbow steps around the arm), so that the
+    template's landmark vertices follow the convention of the targets they are fitted to."""
     from data_schema.scan import load_scan
     from fitting import template_from_mesh
 
     from ..human import check_human
     from ..model_assets import load_model
+    from ..pipeline import fitting_model
 
-    landmark_model = load_model(model)
+    landmark_model = fitting_model(load_model(model))
     scan = load_scan(path, units=units)
     check_human(scan)
     best = landmark_model.predict(scan)[0]

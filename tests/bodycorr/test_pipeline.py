@@ -275,6 +275,7 @@ def test_the_fit_is_given_the_networks_elbows_and_the_landmarks_command_the_hing
     scan = item.load_scan()
     _, fitted = predict_options(scan, model, PipelineOptions())
     assert model.bent_elbows and not fitting_model(model).bent_elbows
+    assert model.hanging_elbows and not fitting_model(model).hanging_elbows
     hinged = model.predict(scan)
     elbows = [LANDMARK_INDEX["r_elbow"], LANDMARK_INDEX["l_elbow"]]
     plain = fitting_model(model).predict(scan)

@@ -186,6 +186,7 @@ def test_model_refines_tips_on_held_out_faust(trained, faust, feature_cache):
 def test_refinement_flags_survive_save_and_load(trained, tmp_path):
     off = LandmarkModel(graph=trained.graph, features=trained.features, n_candidates=trained.n_candidates,
                         extremes=False, elbows=False, knees=False, crotch=False, shoulders=False, bent_elbows=False,
+                        hanging_elbows=False,
                         desc_min=None,
                         covariance="fixed")
     for k in ("mean_", "loc_", "desc_", "edge_", "orient_", "orient_cond_", "ref_cloud_"):
@@ -193,9 +194,9 @@ def test_refinement_flags_survive_save_and_load(trained, tmp_path):
     off._prepare()
     loaded = LandmarkModel.load(off.save(tmp_path / "off.lmnet.npz"))
     assert not (loaded.extremes or loaded.elbows or loaded.knees or loaded.crotch or loaded.shoulders
-                or loaded.bent_elbows)
+                or loaded.bent_elbows or loaded.hanging_elbows)
     assert loaded.covariance == "fixed" and loaded.desc_min is None
     loaded = LandmarkModel.load(trained.save(tmp_path / "on.lmnet.npz"))
     assert loaded.extremes and loaded.elbows and loaded.knees and loaded.crotch and loaded.shoulders
-    assert loaded.bent_elbows and loaded.desc_min == trained.desc_min
+    assert loaded.bent_elbows and loaded.hanging_elbows and loaded.desc_min == trained.desc_min
     assert loaded.covariance == trained.covariance

@@ -1,5 +1,6 @@
-"""Shoulders placed along and around the arm (lmnet.limbs.place_shoulders, ring_point) and bent
-elbows on their hinges (hinge_point, place_bent_elbows), on generated tubes, the shipped synthetic
+"""Shoulders placed along and around the arm (lmnet.limbs.place_shoulders, ring_point), bent
+elbows on their hinges (hinge_point, place_bent_elbows) and hanging arms' elbows turned to the
+lateral epicondyle (hanging_point, place_hanging_elbows), on generated tubes, the shipped synthetic
 demo body and real FAUST bodies."""
 import numpy as np
 import pytest
@@ -9,7 +10,8 @@ from scipy.spatial import cKDTree
 
 from data_schema.landmarks import LANDMARK_INDEX
 from lmnet.extremes import edge_graph
-from lmnet.limbs import ARMS, SHOULDER_FROM_TIP, SHOULDERS, hinge_point, place_bent_elbows, place_shoulders, ring_point
+from lmnet.limbs import (ARMS, HANGING_ELBOW_BACK_DEG, SHOULDER_FROM_TIP, SHOULDERS, hanging_point, hinge_point,
+                         place_bent_elbows, place_hanging_elbows, place_shoulders, ring_point)
 from lmnet.orientation import body_frame
 from lmnet_bodies import demo_body, faust_body
 
@@ -281,3 +283,49 @@ def test_bent_elbows_of_a_synthetic_body_come_back(tmp_path):
     before = np.linalg.norm(v[moved] - truth, axis=1)[ELBOW_IDS]
     after = np.linalg.norm(pts - truth, axis=1)[ELBOW_IDS]
     assert np.all(after < 0.035) and np.all(after < before - 0.04), (before, after)
+
+
+def test_hanging_point_on_a_straight_tube():
+    """A generated straight tube hanging along -z (the body's up +z, front +y): the right arm's
+    elbow goes to its lateral side (+x, away from the other shoulder) turned HANGING_ELBOW_BACK_DEG
+    towards the back (-y), the left arm's (-x) likewise, within 10 degrees, wherever on the ring it
+    starts; a raised arm (its lateral side towards the other shoulder) and a bent one get none."""
+    v, f, tip = _bent_tube(0.0)
+    from_tip = dijkstra(edge_graph(v, f), directed=False, indices=tip)
+    frame = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])     # left, up, front
+    at = np.flatnonzero(np.abs(v[:, 2]) < 1e-9)                                 # the joint's ring
+    back = HANGING_ELBOW_BACK_DEG
+    for start in at[:: len(at) // 4]:
+        for sign, want in ((1.0, -back), (-1.0, 180.0 + back)):
+            got = hanging_point(v, from_tip, int(start), sign, frame, outward=np.array([sign, 0.0, 0.0]))
+            angle = np.degrees(np.arctan2(v[got, 1], v[got, 0]))
+            assert abs((angle - want + 180.0) % 360.0 - 180.0) < 10.0, (sign, angle)
+            assert hanging_point(v, from_tip, int(start), sign, frame, outward=np.array([-sign, 0.0, 0.0])) is None
+    v, f, tip = _bent_tube(60.0)
+    from_tip = dijkstra(edge_graph(v, f), directed=False, indices=tip)
+    start = int(np.argmin(np.linalg.norm(v - [0.04, 0.0, 0.0], axis=1)))
+    assert hanging_point(v, from_tip, start, 1.0, frame, outward=np.array([1.0, 0.0, 0.0])) is None
+
+
+def test_hanging_elbows_come_back_around_the_arm(shared_data):
+    """FAUST registrations standing with straight arms at the sides (tr_reg_000, tr_reg_010):
+    elbows moved to the far side of the arm come back to its lateral side, within 3 cm of FAUST's
+    lateral elbows and nearer by at least 2 cm, at the distance from the fingertip they were given;
+    a registration with both arms bent (tr_reg_041) keeps its elbows; only the elbows move."""
+    for name, hanging in (("tr_reg_000", True), ("tr_reg_010", True), ("tr_reg_041", False)):
+        scan, truth = faust_body(name)
+        v = scan.vertices
+        graph = edge_graph(v, scan.faces)
+        _, vid = cKDTree(v).query(truth)
+        moved = _elbows_displaced(v, graph, vid, down=0.0)
+        pts, ids = place_hanging_elbows(v, graph, v[moved], moved)
+        others = [i for i in range(14) if i not in ELBOW_IDS]
+        assert np.array_equal(ids[others], moved[others]) and np.array_equal(v[ids], pts)
+        before = np.linalg.norm(v[moved] - truth, axis=1)[ELBOW_IDS]
+        after = np.linalg.norm(pts - truth, axis=1)[ELBOW_IDS]
+        if hanging:
+            assert np.all(after < 0.03) and np.all(after < before - 0.02), (name, before, after)
+            tips = dijkstra(graph, directed=False, indices=vid[HAND_IDS])
+            assert np.allclose(tips[[0, 1], ids[ELBOW_IDS]], tips[[0, 1], moved[ELBOW_IDS]], atol=0.006)
+        else:
+            assert np.array_equal(ids, moved), name
