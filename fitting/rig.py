@@ -38,6 +38,13 @@ HIP_LATERAL = 0.21
 ANKLE_TO_TOE, ANKLE_TO_KNEE, TOE_TO_HEEL = 0.22, 0.14, 0.12
 #: hand joint back from the fingertip, of hand -> elbow
 HAND_TO_ELBOW = 0.06
+#: Reading landmarks off a fit (:func:`reading_landmark_ids`): the landmarks the data sets define as
+#: the lateral point of a joint (the outer elbow and knee: the epicondyles), with the joint and the
+#: joint the limb's axis comes from.
+LATERAL_JOINTS = {"r_elbow": ("r_elbow", "r_shoulder"), "l_elbow": ("l_elbow", "l_shoulder"),
+                  "r_knee": ("r_knee", "r_hip"), "l_knee": ("l_knee", "l_hip")}
+#: ... sought among the vertices this close (m) to the joint.
+LATERAL_REACH = 0.12
 # Moving them inside (:func:`place_joints`), as fractions of the torso length (pelvis -> neck):
 #: how far a trunk / limb cross-section may lie from the first guess, the deepest a shoulder goes in
 TRUNK_SECTION_REACH, LIMB_SECTION_REACH, SHOULDER_MAX_DEPTH = 0.45, 0.12, 0.09
@@ -249,6 +256,48 @@ def _canonical_rotation(landmarks: np.ndarray) -> np.ndarray:
     return np.stack([left, u, f])  # rows: where x, y, z of the template come from
 
 
+def reading_landmark_ids(vertices: np.ndarray, joints: np.ndarray, landmark_ids: np.ndarray) -> np.ndarray:
+    """The template vertices the 14 landmarks are read at off a fit (``correspond``'s ``from_fit``).
+
+    A template's landmark vertices are the fit's targets and the truth its landmark model learnt from,
+    and they follow the template's landmark rule, whose elbow lies in front of the lateral
+    epicondyle and whose knee above the joint (the default template: 2 cm and 4 cm). The data sets
+    define the elbow and the knee as the outer (lateral) point of the joint, so those four are read
+    at the vertex lateral of their joint: seen from the joint centre, nearest the direction
+    perpendicular to the limb's proximal segment and to the body's front, on the side away from the
+    body (from the spine joint). The rest are the landmark vertices.
+
+    Parameters
+    ----------
+    vertices : (n, 3) the template's rest vertices, meters.
+    joints : (18, 3) its joints (:data:`data_schema.skeleton.JOINT_NAMES`).
+    landmark_ids : (14,) its landmark vertex ids.
+
+    Returns
+    -------
+    (14,) vertex ids.
+    """
+    v = np.asarray(vertices, float)
+    joints = np.asarray(joints, float)
+    ids = np.asarray(landmark_ids, np.int64).copy()
+    front = front_direction(v[ids])
+    centre = joints[J["spine"]]
+    for name, (joint, parent) in LATERAL_JOINTS.items():
+        c = joints[J[joint]]
+        axis = c - joints[J[parent]]
+        lateral = np.cross(axis, front)
+        n = np.linalg.norm(lateral)
+        if n < 1e-9:
+            continue   # the limb points along the body's front: no lateral side to name
+        lateral = lateral / n if lateral @ (c - centre) >= 0 else -lateral / n
+        near = np.flatnonzero(np.linalg.norm(v - c, axis=1) < LATERAL_REACH)
+        if len(near) == 0:
+            continue
+        r = v[near] - c
+        ids[L[name]] = near[np.argmax((r @ lateral) / np.maximum(np.linalg.norm(r, axis=1), 1e-12))]
+    return ids
+
+
 def template_from_mesh(vertices: np.ndarray, faces: np.ndarray, landmark_vertex_ids, name: str = "template",
                        meta: dict | None = None) -> Template:
     """A rigged :class:`Template` from any human mesh standing roughly upright, with its landmarks.
@@ -267,4 +316,5 @@ def template_from_mesh(vertices: np.ndarray, faces: np.ndarray, landmark_vertex_
                     weights=weights, name=name, meta=m)
 
 
-__all__ = ["rig", "place_joints", "anatomical_joints", "bone_heat_weights", "template_from_mesh"]
+__all__ = ["rig", "place_joints", "anatomical_joints", "bone_heat_weights", "reading_landmark_ids",
+           "template_from_mesh"]

@@ -51,3 +51,33 @@ def test_rig_any_mesh_scape(shared_data):
     assert j["l_shoulder"][0] > j["r_shoulder"][0] and j["head"][1] > j["pelvis"][1]
     counts = np.bincount(T.dominant_bone, minlength=17)
     assert (counts[[1, 2, 4, 5, 8, 9, 12, 13, 15, 16]] > 50).all(), counts
+
+
+def test_reading_landmarks_at_the_lateral_points_of_elbows_and_knees():
+    """On the default template (up +y, front +z): the elbows and knees are read at vertices 2-8 cm from
+    their joints, within 25 degrees of the direction perpendicular to the limb and to the front, away
+    from the body's midline; the right side the mirror image of the left; every other landmark is the
+    template's own; a limb pointing along the body's front keeps its landmark vertex."""
+    from bodycorr.assets import default_template
+    from data_schema.landmarks import LANDMARK_INDEX
+    from data_schema.skeleton import JOINT_INDEX
+    from fitting.rig import LATERAL_JOINTS, reading_landmark_ids
+
+    t = default_template()
+    ids = reading_landmark_ids(t.vertices, t.joints, t.landmark_ids)
+    changed = {n for n in LANDMARK_INDEX if ids[LANDMARK_INDEX[n]] != t.landmark_ids[LANDMARK_INDEX[n]]}
+    assert changed == set(LATERAL_JOINTS)
+    for name, (joint, parent) in LATERAL_JOINTS.items():
+        p, c = t.vertices[ids[LANDMARK_INDEX[name]]], t.joints[JOINT_INDEX[joint]]
+        limb = c - t.joints[JOINT_INDEX[parent]]
+        lateral = np.cross(limb, [0.0, 0.0, 1.0])
+        lateral *= np.sign(lateral[0] * c[0]) / np.linalg.norm(lateral)    # away from the midline x = 0
+        d = p - c
+        assert 0.02 < np.linalg.norm(d) < 0.08 and d @ lateral > np.cos(np.radians(25.0)) * np.linalg.norm(d), name
+    for r, l in (("r_elbow", "l_elbow"), ("r_knee", "l_knee")):
+        pr, pl = t.vertices[ids[LANDMARK_INDEX[r]]], t.vertices[ids[LANDMARK_INDEX[l]]]
+        assert np.allclose(pr * [-1, 1, 1], pl, atol=0.003), (pr, pl)
+    joints = t.joints.copy()
+    joints[JOINT_INDEX["r_elbow"]] = joints[JOINT_INDEX["r_shoulder"]] + [0.0, 0.0, 0.3]   # arm straight ahead
+    ahead = reading_landmark_ids(t.vertices, joints, t.landmark_ids)
+    assert ahead[LANDMARK_INDEX["r_elbow"]] == t.landmark_ids[LANDMARK_INDEX["r_elbow"]]
