@@ -33,7 +33,7 @@ less than :data:`ELBOW_MIN_BEND_DEG` keeps the elbow placed along it (its hinge 
 
 :func:`place_hanging_elbows` turns the elbow of such a straight arm, where it hangs at the side,
 around the arm on its ring to the lateral epicondyle: the arm's lateral side (perpendicular to the
-upper arm and to the body's front, away from the body) turned :data:`HANGING_ELBOW_BACK_DEG`
+upper arm and to the body's front, away from the body) turned :data:`ELBOW_BACK_DEG`
 towards the back, where the humerus of an arm hanging relaxed puts it. On FAUST the network's
 elbows of straight arms were 20-40 degrees in front of FAUST's, around the arm. A raised straight
 arm (its lateral side towards the head) keeps the network's guess: how its humerus is turned is
@@ -141,14 +141,17 @@ HINGE_JOINT_REACH = 0.12
 HINGE_SURFACE_REACH = 0.10
 #: Below this ``sin^2`` of the angle between the two axes they count as parallel.
 PARALLEL_TOL = 1e-9
-#: Turn (degrees) from the lateral direction towards the back at which the elbow of a straight arm
-#: hanging at the side lies around the arm (:func:`place_hanging_elbows`): a relaxed arm hangs with
-#: the palm towards the thigh, the humerus turned inwards, so its lateral epicondyle faces out and
-#: back. Chosen on SCAPE (0 / 30 / 60 degrees back: its hanging arms' elbows 78.9 / 65.8 / 80.9 mm
+#: Turn (degrees) from an elbow's lateral direction towards the back of the elbow (the olecranon:
+#: the back of a hanging arm, the outside of a bent one's bend) at which its lateral epicondyle lies
+#: seen from the joint (:func:`place_hanging_elbows`, :func:`hinge_point`). A relaxed arm hangs with
+#: the palm towards the thigh, the humerus turned inwards, so the epicondyle faces out and back.
+#: Chosen on SCAPE's hanging arms (0 / 30 / 60 degrees back: their elbows 78.9 / 65.8 / 80.9 mm
 #: against the network's 71.5, ``benchmarks/RESULTS.md``); TOSCA's (75.9 / 70.3 / 66.6 against 75.1)
 #: and FAUST's (30.2 / 25.4 / 34.0 against 32.4) agree; the synthetic bodies' elbows follow the
-#: template's landmark, in front of the lateral end, and do not.
-HANGING_ELBOW_BACK_DEG = 30.0
+#: template's landmark, in front of the lateral end, and do not. On bent arms (0 / 30 / 60 degrees
+#: towards the outside of the bend) SCAPE 141 / 126 / 112, TOSCA 139 / 130 / 124, FAUST 18.0 / 16.8
+#: / 32.2 mm: the same turn is kept for both.
+ELBOW_BACK_DEG = 30.0
 #: (shoulder, hand) landmark names per side.
 SHOULDERS = (("r_shoulder", "r_hand"), ("l_shoulder", "l_hand"))
 #: (elbow, hand) landmark names per side.
@@ -248,7 +251,7 @@ def segment_axis(points: np.ndarray, from_tip: np.ndarray, distances: np.ndarray
 
 
 def hinge_point(vertices: np.ndarray, from_tip: np.ndarray, joint: int, lateral_sign: float,
-                min_bend_deg: float = ELBOW_MIN_BEND_DEG) -> int | None:
+                min_bend_deg: float = ELBOW_MIN_BEND_DEG, back_deg: float = 0.0) -> int | None:
     """The lateral end of a bent hinge joint's axis on the surface (the lateral epicondyle).
 
     The axes of the two segments (:func:`segment_axis`, rings from :data:`HINGE_AXIS_NEAR` to
@@ -265,12 +268,15 @@ def hinge_point(vertices: np.ndarray, from_tip: np.ndarray, joint: int, lateral_
     lateral_sign : +1 when ``proximal x distal`` (upper arm x forearm, both pointing away from the
         body) points laterally (the right elbow), -1 when it points medially (the left).
     min_bend_deg : least angle between the two axes.
+    back_deg : turn (degrees) from the axis's lateral end towards the outside of the bend (the back
+        of the joint); :func:`place_bent_elbows` gives :data:`ELBOW_BACK_DEG`.
 
     Returns
     -------
     The vertex within :data:`HINGE_SURFACE_REACH` of the joint centre whose direction from it is
-    nearest the hinge's lateral end, or None when the limb is too straight, a segment has too few
-    rings, or the axes do not meet near the joint (:data:`HINGE_AXES_GAP`, :data:`HINGE_JOINT_REACH`).
+    nearest the hinge's lateral end (turned by ``back_deg``), or None when the limb is too straight,
+    a segment has too few rings, or the axes do not meet near the joint (:data:`HINGE_AXES_GAP`,
+    :data:`HINGE_JOINT_REACH`).
     """
     v = np.asarray(vertices, float)
     at = float(from_tip[joint])
@@ -303,6 +309,10 @@ def hinge_point(vertices: np.ndarray, from_tip: np.ndarray, joint: int, lateral_
         return None
     axis = lateral_sign * np.cross(up, ud)
     axis /= np.linalg.norm(axis)
+    outside = up - ud                            # away from the inside of the bend, across the axis
+    outside /= np.linalg.norm(outside)
+    turn = np.radians(back_deg)
+    axis = np.cos(turn) * axis + np.sin(turn) * outside
     cand = np.flatnonzero(np.linalg.norm(v - centre, axis=1) < HINGE_SURFACE_REACH)
     if len(cand) == 0:
         return None
@@ -311,8 +321,8 @@ def hinge_point(vertices: np.ndarray, from_tip: np.ndarray, joint: int, lateral_
 
 
 def place_bent_elbows(vertices: np.ndarray, graph: csr_matrix, points: np.ndarray, vertex_ids: np.ndarray,
-                      paths: dict | None = None, min_bend_deg: float = ELBOW_MIN_BEND_DEG
-                      ) -> tuple[np.ndarray, np.ndarray]:
+                      paths: dict | None = None, min_bend_deg: float = ELBOW_MIN_BEND_DEG,
+                      back_deg: float = ELBOW_BACK_DEG) -> tuple[np.ndarray, np.ndarray]:
     """Put the elbows of one option's bent arms on their hinges' lateral ends (:func:`hinge_point`).
 
     A bent arm shows where its elbow is: the forearm's and the upper arm's axes meet at the joint,
@@ -327,6 +337,7 @@ def place_bent_elbows(vertices: np.ndarray, graph: csr_matrix, points: np.ndarra
     vertex_ids : (14,) their vertex indices.
     paths : the fingertips' edge-path distances shared by the options (:func:`place_shoulders`).
     min_bend_deg : least bend, degrees.
+    back_deg : turn from the hinge's lateral end towards the back of the elbow, degrees.
 
     Returns
     -------
@@ -340,14 +351,14 @@ def place_bent_elbows(vertices: np.ndarray, graph: csr_matrix, points: np.ndarra
         if t not in paths:
             paths[t] = dijkstra(graph, directed=False, indices=t, limit=HEAD_REACH)
         i = LANDMARK_INDEX[joint]
-        best = hinge_point(v, paths[t], int(vids[i]), sign, min_bend_deg)
+        best = hinge_point(v, paths[t], int(vids[i]), sign, min_bend_deg, back_deg)
         if best is not None:
             pts[i], vids[i] = v[best], best
     return pts, vids
 
 
 def hanging_point(vertices: np.ndarray, from_tip: np.ndarray, joint: int, lateral_sign: float, frame: np.ndarray,
-                  outward: np.ndarray, back_deg: float = HANGING_ELBOW_BACK_DEG,
+                  outward: np.ndarray, back_deg: float = ELBOW_BACK_DEG,
                   min_bend_deg: float = ELBOW_MIN_BEND_DEG) -> int | None:
     """The lateral elbow of a straight arm hanging at the side: on the elbow's ring, lateral and
     ``back_deg`` towards the back.
@@ -398,7 +409,7 @@ def hanging_point(vertices: np.ndarray, from_tip: np.ndarray, joint: int, latera
 
 
 def place_hanging_elbows(vertices: np.ndarray, graph: csr_matrix, points: np.ndarray, vertex_ids: np.ndarray,
-                         paths: dict | None = None, back_deg: float = HANGING_ELBOW_BACK_DEG
+                         paths: dict | None = None, back_deg: float = ELBOW_BACK_DEG
                          ) -> tuple[np.ndarray, np.ndarray]:
     """Turn the elbows of one option's straight, hanging arms around the arm to their lateral
     epicondyle (:func:`hanging_point`); bent and raised arms are left as they are.
@@ -406,7 +417,7 @@ def place_hanging_elbows(vertices: np.ndarray, graph: csr_matrix, points: np.nda
     Parameters
     ----------
     vertices, graph, points, vertex_ids, paths : as :func:`place_bent_elbows`.
-    back_deg : turn from lateral towards the back, degrees (:data:`HANGING_ELBOW_BACK_DEG`).
+    back_deg : turn from lateral towards the back, degrees (:data:`ELBOW_BACK_DEG`).
 
     Returns
     -------

@@ -10,7 +10,7 @@ from scipy.spatial import cKDTree
 
 from data_schema.landmarks import LANDMARK_INDEX
 from lmnet.extremes import edge_graph
-from lmnet.limbs import (ARMS, HANGING_ELBOW_BACK_DEG, SHOULDER_FROM_TIP, SHOULDERS, hanging_point, hinge_point,
+from lmnet.limbs import (ARMS, ELBOW_BACK_DEG, SHOULDER_FROM_TIP, SHOULDERS, hanging_point, hinge_point,
                          place_bent_elbows, place_hanging_elbows, place_shoulders, ring_point)
 from lmnet.orientation import body_frame
 from lmnet_bodies import demo_body, faust_body
@@ -204,7 +204,8 @@ def test_hinge_point_on_a_bent_tube(bend):
     """On a generated tube bent at the origin: the hinge's lateral end is the surface point on the
     joint's bending axis (within 25 degrees of it, seen from the joint), on the side the sign names
     (-y for a right elbow bending towards +x, +y for a left one), wherever on the elbow's ring the
-    search starts; a tube bent 20 degrees gives none."""
+    search starts, and turned ELBOW_BACK_DEG towards the outside of the bend when asked; a tube bent
+    20 degrees gives none."""
     v, f, tip = _bent_tube(bend)
     graph = edge_graph(v, f)
     from_tip = dijkstra(graph, directed=False, indices=tip)
@@ -214,6 +215,14 @@ def test_hinge_point_on_a_bent_tube(bend):
         left = hinge_point(v, from_tip, int(start), -1.0)
         for got, side in ((right, -1.0), (left, 1.0)):     # within 25 degrees of the axis's end
             assert side * v[got, 1] > np.cos(np.radians(25.0)) * np.linalg.norm(v[got]), v[got]
+    # turned towards the back of the elbow: the outside of the bend is -x - z here (the upper arm
+    # comes down -z to the joint, the forearm leaves towards +x)
+    outside = np.array([-np.cos(np.radians(bend / 2)), 0.0, -np.sin(np.radians(bend / 2))])
+    for side, sign in ((-1.0, 1.0), (1.0, -1.0)):
+        got = v[hinge_point(v, from_tip, int(at[0]), sign, back_deg=ELBOW_BACK_DEG)]
+        turn = np.radians(ELBOW_BACK_DEG)
+        want = np.cos(turn) * np.array([0.0, side, 0.0]) + np.sin(turn) * outside
+        assert got @ want > np.cos(np.radians(12.0)) * np.linalg.norm(got), (bend, side, got)
     v, f, tip = _bent_tube(20.0)
     from_tip = dijkstra(edge_graph(v, f), directed=False, indices=tip)
     start = int(np.argmin(np.linalg.norm(v - [0.04, 0.0, 0.0], axis=1)))
@@ -250,7 +259,7 @@ def test_bent_elbows_come_back_to_the_hinge(shared_data):
         graph = edge_graph(v, scan.faces)
         _, vid = cKDTree(v).query(truth)
         moved = _elbows_displaced(v, graph, vid)
-        pts, ids = place_bent_elbows(v, graph, v[moved], moved)
+        pts, ids = place_bent_elbows(v, graph, v[moved], moved, back_deg=0.0)   # the hinge's lateral end
         others = [i for i in range(14) if i not in ELBOW_IDS]
         assert np.array_equal(ids[others], moved[others]) and np.array_equal(v[ids], pts)
         before = np.linalg.norm(v[moved] - truth, axis=1)[ELBOW_IDS]
@@ -279,7 +288,7 @@ def test_bent_elbows_of_a_synthetic_body_come_back(tmp_path):
     graph = edge_graph(v, scan.faces)
     _, vid = cKDTree(v).query(truth)
     moved = _elbows_displaced(v, graph, vid, down=0.01)
-    pts, _ = place_bent_elbows(v, graph, v[moved], moved)
+    pts, _ = place_bent_elbows(v, graph, v[moved], moved, back_deg=0.0)
     before = np.linalg.norm(v[moved] - truth, axis=1)[ELBOW_IDS]
     after = np.linalg.norm(pts - truth, axis=1)[ELBOW_IDS]
     assert np.all(after < 0.035) and np.all(after < before - 0.04), (before, after)
@@ -287,14 +296,14 @@ def test_bent_elbows_of_a_synthetic_body_come_back(tmp_path):
 
 def test_hanging_point_on_a_straight_tube():
     """A generated straight tube hanging along -z (the body's up +z, front +y): the right arm's
-    elbow goes to its lateral side (+x, away from the other shoulder) turned HANGING_ELBOW_BACK_DEG
+    elbow goes to its lateral side (+x, away from the other shoulder) turned ELBOW_BACK_DEG
     towards the back (-y), the left arm's (-x) likewise, within 10 degrees, wherever on the ring it
     starts; a raised arm (its lateral side towards the other shoulder) and a bent one get none."""
     v, f, tip = _bent_tube(0.0)
     from_tip = dijkstra(edge_graph(v, f), directed=False, indices=tip)
     frame = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])     # left, up, front
     at = np.flatnonzero(np.abs(v[:, 2]) < 1e-9)                                 # the joint's ring
-    back = HANGING_ELBOW_BACK_DEG
+    back = ELBOW_BACK_DEG
     for start in at[:: len(at) // 4]:
         for sign, want in ((1.0, -back), (-1.0, 180.0 + back)):
             got = hanging_point(v, from_tip, int(start), sign, frame, outward=np.array([sign, 0.0, 0.0]))
