@@ -250,6 +250,32 @@ def segment_axis(points: np.ndarray, from_tip: np.ndarray, distances: np.ndarray
     return mid, np.linalg.svd(c - mid, full_matrices=False)[2][0]
 
 
+def _joint_axes(v: np.ndarray, from_tip: np.ndarray, joint: int):
+    """The two segments' axes at a limb's joint (:func:`segment_axis`, rings from
+    :data:`HINGE_AXIS_NEAR` to :data:`HINGE_AXIS_FAR` on either side of the joint's distance from the
+    tip, among the vertices within :data:`HINGE_REACH` of it), both pointing away from the body.
+
+    Returns ``(distal centre, distal direction, proximal centre, proximal direction, bend in degrees,
+    the vertex ids near the joint)``, or None when the joint is not on the tip's component or a
+    segment has too few rings.
+    """
+    at = float(from_tip[joint])
+    if not np.isfinite(at):
+        return None
+    near = np.flatnonzero(np.linalg.norm(v - v[joint], axis=1) < HINGE_REACH)
+    steps = np.arange(HINGE_AXIS_NEAR, HINGE_AXIS_FAR + 1e-9, HINGE_AXIS_STEP)
+    around, around_tip = v[near], from_tip[near]
+    distal = segment_axis(around, around_tip, at - steps)
+    proximal = segment_axis(around, around_tip, at + steps)
+    if distal is None or proximal is None:
+        return None
+    (cd, ud), (cp, up) = distal, proximal
+    up = -up if (cd - cp) @ up < 0 else up
+    ud = ud if (cd - cp) @ ud > 0 else -ud
+    bend = float(np.degrees(np.arccos(np.clip(up @ ud, -1.0, 1.0))))
+    return cd, ud, cp, up, bend, near
+
+
 def hinge_point(vertices: np.ndarray, from_tip: np.ndarray, joint: int, lateral_sign: float,
                 min_bend_deg: float = ELBOW_MIN_BEND_DEG, back_deg: float = 0.0) -> int | None:
     """The lateral end of a bent hinge joint's axis on the surface (the lateral epicondyle).
@@ -279,21 +305,10 @@ def hinge_point(vertices: np.ndarray, from_tip: np.ndarray, joint: int, lateral_
     :data:`HINGE_JOINT_REACH`).
     """
     v = np.asarray(vertices, float)
-    at = float(from_tip[joint])
-    if not np.isfinite(at):
+    axes = _joint_axes(v, from_tip, joint)
+    if axes is None or axes[4] < min_bend_deg:
         return None
-    near = np.flatnonzero(np.linalg.norm(v - v[joint], axis=1) < HINGE_REACH)
-    steps = np.arange(HINGE_AXIS_NEAR, HINGE_AXIS_FAR + 1e-9, HINGE_AXIS_STEP)
-    around, around_tip = v[near], from_tip[near]
-    distal = segment_axis(around, around_tip, at - steps)
-    proximal = segment_axis(around, around_tip, at + steps)
-    if distal is None or proximal is None:
-        return None
-    (cd, ud), (cp, up) = distal, proximal
-    up = -up if (cd - cp) @ up < 0 else up      # both pointing away from the body
-    ud = ud if (cd - cp) @ ud > 0 else -ud
-    if np.degrees(np.arccos(np.clip(up @ ud, -1.0, 1.0))) < min_bend_deg:
-        return None
+    cd, ud, cp, up, _, _ = axes
     # the closest points of the two lines
     w = cp - cd
     b, dp, dd = up @ ud, up @ w, ud @ w
@@ -383,27 +398,17 @@ def hanging_point(vertices: np.ndarray, from_tip: np.ndarray, joint: int, latera
     The vertex id, or None when the arm is bent, raised, or has too few rings for its axes.
     """
     v = np.asarray(vertices, float)
+    axes = _joint_axes(v, from_tip, joint)
+    if axes is None or axes[4] >= min_bend_deg:
+        return None
+    _, _, _, up, _, near = axes
     at = float(from_tip[joint])
-    if not np.isfinite(at):
-        return None
-    near = np.flatnonzero(np.linalg.norm(v - v[joint], axis=1) < HINGE_REACH)
-    steps = np.arange(HINGE_AXIS_NEAR, HINGE_AXIS_FAR + 1e-9, HINGE_AXIS_STEP)
-    around, around_tip = v[near], from_tip[near]
-    distal = segment_axis(around, around_tip, at - steps)
-    proximal = segment_axis(around, around_tip, at + steps)
-    if distal is None or proximal is None:
-        return None
-    (cd, ud), (cp, up) = distal, proximal
-    up = -up if (cd - cp) @ up < 0 else up      # shoulder -> elbow
-    ud = ud if (cd - cp) @ ud > 0 else -ud
-    if np.degrees(np.arccos(np.clip(up @ ud, -1.0, 1.0))) >= min_bend_deg:
-        return None
     front = np.asarray(frame, float)[2]
     lateral = _unit(-lateral_sign * np.cross(front, up))
     back = _unit(-(front - up * (front @ up)))
     if lateral is None or back is None or lateral @ np.asarray(outward, float) <= 0:
         return None
-    ring = near[np.abs(around_tip - at) < RING_HALF_WIDTH]
+    ring = near[np.abs(from_tip[near] - at) < RING_HALF_WIDTH]
     turn = np.radians(back_deg)
     return ring_point(v, ring, np.cos(turn) * lateral + np.sin(turn) * back)
 

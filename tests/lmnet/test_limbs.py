@@ -249,21 +249,30 @@ def _elbows_displaced(v: np.ndarray, graph, vid: np.ndarray, down: float = 0.03)
     return moved
 
 
+def _faust_elbows_placed(name: str, down: float, place, **kwargs):
+    """A FAUST registration's true landmarks with the elbows displaced (:func:`_elbows_displaced`),
+    then placed by ``place``: ``((graph, true vertex ids), moved ids, placed ids, the elbows' errors
+    before, after)``; asserts that nothing but the elbows moved."""
+    scan, truth = faust_body(name)
+    v = scan.vertices
+    graph = edge_graph(v, scan.faces)
+    _, vid = cKDTree(v).query(truth)
+    moved = _elbows_displaced(v, graph, vid, down=down)
+    pts, ids = place(v, graph, v[moved], moved, **kwargs)
+    others = [i for i in range(14) if i not in ELBOW_IDS]
+    assert np.array_equal(ids[others], moved[others]) and np.array_equal(v[ids], pts)
+    before = np.linalg.norm(v[moved] - truth, axis=1)[ELBOW_IDS]
+    after = np.linalg.norm(pts - truth, axis=1)[ELBOW_IDS]
+    return (graph, vid), moved, ids, before, after
+
+
 def test_bent_elbows_come_back_to_the_hinge(shared_data):
     """FAUST registrations with both arms bent (tr_reg_041, tr_reg_049): elbows moved 3 cm down the
     forearm and to its far side come back to the lateral elbow (within 3 cm of FAUST's, nearer
     than they were); a straight arm (tr_reg_000) keeps its elbow; only the elbows move."""
     for name, bent in (("tr_reg_041", True), ("tr_reg_049", True), ("tr_reg_000", False)):
-        scan, truth = faust_body(name)
-        v = scan.vertices
-        graph = edge_graph(v, scan.faces)
-        _, vid = cKDTree(v).query(truth)
-        moved = _elbows_displaced(v, graph, vid)
-        pts, ids = place_bent_elbows(v, graph, v[moved], moved, back_deg=0.0)   # the hinge's lateral end
-        others = [i for i in range(14) if i not in ELBOW_IDS]
-        assert np.array_equal(ids[others], moved[others]) and np.array_equal(v[ids], pts)
-        before = np.linalg.norm(v[moved] - truth, axis=1)[ELBOW_IDS]
-        after = np.linalg.norm(pts - truth, axis=1)[ELBOW_IDS]
+        # the hinge's lateral end, unturned
+        _, moved, ids, before, after = _faust_elbows_placed(name, 0.03, place_bent_elbows, back_deg=0.0)
         if bent:
             assert np.all(after < 0.03) and np.all(after < before - 0.02), (name, before, after)
         else:
@@ -322,16 +331,7 @@ def test_hanging_elbows_come_back_around_the_arm(shared_data):
     lateral elbows and nearer by at least 2 cm, at the distance from the fingertip they were given;
     a registration with both arms bent (tr_reg_041) keeps its elbows; only the elbows move."""
     for name, hanging in (("tr_reg_000", True), ("tr_reg_010", True), ("tr_reg_041", False)):
-        scan, truth = faust_body(name)
-        v = scan.vertices
-        graph = edge_graph(v, scan.faces)
-        _, vid = cKDTree(v).query(truth)
-        moved = _elbows_displaced(v, graph, vid, down=0.0)
-        pts, ids = place_hanging_elbows(v, graph, v[moved], moved)
-        others = [i for i in range(14) if i not in ELBOW_IDS]
-        assert np.array_equal(ids[others], moved[others]) and np.array_equal(v[ids], pts)
-        before = np.linalg.norm(v[moved] - truth, axis=1)[ELBOW_IDS]
-        after = np.linalg.norm(pts - truth, axis=1)[ELBOW_IDS]
+        (graph, vid), moved, ids, before, after = _faust_elbows_placed(name, 0.0, place_hanging_elbows)
         if hanging:
             assert np.all(after < 0.03) and np.all(after < before - 0.02), (name, before, after)
             tips = dijkstra(graph, directed=False, indices=vid[HAND_IDS])
