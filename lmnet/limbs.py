@@ -25,8 +25,9 @@ Geodesic distances are Dijkstra distances along the mesh's edges (scipy), as for
 
 :func:`place_bent_elbows` then moves the elbow of a bent arm onto its hinge: the forearm's and the
 upper arm's axes (lines through the centres of their rings) meet at the joint, the elbow bends
-about their cross product, and the lateral epicondyle is that axis's lateral end, which end
-following from the side alone because an elbow bends one way only. Along the arm this replaces the
+about their cross product, and the lateral epicondyle is at that axis's lateral end (turned
+:data:`ELBOW_BACK_DEG` towards the back of the elbow, as on a hanging arm), which end following
+from the side alone because an elbow bends one way only. Along the arm this replaces the
 fingertip distance, around it the network's guess; on FAUST the network's elbows were off around
 the arm by 20-26 mm at random and the bent arms' elbows are the ones it missed most. An arm bent
 less than :data:`ELBOW_MIN_BEND_DEG` keeps the elbow placed along it (its hinge axis is ill-defined).

@@ -28,7 +28,8 @@ the MAP is solved once more. Last, when the mesh is at hand (always in :meth:`pr
 their definition names, within a geodesic neighbourhood of the prediction
 (:mod:`lmnet.extremes`), the elbows and knees are moved along the limb to their expected geodesic
 distance from the fingertip and the heel, the crotch to the front of the saddle between the
-legs, the elbow of a bent arm onto the lateral end of its hinge's axis, and the shoulders along
+legs, the elbow of a bent arm onto the lateral end of its hinge's axis and that of a straight
+hanging arm onto its lateral side (both turned towards the back of the elbow), and the shoulders along
 the arm and half-way around it to the top of the arm's root (:mod:`lmnet.limbs`); all after the
 ranking, so the ranking and the automatic choice are those of the network alone. The 8 options are ranked by
 ``score = map_score + chirality_weight * chirality + floor gain`` where ``chirality`` (see
@@ -191,7 +192,8 @@ class LandmarkModel:
         population, so model files that do not name it use it too.
     bent_elbows : with ``elbows``, also put the elbow of an arm bent at least
         :data:`~lmnet.limbs.ELBOW_MIN_BEND_DEG` on the lateral end of its hinge's axis, where the
-        forearm's and the upper arm's axes meet (:func:`lmnet.limbs.place_bent_elbows`); geometry
+        forearm's and the upper arm's axes meet, turned :data:`~lmnet.limbs.ELBOW_BACK_DEG` towards
+        the back of the elbow (:func:`lmnet.limbs.place_bent_elbows`); geometry
         only, so model files that do not name it use it too.
     hanging_elbows : with ``elbows``, also turn the elbow of a straight arm hanging at the side
         around the arm to its lateral epicondyle, lateral and turned towards the back
