@@ -1,5 +1,6 @@
 """Joint landmarks placed from the limbs' own geometry: elbows and knees along the limb, bent
-elbows on their hinges, the crotch where the legs meet, the shoulders along and around the arm.
+elbows on their hinges, hanging arms' elbows on their lateral side, the crotch where the legs
+meet, the shoulders along and around the arm.
 
 Once the middle-finger tip is found almost exactly (:mod:`lmnet.extremes`), it is a reference
 point on the arm: the lateral elbow lies at a nearly fixed geodesic distance from it, the length
