@@ -61,28 +61,31 @@ def read_joined(model, scan) -> tuple:
     from data_schema.scan import cut_away
 
     options = partial.landmark_options(model, scan)
-    if (not options or readability(options) >= UNREAD_SCORE or not scan.meta.get("reconstructed")
-            or scan.meta.get("single_view")):
+    if not options:
+        return scan, options
+    score = readability(options)
+    if score >= UNREAD_SCORE or not scan.meta.get("reconstructed") or scan.meta.get("single_view"):
         return scan, options
     groups = scan.meta.get("joined", ())
     cell = float(scan.meta.get("cell", 0.0))
     for k, group in enumerate(groups):
         for cells in JOINED_CUT_CELLS:
-            note = (f"the landmark model could not read the body (best score {readability(options):.0f}, under "
+            note = (f"the landmark model could not read the body (best score {score:.0f}, under "
                     f"{UNREAD_SCORE:g}): the surface within {100 * cells * cell:.1f} cm of {len(group)} points where "
                     f"body parts were joined (group {k + 1} of {len(groups)}) was cut off, rims left open")
             log.info("%s: landmark score %.0f; cutting off joined parts (group %d of %d, %.1f cm)", scan.path or "scan",
-                     readability(options), k + 1, len(groups), 100 * cells * cell)
+                     score, k + 1, len(groups), 100 * cells * cell)
             try:
                 cut = cut_away(scan, group, cells * cell, note)
             except ValueError:  # nothing left: not this cut
                 continue
             tried = partial.landmark_options(model, cut)
-            if tried and readability(tried) >= READ_SCORE:
-                said = f"{note}; the best option then scored {readability(tried):.0f}"
+            cut_score = readability(tried) if tried else None
+            if cut_score is not None and cut_score >= READ_SCORE:
+                said = f"{note}; the best option then scored {cut_score:.0f}"
                 return replace(cut, report=tuple(said if line == note else line for line in cut.report)), tried
     warning = (f"warning: the landmark model could not read the body made of the points (best score "
-               f"{readability(options):.0f}; on FAUST the bodies it reads score over {READ_SCORE:g}, those it "
+               f"{score:.0f}; on FAUST the bodies it reads score over {READ_SCORE:g}, those it "
                f"cannot under {UNREAD_SCORE:g}) and no cut of parts its surface may have joined made it readable: "
                "check the landmarks and the fit")
     return replace(scan, report=scan.report + (warning,)), options
