@@ -310,6 +310,11 @@ def hinge_point(vertices: np.ndarray, from_tip: np.ndarray, joint: int, lateral_
     axes = _joint_axes(v, from_tip, joint)
     if axes is None or axes[4] < min_bend_deg:
         return None
+    return _hinge_end(v, joint, axes, lateral_sign, back_deg)
+
+
+def _hinge_end(v: np.ndarray, joint: int, axes: tuple, lateral_sign: float, back_deg: float) -> int | None:
+    """:func:`hinge_point` from the joint's axes (:func:`_joint_axes`)."""
     cd, ud, cp, up, _, _ = axes
     # the closest points of the two lines
     w = cp - cd
@@ -360,18 +365,8 @@ def place_bent_elbows(vertices: np.ndarray, graph: csr_matrix, points: np.ndarra
     -------
     points : (14, 3), vertex_ids : (14,) with the bent arms' elbows moved (the rest unchanged).
     """
-    v = np.asarray(vertices, float)
-    pts, vids = np.asarray(points, float).copy(), np.asarray(vertex_ids, np.int64).copy()
-    paths = {} if paths is None else paths
-    for (joint, tip), sign in zip(ARMS, (1.0, -1.0)):
-        t = int(vids[LANDMARK_INDEX[tip]])
-        if t not in paths:
-            paths[t] = dijkstra(graph, directed=False, indices=t, limit=HEAD_REACH)
-        i = LANDMARK_INDEX[joint]
-        best = hinge_point(v, paths[t], int(vids[i]), sign, min_bend_deg, back_deg)
-        if best is not None:
-            pts[i], vids[i] = v[best], best
-    return pts, vids
+    return place_elbows_around(vertices, graph, points, vertex_ids, paths, hanging=False,
+                               min_bend_deg=min_bend_deg, back_deg=back_deg)
 
 
 def hanging_point(vertices: np.ndarray, from_tip: np.ndarray, joint: int, lateral_sign: float, frame: np.ndarray,
@@ -403,6 +398,12 @@ def hanging_point(vertices: np.ndarray, from_tip: np.ndarray, joint: int, latera
     axes = _joint_axes(v, from_tip, joint)
     if axes is None or axes[4] >= min_bend_deg:
         return None
+    return _hanging_side(v, from_tip, joint, axes, lateral_sign, frame, outward, back_deg)
+
+
+def _hanging_side(v: np.ndarray, from_tip: np.ndarray, joint: int, axes: tuple, lateral_sign: float,
+                  frame: np.ndarray, outward: np.ndarray, back_deg: float) -> int | None:
+    """:func:`hanging_point` from the joint's axes (:func:`_joint_axes`)."""
     _, _, _, up, _, near = axes
     at = float(from_tip[joint])
     front = np.asarray(frame, float)[2]
@@ -430,11 +431,50 @@ def place_hanging_elbows(vertices: np.ndarray, graph: csr_matrix, points: np.nda
     -------
     points : (14, 3), vertex_ids : (14,) with the hanging arms' elbows moved (the rest unchanged).
     """
+    return place_elbows_around(vertices, graph, points, vertex_ids, paths, bent=False, back_deg=back_deg)
+
+
+def place_elbows_around(vertices: np.ndarray, graph: csr_matrix, points: np.ndarray, vertex_ids: np.ndarray,
+                        paths: dict | None = None, bent: bool = True, hanging: bool = True,
+                        min_bend_deg: float = ELBOW_MIN_BEND_DEG, back_deg: float = ELBOW_BACK_DEG
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """Both elbow steps around the arm in one pass, each arm's two axes found once
+    (:func:`_joint_axes`): a bent arm's elbow on its hinge (``bent``, :func:`hinge_point`), a straight
+    hanging arm's on its lateral side (``hanging``, :func:`hanging_point`).
+
+    Parameters
+    ----------
+    vertices, graph, points, vertex_ids, paths : as :func:`place_bent_elbows`.
+    bent, hanging : which of the two steps to take.
+    min_bend_deg : the bend from which an arm is bent, degrees.
+    back_deg : turn towards the back of the elbow, degrees (:data:`ELBOW_BACK_DEG`).
+
+    Returns
+    -------
+    points : (14, 3), vertex_ids : (14,) with the elbows moved (the rest unchanged).
+    """
     v = np.asarray(vertices, float)
     pts, vids = np.asarray(points, float).copy(), np.asarray(vertex_ids, np.int64).copy()
-    frame = body_frame(pts)
-    if frame is None:
-        return pts, vids
+    frame = body_frame(pts) if hanging else None
+    shoulders = pts[LANDMARK_INDEX["r_shoulder"]] - pts[LANDMARK_INDEX["l_shoulder"]]
+    paths = {} if paths is None else paths
+    for (joint, tip), sign in zip(ARMS, (1.0, -1.0)):
+        t = int(vids[LANDMARK_INDEX[tip]])
+        if t not in paths:
+            paths[t] = dijkstra(graph, directed=False, indices=t, limit=HEAD_REACH)
+        i = LANDMARK_INDEX[joint]
+        axes = _joint_axes(v, paths[t], int(vids[i]))
+        if axes is None:
+            continue
+        best = None
+        if axes[4] >= min_bend_deg:
+            if bent:
+                best = _hinge_end(v, int(vids[i]), axes, sign, back_deg)
+        elif frame is not None:
+            best = _hanging_side(v, paths[t], int(vids[i]), axes, sign, frame, sign * shoulders, back_deg)
+        if best is not None:
+            pts[i], vids[i] = v[best], best
+    return pts, vids
     paths = {} if paths is None else paths
     shoulders = pts[LANDMARK_INDEX["r_shoulder"]] - pts[LANDMARK_INDEX["l_shoulder"]]
     for (joint, tip), sign in zip(ARMS, (1.0, -1.0)):

@@ -58,8 +58,7 @@ from .alignment import generalized_procrustes, icp, procrustes
 from .canonical import FLIPS
 from .chirality import chirality
 from .extremes import ExtremeParams, edge_graph, refine_extremes
-from .limbs import (place_bent_elbows, place_crotch, place_elbows, place_hanging_elbows, place_knees, place_shoulders,
-                    surface_scale)
+from .limbs import place_crotch, place_elbows, place_elbows_around, place_knees, place_shoulders, surface_scale
 from .features import FeatureCache, FeatureParams, ScanFeatures, add_queries, compute_features
 from .gaussians import COVARIANCES, ConditionalGaussian, Gaussian, fit_gaussian
 from .graph import graph_from_edges, load_graph
@@ -397,10 +396,9 @@ class LandmarkModel:
                 pts, vids = refine_extremes(mesh_v, graph, pts, vids, ExtremeParams())
                 if self.elbows:
                     pts, vids = place_elbows(mesh_v, graph, scale, pts, vids, rims=rims)
-                    if self.bent_elbows:
-                        pts, vids = place_bent_elbows(mesh_v, graph, pts, vids, paths=paths)
-                    if self.hanging_elbows:
-                        pts, vids = place_hanging_elbows(mesh_v, graph, pts, vids, paths=paths)
+                    if self.bent_elbows or self.hanging_elbows:
+                        pts, vids = place_elbows_around(mesh_v, graph, pts, vids, paths=paths, bent=self.bent_elbows,
+                                                        hanging=self.hanging_elbows)
                 if self.knees:
                     pts, vids = place_knees(mesh_v, graph, scale, pts, vids, rims=rims)
                 if self.crotch:
