@@ -20,7 +20,7 @@ import scipy.sparse.linalg as spla
 
 from data_schema.errors import LandmarkError
 from data_schema.landmarks import LANDMARK_INDEX as L
-from data_schema.landmarks import N_LANDMARKS, front_direction
+from data_schema.landmarks import LATERAL_BACK_DEG, N_LANDMARKS, front_direction
 from data_schema.skeleton import BONE_JOINTS, JOINT_INDEX as J, N_BONES, N_JOINTS
 from data_schema.template import Template
 
@@ -43,8 +43,10 @@ HAND_TO_ELBOW = 0.06
 #: joint the limb's axis comes from.
 LATERAL_JOINTS = {"r_elbow": ("r_elbow", "r_shoulder"), "l_elbow": ("l_elbow", "l_shoulder"),
                   "r_knee": ("r_knee", "r_hip"), "l_knee": ("l_knee", "l_hip")}
-#: ... sought among the vertices this close (m) to the joint.
-LATERAL_REACH = 0.12
+#: ... sought among the vertices this close (m) to the joint and this close (m) to the plane through
+#: it across the limb: the limb's cross-section at the joint (a 10k-vertex template's edges are
+#: 1-2 cm long, so the slab holds a ring of vertices).
+LATERAL_REACH, LATERAL_SLAB = 0.12, 0.006
 # Moving them inside (:func:`place_joints`), as fractions of the torso length (pelvis -> neck):
 #: how far a trunk / limb cross-section may lie from the first guess, the deepest a shoulder goes in
 TRUNK_SECTION_REACH, LIMB_SECTION_REACH, SHOULDER_MAX_DEPTH = 0.45, 0.12, 0.09
@@ -263,9 +265,11 @@ def reading_landmark_ids(vertices: np.ndarray, joints: np.ndarray, landmark_ids:
     and they follow the template's landmark rule, whose elbow lies in front of the lateral
     epicondyle and whose knee above the joint (the default template: 2 cm and 4 cm). The data sets
     define the elbow and the knee as the outer (lateral) point of the joint, so those four are read
-    at the vertex lateral of their joint: seen from the joint centre, nearest the direction
-    perpendicular to the limb's proximal segment and to the body's front, on the side away from the
-    body (from the spine joint). The rest are the landmark vertices.
+    on the limb's cross-section at the joint (perpendicular to its proximal segment): the vertex that,
+    seen from the section's centre (the limb's axis; the rig's joint may lie off it), lies nearest
+    the lateral direction (perpendicular to the segment and to the body's front, on the side away
+    from the spine joint) turned :data:`data_schema.landmarks.LATERAL_BACK_DEG` towards the back.
+    The rest are the landmark vertices.
 
     Parameters
     ----------
@@ -275,7 +279,8 @@ def reading_landmark_ids(vertices: np.ndarray, joints: np.ndarray, landmark_ids:
 
     Returns
     -------
-    (14,) vertex ids.
+    (14,) vertex ids; a joint whose limb points along the body's front, or with no vertex on its
+    cross-section, keeps its landmark vertex.
     """
     v = np.asarray(vertices, float)
     joints = np.asarray(joints, float)
@@ -285,16 +290,23 @@ def reading_landmark_ids(vertices: np.ndarray, joints: np.ndarray, landmark_ids:
     for name, (joint, parent) in LATERAL_JOINTS.items():
         c = joints[J[joint]]
         axis = c - joints[J[parent]]
+        axis = axis / max(np.linalg.norm(axis), 1e-12)
         lateral = np.cross(axis, front)
         n = np.linalg.norm(lateral)
         if n < 1e-9:
             continue   # the limb points along the body's front: no lateral side to name
         lateral = lateral / n if lateral @ (c - centre) >= 0 else -lateral / n
-        near = np.flatnonzero(np.linalg.norm(v - c, axis=1) < LATERAL_REACH)
-        if len(near) == 0:
+        back = -(front - (front @ axis) * axis)
+        back /= max(np.linalg.norm(back), 1e-12)
+        turn = np.radians(LATERAL_BACK_DEG[name])
+        direction = np.cos(turn) * lateral + np.sin(turn) * back
+        r = v - c
+        section = np.flatnonzero((np.linalg.norm(r, axis=1) < LATERAL_REACH) & (np.abs(r @ axis) < LATERAL_SLAB))
+        if len(section) == 0:
             continue
-        r = v[near] - c
-        ids[L[name]] = near[np.argmax((r @ lateral) / np.maximum(np.linalg.norm(r, axis=1), 1e-12))]
+        r = v[section] - v[section].mean(axis=0)
+        r -= np.outer(r @ axis, axis)
+        ids[L[name]] = section[np.argmax((r @ direction) / np.maximum(np.linalg.norm(r, axis=1), 1e-12))]
     return ids
 
 

@@ -81,3 +81,32 @@ def test_reading_landmarks_at_the_lateral_points_of_elbows_and_knees():
     joints[JOINT_INDEX["r_elbow"]] = joints[JOINT_INDEX["r_shoulder"]] + [0.0, 0.0, 0.3]   # arm straight ahead
     ahead = reading_landmark_ids(t.vertices, joints, t.landmark_ids)
     assert ahead[LANDMARK_INDEX["r_elbow"]] == t.landmark_ids[LANDMARK_INDEX["r_elbow"]]
+
+
+def test_a_lateral_landmark_is_read_from_the_limbs_cross_section_not_the_rigs_joint():
+    """The default template's knees are read on the leg's cross-section at the knee, seen from its
+    centre: the leg's joints moved 2 cm forwards inside the leg (a rig whose joints lie off the
+    limb's axis) read the same vertex, and that vertex lies on the side of the leg (within 25 degrees
+    of the lateral direction from the section's centre)."""
+    from bodycorr.assets import default_template
+    from data_schema.landmarks import LANDMARK_INDEX
+    from data_schema.skeleton import JOINT_INDEX
+    from fitting.rig import reading_landmark_ids
+
+    t = default_template()
+    ids = reading_landmark_ids(t.vertices, t.joints, t.landmark_ids)
+    joints = t.joints.copy()
+    joints[[JOINT_INDEX["r_hip"], JOINT_INDEX["r_knee"]]] += [0.0, 0.0, 0.02]
+    moved = reading_landmark_ids(t.vertices, joints, t.landmark_ids)
+    k = LANDMARK_INDEX["r_knee"]
+    assert moved[k] == ids[k]
+    c = t.joints[JOINT_INDEX["r_knee"]]
+    axis = c - t.joints[JOINT_INDEX["r_hip"]]
+    axis /= np.linalg.norm(axis)
+    section = t.vertices[np.abs((t.vertices - c) @ axis) < 0.006]
+    section = section[np.linalg.norm(section - c, axis=1) < 0.12]
+    d = t.vertices[ids[k]] - section.mean(axis=0)
+    d -= (d @ axis) * axis
+    lateral = np.cross(axis, [0.0, 0.0, 1.0])
+    lateral *= np.sign(lateral[0] * c[0]) / np.linalg.norm(lateral)
+    assert d @ lateral > np.cos(np.radians(25.0)) * np.linalg.norm(d)
