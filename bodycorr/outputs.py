@@ -79,8 +79,10 @@ def write_correspondence(result, out_dir, picture: bool = True, overwrite: bool 
         options = [{"landmarks": as_dict(scan.to_file_units(o.predicted)), "score": float(o.landmark_score),
                     "flip": [int(s) for s in o.flip], "shape_distance": _units(o.shape_distance, scan),
                     "pruned": bool(o.pruned)} for o in result.options]
-        read_at = fitting.reading_landmark_ids(template.vertices, template.joints, template.landmark_ids)
-        from_fit = as_dict(scan.to_file_units(best.shape.vertices[read_at]))
+        on, weights = fitting.reading_points(template.vertices, template.faces, template.joints,
+                                             template.landmark_ids)
+        read = (weights[:, :, None] * best.shape.vertices[template.faces[on]]).sum(axis=1)
+        from_fit = as_dict(scan.to_file_units(read))
         write_landmarks(tmp / "landmarks.json", scan.to_file_units(best.predicted), scan.units,
                         options=options, chosen_option=int(result.chosen), source="bodycorr correspond",
                         from_fit=from_fit)

@@ -38,11 +38,11 @@ LANDMARK_DEFINITIONS: dict[str, str] = {
 
 
 #: Turn (degrees) from a joint's lateral direction towards the back of the joint at which the data's
-#: outer landmark lies, seen from the centre of the limb's cross-section at the joint: a relaxed arm
-#: hangs with the humerus turned inwards, so the elbow's lateral epicondyle faces out and back (30
-#: degrees, chosen on SCAPE's hanging arms: ``lmnet.limbs.ELBOW_BACK_DEG``); the knee's faces
-#: straight out.
-LATERAL_BACK_DEG: dict[str, float] = {"r_elbow": 30.0, "l_elbow": 30.0, "r_knee": 0.0, "l_knee": 0.0}
+#: outer elbow and knee (the lateral epicondyles) lie, seen from the limb's axis: a relaxed arm hangs
+#: with the humerus turned inwards, so the elbow's epicondyle faces out and back. 30 degrees was chosen
+#: on SCAPE's hanging elbows (``lmnet.limbs.ELBOW_BACK_DEG``); the knee takes the same turn (FAUST's
+#: lateral knees, the only set that marks them, read off its fits at 30 degrees: ``benchmarks/RESULTS.md``).
+EPICONDYLE_BACK_DEG = 30.0
 
 
 def mirror_name(name: str) -> str:

@@ -20,7 +20,7 @@ import scipy.sparse.linalg as spla
 
 from data_schema.errors import LandmarkError
 from data_schema.landmarks import LANDMARK_INDEX as L
-from data_schema.landmarks import LATERAL_BACK_DEG, N_LANDMARKS, front_direction
+from data_schema.landmarks import EPICONDYLE_BACK_DEG, N_LANDMARKS, front_direction
 from data_schema.skeleton import BONE_JOINTS, JOINT_INDEX as J, N_BONES, N_JOINTS
 from data_schema.template import Template
 
@@ -38,15 +38,13 @@ HIP_LATERAL = 0.21
 ANKLE_TO_TOE, ANKLE_TO_KNEE, TOE_TO_HEEL = 0.22, 0.14, 0.12
 #: hand joint back from the fingertip, of hand -> elbow
 HAND_TO_ELBOW = 0.06
-#: Reading landmarks off a fit (:func:`reading_landmark_ids`): the landmarks the data sets define as
+#: Reading landmarks off a fit (:func:`reading_points`): the landmarks the data sets define as
 #: the lateral point of a joint (the outer elbow and knee: the epicondyles), with the joint and the
 #: joint the limb's axis comes from.
 LATERAL_JOINTS = {"r_elbow": ("r_elbow", "r_shoulder"), "l_elbow": ("l_elbow", "l_shoulder"),
                   "r_knee": ("r_knee", "r_hip"), "l_knee": ("l_knee", "l_hip")}
-#: ... sought among the vertices this close (m) to the joint and this close (m) to the plane through
-#: it across the limb: the limb's cross-section at the joint (a 10k-vertex template's edges are
-#: 1-2 cm long, so the slab holds a ring of vertices).
-LATERAL_REACH, LATERAL_SLAB = 0.12, 0.006
+#: ... whose cross-section loop through the joint is taken within this distance (m) of the joint.
+LATERAL_REACH = 0.12
 # Moving them inside (:func:`place_joints`), as fractions of the torso length (pelvis -> neck):
 #: how far a trunk / limb cross-section may lie from the first guess, the deepest a shoulder goes in
 TRUNK_SECTION_REACH, LIMB_SECTION_REACH, SHOULDER_MAX_DEPTH = 0.45, 0.12, 0.09
@@ -258,35 +256,48 @@ def _canonical_rotation(landmarks: np.ndarray) -> np.ndarray:
     return np.stack([left, u, f])  # rows: where x, y, z of the template come from
 
 
-def reading_landmark_ids(vertices: np.ndarray, joints: np.ndarray, landmark_ids: np.ndarray) -> np.ndarray:
-    """The template vertices the 14 landmarks are read at off a fit (``correspond``'s ``from_fit``).
+def reading_points(vertices: np.ndarray, faces: np.ndarray, joints: np.ndarray,
+                   landmark_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Where on the template the 14 landmarks are read off a fit (``correspond``'s ``from_fit``).
 
     A template's landmark vertices are the fit's targets and the truth its landmark model learnt from,
     and they follow the template's landmark rule, whose elbow lies in front of the lateral
     epicondyle and whose knee above the joint (the default template: 2 cm and 4 cm). The data sets
     define the elbow and the knee as the outer (lateral) point of the joint, so those four are read
-    on the limb's cross-section at the joint (perpendicular to its proximal segment): the vertex that,
-    seen from the section's centre (the limb's axis; the rig's joint may lie off it), lies nearest
-    the lateral direction (perpendicular to the segment and to the body's front, on the side away
-    from the spine joint) turned :data:`data_schema.landmarks.LATERAL_BACK_DEG` towards the back.
-    The rest are the landmark vertices.
+    on the limb's cross-section through the joint (perpendicular to its proximal segment): where the
+    ray from the section's centre (the limb's axis; the rig's joint may lie off it) in the lateral
+    direction (perpendicular to the segment and to the body's front, on the side away from the spine
+    joint) turned :data:`data_schema.landmarks.EPICONDYLE_BACK_DEG` towards the back meets the
+    surface. It is a point on a face, not a vertex: a 10k-vertex template's edges there are 1-2 cm
+    long. The rest are the landmark vertices.
 
     Parameters
     ----------
     vertices : (n, 3) the template's rest vertices, meters.
+    faces : (m, 3) its triangles.
     joints : (18, 3) its joints (:data:`data_schema.skeleton.JOINT_NAMES`).
     landmark_ids : (14,) its landmark vertex ids.
 
     Returns
     -------
-    (14,) vertex ids; a joint whose limb points along the body's front, or with no vertex on its
-    cross-section, keeps its landmark vertex.
+    face_ids : (14,) the face each landmark is read on.
+    barycentric : (14, 3) its weights on that face's corners: a fit's landmarks are
+        ``(barycentric[:, :, None] * fitted[faces[face_ids]]).sum(axis=1)``.
+    A joint whose limb points along the body's front, or whose section or ray finds no surface,
+    keeps its landmark vertex.
     """
+    import trimesh
+
     v = np.asarray(vertices, float)
+    f = np.asarray(faces, np.int64)
     joints = np.asarray(joints, float)
-    ids = np.asarray(landmark_ids, np.int64).copy()
+    ids = np.asarray(landmark_ids, np.int64)
+    face_ids = np.array([np.flatnonzero((f == i).any(axis=1))[0] for i in ids], np.int64)   # a face of each
+    barycentric = (f[face_ids] == ids[:, None]).astype(float)
+    mesh = trimesh.Trimesh(v, f, process=False)
     front = front_direction(v[ids])
     centre = joints[J["spine"]]
+    turn = np.radians(EPICONDYLE_BACK_DEG)
     for name, (joint, parent) in LATERAL_JOINTS.items():
         c = joints[J[joint]]
         axis = c - joints[J[parent]]
@@ -298,16 +309,17 @@ def reading_landmark_ids(vertices: np.ndarray, joints: np.ndarray, landmark_ids:
         lateral = lateral / n if lateral @ (c - centre) >= 0 else -lateral / n
         back = -(front - (front @ axis) * axis)
         back /= max(np.linalg.norm(back), 1e-12)
-        turn = np.radians(LATERAL_BACK_DEG[name])
-        direction = np.cos(turn) * lateral + np.sin(turn) * back
-        r = v - c
-        section = np.flatnonzero((np.linalg.norm(r, axis=1) < LATERAL_REACH) & (np.abs(r @ axis) < LATERAL_SLAB))
-        if len(section) == 0:
+        origin = _section_centroid(mesh, c, axis, LATERAL_REACH)
+        if origin is None:
             continue
-        r = v[section] - v[section].mean(axis=0)
-        r -= np.outer(r @ axis, axis)
-        ids[L[name]] = section[np.argmax((r @ direction) / np.maximum(np.linalg.norm(r, axis=1), 1e-12))]
-    return ids
+        direction = np.cos(turn) * lateral + np.sin(turn) * back
+        hit, _, tri = mesh.ray.intersects_location(origin[None], direction[None], multiple_hits=False)
+        if len(hit) == 0:
+            continue
+        k = L[name]
+        face_ids[k] = tri[0]
+        barycentric[k] = trimesh.triangles.points_to_barycentric(v[f[tri[0]]][None], hit[:1])[0]
+    return face_ids, barycentric
 
 
 def template_from_mesh(vertices: np.ndarray, faces: np.ndarray, landmark_vertex_ids, name: str = "template",
@@ -328,5 +340,5 @@ def template_from_mesh(vertices: np.ndarray, faces: np.ndarray, landmark_vertex_
                     weights=weights, name=name, meta=m)
 
 
-__all__ = ["rig", "place_joints", "anatomical_joints", "bone_heat_weights", "reading_landmark_ids",
+__all__ = ["rig", "place_joints", "anatomical_joints", "bone_heat_weights", "reading_points",
            "template_from_mesh"]

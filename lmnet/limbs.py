@@ -63,7 +63,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from data_schema.landmarks import LANDMARK_INDEX, LATERAL_BACK_DEG
+from data_schema.landmarks import EPICONDYLE_BACK_DEG, LANDMARK_INDEX
 from data_schema.mesh import vertex_areas
 
 from .orientation import body_frame
@@ -153,7 +153,7 @@ PARALLEL_TOL = 1e-9
 #: template's landmark, in front of the lateral end, and do not. On bent arms (0 / 30 / 60 degrees
 #: towards the outside of the bend) SCAPE 141 / 126 / 112, TOSCA 139 / 130 / 124, FAUST 18.0 / 16.8
 #: / 32.2 mm: the same turn is kept for both.
-ELBOW_BACK_DEG = LATERAL_BACK_DEG["r_elbow"]
+ELBOW_BACK_DEG = EPICONDYLE_BACK_DEG
 #: (shoulder, hand) landmark names per side.
 SHOULDERS = (("r_shoulder", "r_hand"), ("l_shoulder", "l_hand"))
 #: (elbow, hand) landmark names per side.

@@ -290,15 +290,15 @@ def test_the_fit_is_given_the_networks_elbows_and_the_landmarks_command_the_hing
 
 
 def test_the_elbows_and_knees_are_read_off_the_fit_at_their_lateral_points(tmp_path, shared_data):
-    """FAUST tr_reg_000, landmark-free: ``from_fit`` reads the elbows and knees at the vertices lateral
-    of the fitted template's joints (``fitting.rig.reading_landmark_ids``), FAUST's definition of them,
+    """FAUST tr_reg_000, landmark-free: ``from_fit`` reads the elbows and knees at the template's
+    surface points lateral of its joints (``fitting.rig.reading_points``), FAUST's definition of them,
     and they are nearer FAUST's landmarks than the template's own landmark vertices (its elbow in
     front of the lateral point, its knee above the joint) by 1.5 cm on average; the rest are those
     vertices."""
     from bodycorr.assets import default_template
     from data_schema.database import shared_database
     from data_schema.landmarks import LANDMARK_INDEX, LANDMARK_NAMES
-    from fitting.rig import reading_landmark_ids
+    from fitting.rig import reading_points
 
     item = shared_database("faust_dev/remeshed_10k")["tr_reg_000"]
     out = tmp_path / "r"
@@ -307,12 +307,13 @@ def test_the_elbows_and_knees_are_read_off_the_fit_at_their_lateral_points(tmp_p
     fitted = np.asarray(trimesh.load(out / "fitted.ply", process=False).vertices)
     doc = json.loads((out / "landmarks.json").read_text())
     from_fit = np.array([doc["from_fit"][n] for n in LANDMARK_NAMES])
-    read_at = reading_landmark_ids(template.vertices, template.joints, template.landmark_ids)
-    assert np.allclose(from_fit, fitted[read_at], atol=1e-6)
+    on, weights = reading_points(template.vertices, template.faces, template.joints, template.landmark_ids)
+    read = (weights[:, :, None] * fitted[template.faces[on]]).sum(axis=1)
+    assert np.allclose(from_fit, read, atol=1e-6)
     joints = [LANDMARK_INDEX[n] for n in ("r_elbow", "l_elbow", "r_knee", "l_knee")]
     others = [i for i in range(14) if i not in joints]
-    assert np.array_equal(read_at[others], template.landmark_ids[others])
+    assert np.allclose(from_fit[others], fitted[template.landmark_ids[others]], atol=1e-6)
     truth = item.landmarks_m[joints]
-    lateral = np.linalg.norm(fitted[read_at[joints]] - truth, axis=1).mean()
+    lateral = np.linalg.norm(from_fit[joints] - truth, axis=1).mean()
     own = np.linalg.norm(fitted[template.landmark_ids[joints]] - truth, axis=1).mean()
     assert lateral < own - 0.015, (lateral, own)

@@ -53,60 +53,67 @@ def test_rig_any_mesh_scape(shared_data):
     assert (counts[[1, 2, 4, 5, 8, 9, 12, 13, 15, 16]] > 50).all(), counts
 
 
+def _read(template, joints=None):
+    from fitting.rig import reading_points
+
+    on, w = reading_points(template.vertices, template.faces, template.joints if joints is None else joints,
+                           template.landmark_ids)
+    return (w[:, :, None] * template.vertices[template.faces[on]]).sum(axis=1)
+
+
 def test_reading_landmarks_at_the_lateral_points_of_elbows_and_knees():
-    """On the default template (up +y, front +z): the elbows and knees are read at vertices 2-8 cm from
-    their joints, within 25 degrees of the direction perpendicular to the limb and to the front, away
-    from the body's midline; the right side the mirror image of the left; every other landmark is the
-    template's own; a limb pointing along the body's front keeps its landmark vertex."""
+    """On the default template (up +y, front +z): the elbows and knees are read on the surface of
+    their limb's cross-section through the joint (perpendicular to the proximal segment), 2-8 cm
+    from its centre, in the direction perpendicular to the limb and to the front, away from the
+    body's midline, turned 30 degrees back (within 5 degrees); the right side the mirror image of the
+    left; every other landmark is the template's own vertex; a limb pointing along the body's front
+    keeps its landmark vertex."""
     from bodycorr.assets import default_template
     from data_schema.landmarks import LANDMARK_INDEX
     from data_schema.skeleton import JOINT_INDEX
-    from fitting.rig import LATERAL_JOINTS, reading_landmark_ids
+    from fitting.rig import LATERAL_JOINTS
 
     t = default_template()
-    ids = reading_landmark_ids(t.vertices, t.joints, t.landmark_ids)
-    changed = {n for n in LANDMARK_INDEX if ids[LANDMARK_INDEX[n]] != t.landmark_ids[LANDMARK_INDEX[n]]}
+    read = _read(t)
+    own = t.vertices[t.landmark_ids]
+    changed = {n for n, i in LANDMARK_INDEX.items() if not np.allclose(read[i], own[i], atol=1e-9)}
     assert changed == set(LATERAL_JOINTS)
+    surface = trimesh.Trimesh(t.vertices, t.faces, process=False)
+    assert np.abs(trimesh.proximity.signed_distance(surface, read)).max() < 1e-6
     for name, (joint, parent) in LATERAL_JOINTS.items():
-        p, c = t.vertices[ids[LANDMARK_INDEX[name]]], t.joints[JOINT_INDEX[joint]]
-        limb = c - t.joints[JOINT_INDEX[parent]]
-        lateral = np.cross(limb, [0.0, 0.0, 1.0])
+        p, c = read[LANDMARK_INDEX[name]], t.joints[JOINT_INDEX[joint]]
+        axis = c - t.joints[JOINT_INDEX[parent]]
+        axis /= np.linalg.norm(axis)
+        assert abs((p - c) @ axis) < 1e-6, name                               # on the section's plane
+        lateral = np.cross(axis, [0.0, 0.0, 1.0])
         lateral *= np.sign(lateral[0] * c[0]) / np.linalg.norm(lateral)    # away from the midline x = 0
-        d = p - c
-        assert 0.02 < np.linalg.norm(d) < 0.08 and d @ lateral > np.cos(np.radians(25.0)) * np.linalg.norm(d), name
+        back = np.cross(axis, lateral)
+        back *= -np.sign(back[2]) / np.linalg.norm(back)
+        ring = surface.section(plane_origin=c, plane_normal=axis).discrete
+        loop = min(ring, key=lambda x: np.linalg.norm(x - c, axis=1).min())
+        mid, length = 0.5 * (loop[1:] + loop[:-1]), np.linalg.norm(np.diff(loop, axis=0), axis=1)
+        d = p - (mid * length[:, None]).sum(axis=0) / length.sum()     # from the centre of the loop's perimeter
+        angle = np.degrees(np.arctan2(d @ back, d @ lateral))
+        assert 0.02 < np.linalg.norm(d) < 0.08 and abs(angle - 30.0) < 5.0, (name, angle)
     for r, l in (("r_elbow", "l_elbow"), ("r_knee", "l_knee")):
-        pr, pl = t.vertices[ids[LANDMARK_INDEX[r]]], t.vertices[ids[LANDMARK_INDEX[l]]]
+        pr, pl = read[LANDMARK_INDEX[r]], read[LANDMARK_INDEX[l]]
         assert np.allclose(pr * [-1, 1, 1], pl, atol=0.003), (pr, pl)
     joints = t.joints.copy()
     joints[JOINT_INDEX["r_elbow"]] = joints[JOINT_INDEX["r_shoulder"]] + [0.0, 0.0, 0.3]   # arm straight ahead
-    ahead = reading_landmark_ids(t.vertices, joints, t.landmark_ids)
-    assert ahead[LANDMARK_INDEX["r_elbow"]] == t.landmark_ids[LANDMARK_INDEX["r_elbow"]]
+    i = LANDMARK_INDEX["r_elbow"]
+    assert np.allclose(_read(t, joints)[i], own[i])
 
 
 def test_a_lateral_landmark_is_read_from_the_limbs_cross_section_not_the_rigs_joint():
     """The default template's knees are read on the leg's cross-section at the knee, seen from its
     centre: the leg's joints moved 2 cm forwards inside the leg (a rig whose joints lie off the
-    limb's axis) read the same vertex, and that vertex lies on the side of the leg (within 25 degrees
-    of the lateral direction from the section's centre)."""
+    limb's axis) read the knee within 1 mm of where they did."""
     from bodycorr.assets import default_template
     from data_schema.landmarks import LANDMARK_INDEX
     from data_schema.skeleton import JOINT_INDEX
-    from fitting.rig import reading_landmark_ids
 
     t = default_template()
-    ids = reading_landmark_ids(t.vertices, t.joints, t.landmark_ids)
     joints = t.joints.copy()
     joints[[JOINT_INDEX["r_hip"], JOINT_INDEX["r_knee"]]] += [0.0, 0.0, 0.02]
-    moved = reading_landmark_ids(t.vertices, joints, t.landmark_ids)
     k = LANDMARK_INDEX["r_knee"]
-    assert moved[k] == ids[k]
-    c = t.joints[JOINT_INDEX["r_knee"]]
-    axis = c - t.joints[JOINT_INDEX["r_hip"]]
-    axis /= np.linalg.norm(axis)
-    section = t.vertices[np.abs((t.vertices - c) @ axis) < 0.006]
-    section = section[np.linalg.norm(section - c, axis=1) < 0.12]
-    d = t.vertices[ids[k]] - section.mean(axis=0)
-    d -= (d @ axis) * axis
-    lateral = np.cross(axis, [0.0, 0.0, 1.0])
-    lateral *= np.sign(lateral[0] * c[0]) / np.linalg.norm(lateral)
-    assert d @ lateral > np.cos(np.radians(25.0)) * np.linalg.norm(d)
+    assert np.linalg.norm(_read(t, joints)[k] - _read(t)[k]) < 0.001
