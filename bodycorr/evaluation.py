@@ -394,7 +394,8 @@ def markdown_report(metrics: dict, title: str = "bodycorr evaluation") -> str:
         lines.append(f"| {name} | {a['mean_mm']:.1f} | {a['std_mm']:.1f} | {a['max_mm']:.1f} | "
                      f"{b['mean_mm']:.1f} | {b['std_mm']:.1f} | {b['max_mm']:.1f} |")
     if s.get("landmarks_from_fit"):
-        lines += ["", "Read off the final fit (the fitted template's landmark vertices):", "",
+        lines += ["", "Read off the final fit (`from_fit`: the fitted template's landmark vertices, the elbows and "
+                      "knees at their lateral epicondyles, `fitting.reading_points`):", "",
                   "| landmark | mean | std | max |", "|---|---|---|---|"]
         for name, a in s["landmarks_from_fit"].items():
             lines.append(f"| {name} | {a['mean_mm']:.1f} | {a['std_mm']:.1f} | {a['max_mm']:.1f} |")
