@@ -24,7 +24,7 @@ import numpy as np
 
 import fitting
 from data_schema.errors import InputError, NotHumanError
-from data_schema.landmarks import front_direction
+from data_schema.landmarks import LANDMARK_INDEX, LANDMARK_NAMES, front_direction
 from data_schema.scan import Scan, load_scan
 from data_schema.template import Template
 from lmnet.extremes import edge_graph
@@ -43,6 +43,15 @@ log = logging.getLogger(__name__)
 #: each as far as the scan supports it (:func:`bodycorr.tips.tip_confidence`; SCAPE's hands lie 22 mm off).
 TIP_LANDMARKS = partial.TIPS
 
+#: Factor on the shoulders' landmark weights in the posture and posture-and-shape fits
+#: (:attr:`PipelineOptions.shoulder_weight`). The acromion is the network's least certain landmark (FAUST
+#: 33 mm, SCAPE 47, the held-out synthetic bodies 39; a bony point under a surface with no extreme to
+#: find it by), and the posture stage's E_lnd weighs every landmark alike, so a shoulder 6-8 cm down the
+#: arm (FAUST's pose 2) turns the upper body after it; at a third of the weight the scan's surface places
+#: the shoulders. 0.3 / 0.1 / 1 on FAUST: inter-subject 1.525 / 1.552 / 1.566 cm, intra-subject 1.871 /
+#: 1.848 / 1.893; SCAPE, TOSCA: benchmarks/RESULTS.md, "Issue 15, session 17".
+SHOULDER_WEIGHT = 0.3
+SHOULDER_LANDMARKS = ("r_shoulder", "l_shoulder")
 
 #: Landmark-score margin beyond which an option is not fitted (:attr:`PipelineOptions.score_margin`): the
 #: option that went on to win lay at most 176 below the best-scored one on FAUST remeshed_10k, and the
@@ -112,6 +121,8 @@ class PipelineOptions:
     tip_weight : weight of each tip landmark (:data:`TIP_LANDMARKS`) in the posture-and-shape stage's
         E_lnd, where the other landmarks keep ``fitting.posture_shape.LANDMARK_WEIGHT``.
     tip_gamma : weight of the tip landmarks in the dense stage (0: no landmark term there).
+    shoulder_weight : factor on the shoulder landmarks' weights in the posture and posture-and-shape
+        stages (:data:`SHOULDER_WEIGHT`; 1: as every other landmark).
     tip_check : scale each tip's ``tip_weight`` and ``tip_gamma`` by its confidence on this scan
         (:func:`bodycorr.tips.tip_confidence`: an unsure tip pulls as an ordinary landmark); off: every
         tip at full weight (on SCAPE and TOSCA that pulled the fit off the scans' imprecise tips).
@@ -143,6 +154,7 @@ class PipelineOptions:
     tip_weight: float = 3.0
     tip_gamma: float = 10.0
     tip_check: bool = True
+    shoulder_weight: float = SHOULDER_WEIGHT
     posture: dict = field(default_factory=dict)
     posture_shape: dict = field(default_factory=dict)
     shape: dict = field(default_factory=dict)
@@ -476,8 +488,10 @@ def _fit_posture_partial(template: Template, scan: Scan, points: np.ndarray, set
                          opts: PipelineOptions, loops=None):
     """``fitting.fit_posture`` and the landmarks the scan lacks (:func:`bodycorr.partial.missing_landmarks`;
     left out of the fit with ``opts.trim_rims``): ``(posture, plan)``, ``plan`` the
-    :class:`OptionOutcome` fields ``missing`` (names), ``targets``, ``target_factor`` and ``without_data``,
-    the last three None unless ``opts.cut_legs`` or ``opts.cut_arms`` (:func:`bodycorr.partial.cut_limb_targets`)."""
+    :class:`OptionOutcome` fields ``missing`` (names), ``targets``, ``target_factor`` and ``without_data``:
+    ``targets`` and ``without_data`` None unless ``opts.cut_legs`` or ``opts.cut_arms``
+    (:func:`bodycorr.partial.cut_limb_targets`), ``target_factor`` the landmarks' weight factors (the
+    shoulders' :attr:`PipelineOptions.shoulder_weight`, times a cut limb's factors)."""
     loops = partial.scan_rims(scan) if loops is None else loops
     missing = partial.scan_missing_landmarks(scan, points, loops)
     targets, factor, without = (partial.cut_limb_targets(points, missing, scan.vertices, loops, template,
@@ -487,6 +501,9 @@ def _fit_posture_partial(template: Template, scan: Scan, points: np.ndarray, set
                                 if (opts.cut_legs or opts.cut_arms) and missing else (None, None, None))
     if without is not None and not without.any():
         without = None
+    trust = np.ones(len(LANDMARK_NAMES))
+    trust[[LANDMARK_INDEX[n] for n in SHOULDER_LANDMARKS]] = opts.shoulder_weight
+    factor = trust if factor is None else factor * trust
     settings = partial.posture_settings(settings, missing, opts.trim_rims, factor)
     posture = fitting.fit_posture(template, scan, points if targets is None else targets,
                                   **_lacking(settings, without))

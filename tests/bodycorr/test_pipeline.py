@@ -317,3 +317,29 @@ def test_the_elbows_and_knees_are_read_off_the_fit_at_their_lateral_points(tmp_p
     lateral = np.linalg.norm(from_fit[joints] - truth, axis=1).mean()
     own = np.linalg.norm(fitted[template.landmark_ids[joints]] - truth, axis=1).mean()
     assert lateral < own - 0.015, (lateral, own)
+
+
+def test_the_shoulders_pull_on_the_fit_at_a_third_of_the_weight(shared_data, default_template):
+    """FAUST tr_reg_012 and tr_reg_032 (pose 2, the arms held out from the sides, where the network puts
+    the shoulders 6-8 cm down the arms), landmark-free: with the shoulders' landmark weight at
+    ``SHOULDER_WEIGHT`` in the posture stages the two fits' inter-subject correspondence error is at
+    least 2 mm less than with the shoulders pulling as every other landmark (1.23 against 1.73 cm in
+    the evaluation of all 50 scans), and the shoulders' factor is what the posture fit was given."""
+    from bodycorr.evaluation import ground_truth_vertices, pair_correspondence_error
+    from bodycorr.pipeline import SHOULDER_WEIGHT, correspond
+    from data_schema.database import shared_database
+    from data_schema.landmarks import LANDMARK_INDEX
+
+    db = shared_database("faust_dev/remeshed_10k")
+    names = ("tr_reg_012", "tr_reg_032")
+    scans = [load_scan(db[n].mesh) for n in names]
+    truth = [ground_truth_vertices(db[n].mesh, 6890, 1.0) for n in names]
+    error = {}
+    for weight in (1.0, SHOULDER_WEIGHT):
+        results = [correspond(s, options=PipelineOptions(shoulder_weight=weight)) for s in scans]
+        factor = results[0].best.target_factor
+        assert factor[LANDMARK_INDEX["r_shoulder"]] == factor[LANDMARK_INDEX["l_shoulder"]] == weight
+        assert np.all(np.delete(factor, [LANDMARK_INDEX["r_shoulder"], LANDMARK_INDEX["l_shoulder"]]) == 1.0)
+        fits = [r.best.shape.vertices for r in results]
+        error[weight] = pair_correspondence_error(fits[0], fits[1], default_template.faces, *truth).mean()
+    assert error[SHOULDER_WEIGHT] < error[1.0] - 0.002, error
