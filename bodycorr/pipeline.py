@@ -48,8 +48,9 @@ TIP_LANDMARKS = partial.TIPS
 #: 33 mm, SCAPE 47, the held-out synthetic bodies 39; a bony point under a surface with no extreme to
 #: find it by), and the posture stage's E_lnd weighs every landmark alike, so a shoulder 6-8 cm down the
 #: arm (FAUST's pose 2) turns the upper body after it; at a third of the weight the scan's surface places
-#: the shoulders. 0.3 / 0.1 / 1 on FAUST: inter-subject 1.525 / 1.552 / 1.566 cm, intra-subject 1.871 /
-#: 1.848 / 1.893; SCAPE, TOSCA: benchmarks/RESULTS.md, "Issue 15, session 17".
+#: the shoulders. Landmark-free, 0.3 against 1: FAUST inter- / intra-subject 1.525 / 1.871 against 1.566 /
+#: 1.893 cm (0.1: 1.552 / 1.848), SCAPE intra-subject 3.104 against 3.146, TOSCA's pairs under 5 cm 2.86
+#: against 2.91 (benchmarks/RESULTS.md, "Issue 15, session 17").
 SHOULDER_WEIGHT = 0.3
 SHOULDER_LANDMARKS = ("r_shoulder", "l_shoulder")
 
