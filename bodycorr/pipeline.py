@@ -47,11 +47,11 @@ TIP_LANDMARKS = partial.TIPS
 #: (:attr:`PipelineOptions.shoulder_weight`). The acromion is the network's least certain landmark (FAUST
 #: 33 mm, SCAPE 47, the held-out synthetic bodies 39; a bony point under a surface with no extreme to
 #: find it by), and the posture stage's E_lnd weighs every landmark alike, so a shoulder 6-8 cm down the
-#: arm (FAUST's pose 2) turns the upper body after it; at a third of the weight the scan's surface places
-#: the shoulders. Landmark-free, 0.3 against 1: FAUST inter- / intra-subject 1.525 / 1.871 against 1.566 /
-#: 1.893 cm (0.1: 1.552 / 1.848), SCAPE intra-subject 3.104 against 3.146, TOSCA's pairs under 5 cm 2.86
-#: against 2.91 (benchmarks/RESULTS.md, "Issue 15, session 17").
-SHOULDER_WEIGHT = 0.3
+#: arm (FAUST's pose 2) turns the upper body after it; at half the weight the scan's surface places the
+#: shoulders. Landmark-free, 0.5 against 1: FAUST inter- / intra-subject 1.531 / 1.875 against 1.566 /
+#: 1.893 cm (0.3: 1.525 / 1.871, but a FAUST body with a hand cut off then takes a worse option),
+#: SCAPE and TOSCA: benchmarks/RESULTS.md, "Issue 15, session 17".
+SHOULDER_WEIGHT = 0.5
 SHOULDER_LANDMARKS = ("r_shoulder", "l_shoulder")
 
 #: Landmark-score margin beyond which an option is not fitted (:attr:`PipelineOptions.score_margin`): the

@@ -319,12 +319,12 @@ def test_the_elbows_and_knees_are_read_off_the_fit_at_their_lateral_points(tmp_p
     assert lateral < own - 0.015, (lateral, own)
 
 
-def test_the_shoulders_pull_on_the_fit_at_a_third_of_the_weight(shared_data, default_template):
+def test_the_shoulders_pull_on_the_fit_at_half_the_weight(shared_data, default_template):
     """FAUST tr_reg_012 and tr_reg_032 (pose 2, the arms held out from the sides, where the network puts
     the shoulders 6-8 cm down the arms), landmark-free: with the shoulders' landmark weight at
     ``SHOULDER_WEIGHT`` in the posture stages the two fits' inter-subject correspondence error is at
-    least 2 mm less than with the shoulders pulling as every other landmark (1.23 against 1.73 cm in
-    the evaluation of all 50 scans), and the shoulders' factor is what the posture fit was given."""
+    least 2 mm less than with the shoulders pulling as every other landmark (1.73 against 1.23 cm in the
+    evaluation of all 50 scans), and the shoulders' factor is what the posture fit was given."""
     from bodycorr.evaluation import ground_truth_vertices, pair_correspondence_error
     from bodycorr.pipeline import SHOULDER_WEIGHT, correspond
     from data_schema.database import shared_database
