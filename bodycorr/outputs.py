@@ -22,6 +22,8 @@ from data_schema.landmarks import as_dict
 from data_schema.result import write_result
 from data_schema.result_folder import read_report, writing
 
+from .evaluation import surface_points
+
 #: fit.png: predicted landmarks green and larger, ground truth red and smaller, so both show where they
 #: coincide.
 PREDICTED_COLOR, PREDICTED_SIZE = (0.1, 0.7, 0.1), 25
@@ -81,8 +83,7 @@ def write_correspondence(result, out_dir, picture: bool = True, overwrite: bool 
                     "pruned": bool(o.pruned)} for o in result.options]
         on, weights = fitting.reading_points(template.vertices, template.faces, template.joints,
                                              template.landmark_ids)
-        read = (weights[:, :, None] * best.shape.vertices[template.faces[on]]).sum(axis=1)
-        from_fit = as_dict(scan.to_file_units(read))
+        from_fit = as_dict(scan.to_file_units(surface_points(best.shape.vertices, template.faces, on, weights)))
         write_landmarks(tmp / "landmarks.json", scan.to_file_units(best.predicted), scan.units,
                         options=options, chosen_option=int(result.chosen), source="bodycorr correspond",
                         from_fit=from_fit)

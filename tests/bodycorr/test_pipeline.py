@@ -296,6 +296,7 @@ def test_the_elbows_and_knees_are_read_off_the_fit_at_their_lateral_points(tmp_p
     front of the lateral point, its knee above the joint) by 1.5 cm on average; the rest are those
     vertices."""
     from bodycorr.assets import default_template
+    from bodycorr.evaluation import surface_points
     from data_schema.database import shared_database
     from data_schema.landmarks import LANDMARK_INDEX, LANDMARK_NAMES
     from fitting.rig import reading_points
@@ -308,7 +309,7 @@ def test_the_elbows_and_knees_are_read_off_the_fit_at_their_lateral_points(tmp_p
     doc = json.loads((out / "landmarks.json").read_text())
     from_fit = np.array([doc["from_fit"][n] for n in LANDMARK_NAMES])
     on, weights = reading_points(template.vertices, template.faces, template.joints, template.landmark_ids)
-    read = (weights[:, :, None] * fitted[template.faces[on]]).sum(axis=1)
+    read = surface_points(fitted, template.faces, on, weights)
     assert np.allclose(from_fit, read, atol=1e-6)
     joints = [LANDMARK_INDEX[n] for n in ("r_elbow", "l_elbow", "r_knee", "l_knee")]
     others = [i for i in range(14) if i not in joints]

@@ -54,11 +54,12 @@ def test_rig_any_mesh_scape(shared_data):
 
 
 def _read(template, joints=None):
+    from bodycorr.evaluation import surface_points
     from fitting.rig import reading_points
 
     on, w = reading_points(template.vertices, template.faces, template.joints if joints is None else joints,
                            template.landmark_ids)
-    return (w[:, :, None] * template.vertices[template.faces[on]]).sum(axis=1)
+    return surface_points(template.vertices, template.faces, on, w)
 
 
 def test_reading_landmarks_at_the_lateral_points_of_elbows_and_knees():
