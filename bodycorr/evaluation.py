@@ -122,8 +122,9 @@ SUCCESS_DEFINITION = (
     "closer to the ground-truth landmarks than to their left/right-swapped counterparts, by mean distance) "
     f"AND its correspondence error is under {SUCCESS_ERROR_CM:g} cm: the mean over its ground-truth vertices "
     "of the error "
-    "against a known dense map, or, for sets with vertex-index ground truth, the mean of its inter-subject "
-    "pair errors (intra-subject when the set has one subject). Without any ground-truth correspondence, "
+    "against a known dense map, or, for sets with vertex-index ground truth, the median of its inter-subject "
+    "pair errors (intra-subject when the set has one subject; the median, so that one partner's failed fit "
+    "does not fail every scan paired with it). Without any ground-truth correspondence, "
     f"the second condition is a shape distance under {SUCCESS_SHAPE_DISTANCE_MM / 10:g} cm."
 )
 
@@ -172,6 +173,17 @@ def read_landmarks_from_fit(out_dir: str | Path) -> np.ndarray | None:
     if not isinstance(doc.get("from_fit"), dict):
         return None
     return as_array(doc["from_fit"]) * UNIT_SCALE[units]
+
+
+def scan_pair_error(pair_errors_cm) -> float:
+    """One scan's correspondence error (cm) from the mean errors of the pairs it is in: their median.
+
+    A pair's error is large when either of its two fits is wrong, so the mean over a scan's pairs
+    fails a good fit with one failed partner (TOSCA: one mirrored victoria fit put every other victoria
+    scan over 5 cm); the median fails a scan only when most of its pairs are wrong, which is when its
+    own fit is.
+    """
+    return float(np.median(np.asarray(pair_errors_cm, float)))
 
 
 def evaluate_results(db, results: dict, faces: np.ndarray, gt_stride: int = 1, progress: bool = False) -> dict:
@@ -261,6 +273,7 @@ def evaluate_results(db, results: dict, faces: np.ndarray, gt_stride: int = 1, p
             v = per_scan_pair.get((kind, row["id"]))
             if v:
                 row[f"{kind}_pair_error_cm"] = float(np.mean(v))
+                row[f"{kind}_pair_error_median_cm"] = scan_pair_error(v)
 
     # Success.
     n_done = 0
@@ -272,7 +285,7 @@ def evaluate_results(db, results: dict, faces: np.ndarray, gt_stride: int = 1, p
         if "correspondence" in row:
             err_cm = row["correspondence"]["mean_cm"]
         else:
-            err_cm = row.get("inter_pair_error_cm", row.get("intra_pair_error_cm"))
+            err_cm = row.get("inter_pair_error_median_cm", row.get("intra_pair_error_median_cm"))
         ok_corr = (err_cm < SUCCESS_ERROR_CM) if err_cm is not None \
             else (row["shape_distance_mm"] < SUCCESS_SHAPE_DISTANCE_MM)
         row["success"] = bool(ok_corr and not row["mirrored"])

@@ -51,3 +51,14 @@ def test_degenerate_fitted_triangles_give_finite_maps():
     assert np.allclose(d, 0.1)
     e = pair_correspondence_error(v, v, f, np.array([[2.1, 0, 0]]), np.array([[2.0, 0, 0]]))
     assert np.allclose(e, 0.0)
+
+
+def test_one_failed_fit_does_not_fail_its_partners():
+    """Four scans of one person, the fourth fitted mirrored: its pairs are 90 cm off, the others' 2 cm."""
+    from bodycorr.evaluation import SUCCESS_ERROR_CM, scan_pair_error
+
+    pair_cm = {("a", "b"): 2.0, ("a", "c"): 2.5, ("b", "c"): 1.5, ("a", "d"): 90.0, ("b", "d"): 91.0, ("c", "d"): 89.0}
+    per_scan = {s: [e for pair, e in pair_cm.items() if s in pair] for s in "abcd"}
+    assert all(scan_pair_error(per_scan[s]) < SUCCESS_ERROR_CM for s in "abc")
+    assert scan_pair_error(per_scan["d"]) > SUCCESS_ERROR_CM
+    assert np.mean(per_scan["a"]) > SUCCESS_ERROR_CM   # what the mean said of a good fit
