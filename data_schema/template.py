@@ -16,6 +16,10 @@ array                     dtype, shape     meaning
 ``source_vertex_ids``     int64 (n,)       optional: vertex id in the source mesh the
                                            template was built from (MakeHuman base.obj
                                            for the default template), to apply its targets
+``interior``              bool (n,)        optional: the vertices of closed cavities of the
+                                           mesh (the default template's mouth behind the
+                                           lips and its eye sockets), which no scan has:
+                                           the dense fit gives them no data term
 ========================  ===============  ==========================================
 """
 from __future__ import annotations
@@ -48,6 +52,7 @@ class Template:
     name: str = "template"
     meta: dict = field(default_factory=dict)
     source_vertex_ids: np.ndarray | None = None
+    interior: np.ndarray | None = None
 
     def __post_init__(self):
         v = np.ascontiguousarray(self.vertices, dtype=np.float64)
@@ -86,8 +91,17 @@ class Template:
                 problems.append(f"source_vertex_ids must be ({len(v)},), got {src.shape}")
             elif len(src) and src.min() < 0:
                 problems.append("source_vertex_ids must be non-negative")
+        inside = None
+        if self.interior is not None:
+            inside = np.asarray(self.interior)
+            if inside.shape != (len(v),) or inside.dtype != bool:
+                problems.append(f"interior must be a ({len(v)},) bool mask, got {inside.dtype} {inside.shape}")
+            inside = np.ascontiguousarray(inside, dtype=bool)
         if problems:
             raise SchemaError("invalid template: " + "; ".join(problems), path=self.meta.get("path"))
+        if inside is not None:
+            inside.setflags(write=False)
+            object.__setattr__(self, "interior", inside)
         if src is not None:
             src.setflags(write=False)
             object.__setattr__(self, "source_vertex_ids", src)
@@ -127,7 +141,8 @@ class Template:
 
 def save_template(template: Template, path: str | Path) -> Path:
     """Write a template to one compressed NPZ file (atomically)."""
-    optional = {} if template.source_vertex_ids is None else {"source_vertex_ids": template.source_vertex_ids}
+    optional = {k: a for k, a in (("source_vertex_ids", template.source_vertex_ids), ("interior", template.interior))
+                if a is not None}
     return write_npz(path, template.header(), vertices=template.vertices, faces=template.faces,
                      landmark_ids=template.landmark_ids, joints=template.joints, weights=template.weights,
                      **optional)
@@ -140,8 +155,9 @@ def load_template(path: str | Path) -> Template:
                      hint="give a *.template.npz written by bodycorr, or omit --template for the default") as z:
         header = json.loads(str(z["header"]))
         arrays = {k: z[k] for k in ("vertices", "faces", "landmark_ids", "joints", "weights")}
-        if "source_vertex_ids" in z.files:
-            arrays["source_vertex_ids"] = z["source_vertex_ids"]
+        for k in ("source_vertex_ids", "interior"):
+            if k in z.files:
+                arrays[k] = z[k]
     validate(header, "template_header", path=path)
     if header["version"] != TEMPLATE_VERSION:
         raise SchemaError(f"template version {header['version']} is not supported (expected {TEMPLATE_VERSION})",

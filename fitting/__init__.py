@@ -23,14 +23,15 @@ from .posture_shape import PostureShapeFit, fit_posture_shape
 from .quality import fit_quality, surface_distances
 from .remesh import remesh_template
 from .surface import SurfaceQuery
-from .rig import reading_points, rig, template_from_mesh
+from .rig import cavity_vertices, data_free_vertices, reading_points, rig, template_from_mesh
 from .shape import ShapeFit, fit_shape, shape_distance
 from .skeleton import forward_kinematics, identity_params, skin, skin_energy_gradient, skin_jacobian
 
 __all__ = [
     "InitialSkeleton", "PostureFit", "PostureLimits", "ShapeFit", "closest_points_on_mesh", "correspondence",
     "fit_posture", "fit_shape", "forward_kinematics", "head_angle", "identity_params", "initial_skeleton",
-    "joint_regressor", "reading_points", "rig", "shape_distance", "skin", "skin_energy_gradient",
+    "cavity_vertices", "data_free_vertices", "joint_regressor", "reading_points", "rig", "shape_distance",
+    "skin", "skin_energy_gradient",
     "skin_jacobian", "skin_template",
     "remesh_template", "template_from_mesh", "PostureShapeFit", "fit_posture_shape", "fit_quality",
     "surface_distances", "SurfaceQuery",

@@ -66,7 +66,10 @@ def remesh_template(template: Template, edge_length: float = 0.016, *, iteration
     meta["remeshed_from"] = {"template": template.name, "vertices": int(len(template.vertices)),
                              "edge_length_m": float(edge_length), "adaptive": bool(adaptive),
                              "landmark_shift_mm": shift_mm}
-    out = replace(template, vertices=v, faces=f, landmark_ids=ids, weights=w, source_vertex_ids=None,
+    inside = None
+    if template.interior is not None:   # a new vertex is in a cavity when mostly over cavity vertices
+        inside = np.einsum("kj,kj->k", bary.clip(0.0, 1.0), template.interior[template.faces[tri]]) >= 0.5
+    out = replace(template, vertices=v, faces=f, landmark_ids=ids, weights=w, source_vertex_ids=None, interior=inside,
                   name=name or f"{template.name}-even{round(1000 * edge_length)}mm", meta=meta)
     return out
 

@@ -322,6 +322,53 @@ def reading_points(vertices: np.ndarray, faces: np.ndarray, joints: np.ndarray,
     return face_ids, barycentric
 
 
+#: :func:`cavity_vertices`: the mesh is voxelised at this pitch (m) and its solid sealed by a closing
+#: with a ball of this radius (m), which shuts openings narrower than its diameter (the lips' seam,
+#: the slits of eye sockets without eyes) ...
+CAVITY_PITCH = 0.004
+CAVITY_SEAL = 0.012
+#: ... and a vertex deeper than this (m) inside the sealed solid lies in a cavity. The gaps the
+#: closing also fills (between fingers and toes, where scans do have surface) lie within about half
+#: a finger's thickness of the sealed surface (on the default template 5 vertices between the toes
+#: of each foot lie deeper); a mouth cavity lies 2-5 cm deep, eye sockets 1-2 cm.
+CAVITY_DEPTH = 0.012
+
+
+def cavity_vertices(vertices: np.ndarray, faces: np.ndarray, pitch: float = CAVITY_PITCH,
+                    seal: float = CAVITY_SEAL, depth: float = CAVITY_DEPTH) -> np.ndarray:
+    """(n,) bool: the vertices of a closed mesh that line a cavity behind a narrow opening.
+
+    An artist's body mesh may go on behind the lips into a mouth and line sockets for eyes that
+    were left out (the default template does both); a scan has neither, and a fit that pulls those
+    vertices onto the nearest scan surface folds them out over the cheeks. Found on a voxel grid:
+    the filled solid (``trimesh`` voxelisation), sealed by a morphological closing and hole filling
+    (``scipy.ndimage``), and each vertex's depth inside the sealed solid (its Euclidean distance
+    transform). It costs 10-20 s for the default template; run it once, when a template is built.
+    """
+    import trimesh
+    from scipy import ndimage
+
+    v = np.asarray(vertices, float)
+    grid = trimesh.Trimesh(v, np.asarray(faces, np.int64), process=False).voxelized(pitch).fill()
+    r = int(round(seal / pitch))
+    pad = r + 2
+    solid = np.pad(grid.matrix, pad)
+    zz, yy, xx = np.mgrid[-r:r + 1, -r:r + 1, -r:r + 1]
+    sealed = ndimage.binary_fill_holes(ndimage.binary_closing(solid, structure=xx ** 2 + yy ** 2 + zz ** 2 <= r * r))
+    inside = ndimage.distance_transform_edt(sealed) * pitch
+    idx = np.clip(np.asarray(grid.points_to_indices(v)) + pad, 0, np.array(inside.shape) - 1)
+    return inside[idx[:, 0], idx[:, 1], idx[:, 2]] > depth
+
+
+def data_free_vertices(template: Template, without_data: np.ndarray | None = None) -> np.ndarray | None:
+    """(n,) bool: the template vertices a fit gives no data term, or None when there are none: its
+    cavities (:attr:`Template.interior`) and ``without_data`` (vertices the scan is known to lack)."""
+    cavities = template.interior
+    if cavities is None or not cavities.any():
+        return without_data
+    return cavities if without_data is None else np.asarray(without_data, bool) | cavities
+
+
 def template_from_mesh(vertices: np.ndarray, faces: np.ndarray, landmark_vertex_ids, name: str = "template",
                        meta: dict | None = None) -> Template:
     """A rigged :class:`Template` from any human mesh standing roughly upright, with its landmarks.
@@ -340,5 +387,6 @@ def template_from_mesh(vertices: np.ndarray, faces: np.ndarray, landmark_vertex_
                     weights=weights, name=name, meta=m)
 
 
-__all__ = ["rig", "place_joints", "anatomical_joints", "bone_heat_weights", "reading_points",
+__all__ = ["rig", "place_joints", "anatomical_joints", "bone_heat_weights", "reading_points", "cavity_vertices",
+           "data_free_vertices",
            "template_from_mesh"]

@@ -48,6 +48,9 @@ What it does
   ``foot, toes -> foot``; ``clavicle, shoulder01 -> clavicle``; ``upperarm01/02 -> upper_arm``;
   ``lowerarm01/02, wrist, metacarpals, fingers -> forearm``. Rows are normalised to 1; vertices with
   no weight at all (none in this mesh) would get the bone nearest to them.
+* **Cavities**: the body group goes on behind the lips into the mouth and lines the eye sockets (the
+  eyes, teeth and tongue are dropped); ``interior`` marks those vertices
+  (:func:`fitting.rig.cavity_vertices`), which the dense fit gives no data term: no scan has them.
 * **Landmarks** by geometric rules on the mesh, each within the body part that MakeHuman's weights
   assign (no hand-typed vertex ids); see :func:`find_landmarks`. Left/right landmarks are found
   independently and checked to mirror each other within 1 cm after reflecting x, and the result
@@ -99,6 +102,7 @@ from data_schema import skeleton as sk  # noqa: E402
 from data_schema.landmarks import LANDMARK_NAMES, MIRROR_PERMUTATION  # noqa: E402
 from data_schema.mesh import mesh_edges_with_counts  # noqa: E402
 from data_schema.template import Template, save_template  # noqa: E402
+from fitting.rig import cavity_vertices  # noqa: E402
 
 log = logging.getLogger("build_template")
 
@@ -549,8 +553,10 @@ def build(root: Path | None = None) -> tuple[Template, dict]:
         "built_by": "tools/build_template.py",
     }
     tpl = Template(vertices=vertices, faces=faces, landmark_ids=landmark_ids, joints=joints, weights=weights,
-                   name="makehuman-default", meta=meta, source_vertex_ids=source_ids)
+                   name="makehuman-default", meta=meta, source_vertex_ids=source_ids,
+                   interior=cavity_vertices(vertices, faces))
     report = {"closed": closed, "symmetry": sym, "weights": {"unweighted": wrep["unweighted_vertices"]},
+              "interior_vertices": int(tpl.interior.sum()),
               "landmarks": lm, "height_m": tpl.height}
     return tpl, report
 

@@ -129,9 +129,11 @@ def run(args) -> int:
     start = posture.vertices if both is None else both.vertices
     if view is not None:
         seen["facing"] = [float(c) for c in view["camera"]]
+    cavities = fitting.data_free_vertices(template)   # the template's mouth and eye sockets: no data term
+    lacking = {} if cavities is None else {"without_data": cavities}
     shape = fitting.fit_shape(start, template.faces, scan, landmark_ids=template.landmark_ids,
                               landmarks=landmarks, method=args.method, progress=progress,
-                              **{"gamma": GIVEN_LANDMARK_GAMMA, **seen, **stages.get("shape", {}),
+                              **{"gamma": GIVEN_LANDMARK_GAMMA, **seen, **lacking, **stages.get("shape", {}),
                                  **({} if args.max_rounds is None else {"max_rounds": args.max_rounds})})
     quality = fitting.fit_quality(shape.vertices, template.faces, scan.vertices, scan.faces, start,
                                   rest_vertices=template.vertices)

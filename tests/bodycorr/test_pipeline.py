@@ -344,3 +344,26 @@ def test_the_shoulders_pull_on_the_fit_at_half_the_weight(shared_data, default_t
         fits = [r.best.shape.vertices for r in results]
         error[weight] = pair_correspondence_error(fits[0], fits[1], default_template.faces, *truth).mean()
     assert error[SHOULDER_WEIGHT] < error[1.0] - 0.002, error
+
+
+def test_the_mouth_stays_behind_the_lips(shared_data, default_template):
+    """FAUST tr_reg_012: the template's mouth cavity and eye sockets (``Template.interior``) get no data
+    term in the dense fit, so they stay inside the face; given one, the closest scan surface to the cavity is the
+    cheeks' and the fit folds the mouth out over them (51 of its vertices more than 5 mm outside the
+    scan, up to 17 mm; on 45 of FAUST's 50 scans over 50 template vertices lay a centimetre off)."""
+    from bodycorr.pipeline import correspond
+    from data_schema.database import shared_database
+
+    scan = load_scan(shared_database("faust_dev/remeshed_10k")["tr_reg_012"].mesh)
+    mesh = trimesh.Trimesh(scan.vertices, scan.faces, process=False)
+    inside = default_template.interior
+
+    def outside_mm(template):
+        fitted = correspond(scan, template=template).best.shape.vertices[inside]
+        point, _, tri = trimesh.proximity.closest_point(mesh, fitted)
+        return 1000 * np.einsum("ij,ij->i", fitted - point, mesh.face_normals[tri])
+
+    kept = outside_mm(default_template)
+    folded = outside_mm(replace(default_template, interior=None))
+    assert (kept > 5).sum() <= 2 and kept.max() < 8, np.sort(kept)[-5:]
+    assert (folded > 5).sum() > 20, np.sort(folded)[-5:]

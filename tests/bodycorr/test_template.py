@@ -185,15 +185,43 @@ def test_save_load_round_trip(default_template, tmp_path):
     t = default_template
     p = save_template(t, tmp_path / "x.template.npz")
     u = load_template(p)
-    for name in ("vertices", "faces", "landmark_ids", "joints", "weights", "source_vertex_ids"):
+    for name in ("vertices", "faces", "landmark_ids", "joints", "weights", "source_vertex_ids", "interior"):
         assert np.array_equal(getattr(u, name), getattr(t, name)), name
     assert u.name == t.name and u.meta["bone_map"] == t.meta["bone_map"]
     # without the optional array
     bare = Template(t.vertices, t.faces, t.landmark_ids, t.joints, t.weights, name="bare")
     v = load_template(save_template(bare, tmp_path / "bare.template.npz"))
-    assert v.source_vertex_ids is None and np.array_equal(v.vertices, t.vertices)
+    assert v.source_vertex_ids is None and v.interior is None and np.array_equal(v.vertices, t.vertices)
     with pytest.raises(SchemaError):
         Template(t.vertices, t.faces, t.landmark_ids, t.joints, t.weights, source_vertex_ids=np.arange(3))
+    with pytest.raises(SchemaError, match="interior"):
+        Template(t.vertices, t.faces, t.landmark_ids, t.joints, t.weights, interior=np.ones(len(t.vertices)))
+
+
+def test_the_mouth_and_the_eye_sockets_are_the_interior(default_template):
+    """MakeHuman's body goes on behind the lips into a mouth and lines the eye sockets; those vertices are
+    the template's interior, with at most a few deep between the toes and none elsewhere."""
+    from fitting import cavity_vertices
+
+    t = default_template
+    inside = t.interior
+    assert inside is not None and 500 < inside.sum() < 1000
+    bones = t.dominant_bone[inside]
+    assert (bones == B["head"]).sum() > 0.97 * inside.sum()
+    assert set(bones) <= {B["head"], B["l_foot"], B["r_foot"]}
+    # symmetric: the mirror image of each interior vertex is (next to) an interior vertex
+    mirrored = t.vertices[inside] * np.array([-1.0, 1.0, 1.0])
+    near = np.argmin(np.linalg.norm(t.vertices[None, :, :] - mirrored[:, None, :], axis=2), axis=1)
+    assert inside[near].mean() > 0.98
+    # behind the face: every interior vertex lies behind the tip of the nose and below the eyebrows'
+    # height, at least 1 cm from the outside (the sealed solid's depth), and none is a landmark
+    head = t.vertices[t.dominant_bone == B["head"]]
+    assert t.vertices[inside, 2].max() < head[:, 2].max()
+    assert not inside[t.landmark_ids].any()
+    # the build's rule on the mesh gives the shipped mask; a ball with nothing behind a seam has none
+    assert np.array_equal(cavity_vertices(t.vertices, t.faces), inside)
+    ball = trimesh.creation.icosphere(subdivisions=3, radius=0.1)
+    assert not cavity_vertices(ball.vertices, ball.faces).any()
 
 
 def test_asset_is_small():
