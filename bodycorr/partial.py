@@ -436,11 +436,11 @@ def posture_settings(settings: dict, missing, trim: bool, factor=None) -> dict:
 def left_out(template, missing, trim: bool, without_data: np.ndarray | None = None) -> np.ndarray:
     """(n,) bool: the template vertices an option's ranking leaves out: for a ``trim`` fit, the parts
     around the missing landmarks (:func:`missing_regions`: they hang over no data and may lie anywhere);
-    the template's cavities (``template.interior``); and ``without_data`` (:func:`cut_arm_targets`,
+    the template's interior (``template.interior``: the mouth); and ``without_data`` (:func:`cut_arm_targets`,
     :func:`cut_leg_targets`: a limb past its stump, which follows no data: counted, an option is ranked by
     where the skeleton let it hang)."""
     out = missing_regions(template, missing if trim else ())
-    if template.interior is not None:   # the mouth and eye sockets lie behind the face, off any scan
+    if template.interior is not None:   # the mouth lies behind the lips, off any scan
         out = out | template.interior
     return out if without_data is None else out | np.asarray(without_data, bool)
 

@@ -608,9 +608,9 @@ def fit_dense_stage(o: OptionOutcome, template: Template, scan: Scan, opts: Pipe
     ts = time.perf_counter()
     o = with_tip_confidence(o, scan, opts)
     start = o.start_vertices
-    # The template's mouth and eye sockets get no data term either: the closest scan surface to them is
-    # the cheeks', onto which the dense stage would fold them (fitting.data_free_vertices). The posture
-    # stages keep them: there they only follow the skeleton (and leaving them out there cost FAUST
+    # The template's mouth gets no data term either: the closest scan surface to it is the cheeks', onto
+    # which the dense stage would fold it (fitting.data_free_vertices). The posture stages keep it: there
+    # it only follows the skeleton (left out there as well, the mouth and the eye sockets cost FAUST
     # 0.006 / 0.012 cm of correspondence, benchmarks/RESULTS.md).
     kw = _lacking({"trim": opts.trim_rims, **opts.shape}, fitting.data_free_vertices(template, o.without_data))
     if opts.tip_gamma > 0 and "landmarks" not in kw:
@@ -621,7 +621,7 @@ def fit_dense_stage(o: OptionOutcome, template: Template, scan: Scan, opts: Pipe
                                        o.without_data)
     keep = ~no_data  # a partial scan: the fit -> scan measures count the vertices with data under them
     if template.interior is not None:
-        keep &= ~template.interior   # ... and none of the mouth and eye sockets behind the face
+        keep &= ~template.interior   # ... and none of the mouth behind the lips
     quality = fitting.fit_quality(shape.vertices, template.faces, scan.vertices, scan.faces, start, keep,
                                   template.vertices)
     surface = 0.5 * (quality["surface_distance_fit_to_scan_m"] + quality["surface_distance_scan_to_fit_m"])

@@ -16,10 +16,9 @@ array                     dtype, shape     meaning
 ``source_vertex_ids``     int64 (n,)       optional: vertex id in the source mesh the
                                            template was built from (MakeHuman base.obj
                                            for the default template), to apply its targets
-``interior``              bool (n,)        optional: the vertices of closed cavities of the
-                                           mesh (the default template's mouth behind the
-                                           lips and its eye sockets), which no scan has:
-                                           the dense fit gives them no data term
+``interior``              bool (n,)        optional: vertices no scan has, lining a cavity
+                                           (the default template's mouth behind the
+                                           lips): the dense fit gives them no data term
 ========================  ===============  ==========================================
 """
 from __future__ import annotations

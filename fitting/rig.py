@@ -362,7 +362,8 @@ def cavity_vertices(vertices: np.ndarray, faces: np.ndarray, pitch: float = CAVI
 
 def data_free_vertices(template: Template, without_data: np.ndarray | None = None) -> np.ndarray | None:
     """(n,) bool: the template vertices a fit gives no data term, or None when there are none: its
-    cavities (:attr:`Template.interior`) and ``without_data`` (vertices the scan is known to lack)."""
+    interior (:attr:`Template.interior`, the default template's mouth) and ``without_data`` (vertices the
+    scan is known to lack)."""
     cavities = template.interior
     if cavities is None or not cavities.any():
         return without_data

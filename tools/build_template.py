@@ -48,9 +48,12 @@ What it does
   ``foot, toes -> foot``; ``clavicle, shoulder01 -> clavicle``; ``upperarm01/02 -> upper_arm``;
   ``lowerarm01/02, wrist, metacarpals, fingers -> forearm``. Rows are normalised to 1; vertices with
   no weight at all (none in this mesh) would get the bone nearest to them.
-* **Cavities**: the body group goes on behind the lips into the mouth and lines the eye sockets (the
-  eyes, teeth and tongue are dropped); ``interior`` marks those vertices
-  (:func:`fitting.rig.cavity_vertices`), which the dense fit gives no data term: no scan has them.
+* **The mouth**: the body group goes on behind the lips into the mouth and lines the eye sockets (the
+  eyes, teeth and tongue are dropped). ``interior`` marks the mouth's cavity: of the cavities that
+  :func:`fitting.rig.cavity_vertices` finds, the one nearest MakeHuman's ``joint-mouth`` cube. The dense
+  fit gives it no data term: no scan has it, and the cheeks are the scan surface closest to it. The eye
+  sockets keep theirs: a scan's closed eyes lie across their openings, and left out as well they let the
+  eyelids sink (FAUST, ``benchmarks/RESULTS.md``).
 * **Landmarks** by geometric rules on the mesh, each within the body part that MakeHuman's weights
   assign (no hand-typed vertex ids); see :func:`find_landmarks`. Left/right landmarks are found
   independently and checked to mirror each other within 1 cm after reflecting x, and the result
@@ -515,6 +518,28 @@ def measure(vertices: np.ndarray, faces: np.ndarray) -> list[tuple[int, int, flo
 
 # ----------------------------------------------------------------------------------------------
 
+def mouth_cavity(vertices: np.ndarray, faces: np.ndarray, mouth: np.ndarray) -> np.ndarray:
+    """(n,) bool: the cavity (:func:`fitting.rig.cavity_vertices`, split into pieces joined by edges)
+    with the vertex nearest the point ``mouth`` (meters)."""
+    import scipy.sparse as sparse
+    from scipy.sparse.csgraph import connected_components
+
+    from data_schema.mesh import mesh_edges
+
+    cavities = cavity_vertices(vertices, faces)
+    ids = np.flatnonzero(cavities)
+    edges = mesh_edges(faces)
+    edges = edges[cavities[edges].all(axis=1)]
+    local = np.full(len(vertices), -1)
+    local[ids] = np.arange(len(ids))
+    graph = sparse.coo_matrix((np.ones(len(edges)), (local[edges[:, 0]], local[edges[:, 1]])), shape=(len(ids),) * 2)
+    _, piece = connected_components(graph, directed=False)
+    nearest = np.argmin(np.linalg.norm(vertices[ids] - mouth, axis=1))
+    out = np.zeros(len(vertices), bool)
+    out[ids[piece == piece[nearest]]] = True
+    return out
+
+
 def build(root: Path | None = None) -> tuple[Template, dict]:
     root = root or mpfb2_root()
     vertices, faces, source_ids, base_verts = body_mesh(root)
@@ -554,7 +579,7 @@ def build(root: Path | None = None) -> tuple[Template, dict]:
     }
     tpl = Template(vertices=vertices, faces=faces, landmark_ids=landmark_ids, joints=joints, weights=weights,
                    name="makehuman-default", meta=meta, source_vertex_ids=source_ids,
-                   interior=cavity_vertices(vertices, faces))
+                   interior=mouth_cavity(vertices, faces, base_verts[groups["joint-mouth"]].mean(axis=0) * DECIMETER))
     report = {"closed": closed, "symmetry": sym, "weights": {"unweighted": wrep["unweighted_vertices"]},
               "interior_vertices": int(tpl.interior.sum()),
               "landmarks": lm, "height_m": tpl.height}

@@ -129,7 +129,7 @@ def run(args) -> int:
     start = posture.vertices if both is None else both.vertices
     if view is not None:
         seen["facing"] = [float(c) for c in view["camera"]]
-    cavities = fitting.data_free_vertices(template)   # the template's mouth and eye sockets: no data term
+    cavities = fitting.data_free_vertices(template)   # the template's mouth: no data term
     lacking = {} if cavities is None else {"without_data": cavities}
     shape = fitting.fit_shape(start, template.faces, scan, landmark_ids=template.landmark_ids,
                               landmarks=landmarks, method=args.method, progress=progress,

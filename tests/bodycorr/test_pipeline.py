@@ -347,10 +347,10 @@ def test_the_shoulders_pull_on_the_fit_at_half_the_weight(shared_data, default_t
 
 
 def test_the_mouth_stays_behind_the_lips(shared_data, default_template):
-    """FAUST tr_reg_012: the template's mouth cavity and eye sockets (``Template.interior``) get no data
-    term in the dense fit, so they stay inside the face; given one, the closest scan surface to the cavity is the
-    cheeks' and the fit folds the mouth out over them (51 of its vertices more than 5 mm outside the
-    scan, up to 17 mm; on 45 of FAUST's 50 scans over 50 template vertices lay a centimetre off)."""
+    """FAUST tr_reg_012: the template's mouth cavity (``Template.interior``) gets no data term in the
+    dense fit, so it stays inside the face; given one, the closest scan surface to the cavity is the
+    cheeks' and the fit folds the mouth out over them (on 45 of FAUST's 50 scans over 50 template
+    vertices lay a centimetre off the scan)."""
     from bodycorr.pipeline import correspond
     from data_schema.database import shared_database
 

@@ -198,28 +198,31 @@ def test_save_load_round_trip(default_template, tmp_path):
         Template(t.vertices, t.faces, t.landmark_ids, t.joints, t.weights, interior=np.ones(len(t.vertices)))
 
 
-def test_the_mouth_and_the_eye_sockets_are_the_interior(default_template):
-    """MakeHuman's body goes on behind the lips into a mouth and lines the eye sockets; those vertices are
-    the template's interior, with at most a few deep between the toes and none elsewhere."""
+def test_the_mouth_is_the_interior(default_template):
+    """MakeHuman's body goes on behind the lips into a mouth and lines the eye sockets; the cavities found
+    are those (and a few vertices deep between the toes), and the template's interior is the mouth."""
     from fitting import cavity_vertices
 
     t = default_template
     inside = t.interior
-    assert inside is not None and 500 < inside.sum() < 1000
-    bones = t.dominant_bone[inside]
-    assert (bones == B["head"]).sum() > 0.97 * inside.sum()
-    assert set(bones) <= {B["head"], B["l_foot"], B["r_foot"]}
+    assert inside is not None and 200 < inside.sum() < 400
+    assert np.all(t.dominant_bone[inside] == B["head"])
+    cavities = cavity_vertices(t.vertices, t.faces)
+    assert np.all(cavities[inside]) and 500 < cavities.sum() < 1000
+    bones = t.dominant_bone[cavities]
+    assert (bones == B["head"]).sum() > 0.97 * cavities.sum() and set(bones) <= {B["head"], B["l_foot"], B["r_foot"]}
+    # the mouth lies below the eyes' cavities, between the lips' height and the ears
+    eyes = cavities & ~inside & (t.dominant_bone == B["head"])
+    assert t.vertices[inside, 1].max() < t.vertices[eyes, 1].min()
     # symmetric: the mirror image of each interior vertex is (next to) an interior vertex
     mirrored = t.vertices[inside] * np.array([-1.0, 1.0, 1.0])
     near = np.argmin(np.linalg.norm(t.vertices[None, :, :] - mirrored[:, None, :], axis=2), axis=1)
     assert inside[near].mean() > 0.98
-    # behind the face: every interior vertex lies behind the tip of the nose and below the eyebrows'
-    # height, at least 1 cm from the outside (the sealed solid's depth), and none is a landmark
+    # behind the face: every interior vertex lies behind the tip of the nose, and none is a landmark
     head = t.vertices[t.dominant_bone == B["head"]]
     assert t.vertices[inside, 2].max() < head[:, 2].max()
     assert not inside[t.landmark_ids].any()
-    # the build's rule on the mesh gives the shipped mask; a ball with nothing behind a seam has none
-    assert np.array_equal(cavity_vertices(t.vertices, t.faces), inside)
+    # a ball has no cavity
     ball = trimesh.creation.icosphere(subdivisions=3, radius=0.1)
     assert not cavity_vertices(ball.vertices, ball.faces).any()
 
