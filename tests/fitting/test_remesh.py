@@ -36,6 +36,9 @@ def test_remeshed_template_keeps_the_body_and_its_rig(templates):
     d_even = cKDTree(e.vertices).query(pts)[0].mean()
     assert d_even < 0.8 * d_orig, (d_even, d_orig)
     assert e.meta["remeshed_from"]["template"] == t.name
+    # the mouth comes along: new vertices over the original's mouth (a few at its rim nearest a lip vertex)
+    assert e.interior is not None and 0.2 * t.interior.sum() < e.interior.sum() < t.interior.sum()
+    assert t.interior[near[e.interior]].mean() > 0.9 and not e.interior[e.landmark_ids].any()
 
 
 def test_even_template_fits_a_real_scan_within_3mm(templates, faust_scan, faust_ids):
