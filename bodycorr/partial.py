@@ -36,6 +36,7 @@ from scipy.sparse.csgraph import connected_components
 
 from data_schema.landmarks import LANDMARK_INDEX, LANDMARK_NAMES, front_direction
 from data_schema.skeleton import BONE_NAMES, JOINT_NAMES
+from fitting.rig import data_free_vertices
 from fitting.surface import SurfaceQuery, open_edges
 
 #: The perimeter from which a rim (a closed loop of open edges) can stand where a body part is missing:
@@ -440,9 +441,8 @@ def left_out(template, missing, trim: bool, without_data: np.ndarray | None = No
     :func:`cut_leg_targets`: a limb past its stump, which follows no data: counted, an option is ranked by
     where the skeleton let it hang)."""
     out = missing_regions(template, missing if trim else ())
-    if template.interior is not None:   # the mouth lies behind the lips, off any scan
-        out = out | template.interior
-    return out if without_data is None else out | np.asarray(without_data, bool)
+    free = data_free_vertices(template, without_data)
+    return out if free is None else out | free
 
 
 def no_data_vertices(fitted: np.ndarray, scan_vertices: np.ndarray, scan_faces: np.ndarray, template=None,

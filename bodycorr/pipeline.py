@@ -619,9 +619,8 @@ def fit_dense_stage(o: OptionOutcome, template: Template, scan: Scan, opts: Pipe
     shape = fitting.fit_shape(start, template.faces, scan, **kw)
     no_data = partial.no_data_vertices(shape.vertices, scan.vertices, scan.faces, template, o.missing,
                                        o.without_data)
-    keep = ~no_data  # a partial scan: the fit -> scan measures count the vertices with data under them
-    if template.interior is not None:
-        keep &= ~template.interior   # ... and none of the mouth behind the lips
+    # a partial scan: the fit -> scan measures count the vertices with data under them, never the mouth
+    keep = ~fitting.data_free_vertices(template, no_data)
     quality = fitting.fit_quality(shape.vertices, template.faces, scan.vertices, scan.faces, start, keep,
                                   template.vertices)
     surface = 0.5 * (quality["surface_distance_fit_to_scan_m"] + quality["surface_distance_scan_to_fit_m"])

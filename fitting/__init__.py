@@ -31,8 +31,7 @@ __all__ = [
     "InitialSkeleton", "PostureFit", "PostureLimits", "ShapeFit", "closest_points_on_mesh", "correspondence",
     "fit_posture", "fit_shape", "forward_kinematics", "head_angle", "identity_params", "initial_skeleton",
     "cavity_vertices", "data_free_vertices", "joint_regressor", "reading_points", "rig", "shape_distance",
-    "skin", "skin_energy_gradient",
-    "skin_jacobian", "skin_template",
+    "skin", "skin_energy_gradient", "skin_jacobian", "skin_template",
     "remesh_template", "template_from_mesh", "PostureShapeFit", "fit_posture_shape", "fit_quality",
     "surface_distances", "SurfaceQuery",
 ]

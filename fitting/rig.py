@@ -389,5 +389,4 @@ def template_from_mesh(vertices: np.ndarray, faces: np.ndarray, landmark_vertex_
 
 
 __all__ = ["rig", "place_joints", "anatomical_joints", "bone_heat_weights", "reading_points", "cavity_vertices",
-           "data_free_vertices",
-           "template_from_mesh"]
+           "data_free_vertices", "template_from_mesh"]
