@@ -5,7 +5,9 @@ Posture (skeleton parameters ``x``, 72 values, :mod:`fitting.skeleton`):
 * :func:`E_lnd`: mean squared distance of the skinned template landmarks to the scan's landmarks;
 * :func:`E_nn`: mean squared distance of skinned template vertices to their targets on the scan,
   over the pairs that pass the normal gate;
-* :func:`normal_gate`: the paper's 110-degree test on the normals of a pair.
+* :func:`normal_gate`: the paper's 110-degree test on the normals of a pair;
+* :func:`E_hinge` (ours): a hinge joint's (the elbow's) rotation out of its hinge plane, beyond a
+  free angle; :func:`hinge_frames` gives each hinge's axes from the rest skeleton.
 
 Shape (a 3x4 affine ``A_i`` per template vertex, stored as ``X (4n, 3)`` with ``X[4i:4i+4, r]`` the
 ``r``-th row of ``A_i``; ``v~_i`` the homogeneous posed vertex, ``vh (n, 4)``):
@@ -144,5 +146,83 @@ def relax_beta(beta: float, previous_energy: float | None, energy: float, stall:
     return beta
 
 
+#: :func:`E_hinge`: the elbow's rotation out of its hinge plane is free up to this angle (degrees): the
+#: carrying angle and the template's rest bend only approximate the joint's axis.
+HINGE_FREE_DEGREES = 10.0
+
+
+#: ... and a hinge is only known from a rest bend of at least this (degrees): a straight rest limb
+#: (a T-pose) does not say about which axis it bends.
+HINGE_MIN_REST_BEND_DEGREES = 15.0
+
+
+def hinge_frames(joints: np.ndarray, hinges) -> np.ndarray:
+    """Per hinge ``(parent joint, joint, child joint)`` the rest frame ``(f, h, a)`` (k, 3, 3): ``f`` the
+    distal segment's direction (its twist axis), ``h`` the hinge axis (normal to the plane of the rest
+    bend), ``a = h x f`` the axis it may not swing about. Hinges whose rest bend is under
+    :data:`HINGE_MIN_REST_BEND_DEGREES` are left out: (m, 3, 3), m <= k."""
+    J = np.asarray(joints, float)
+    out = []
+    for p, j, c in hinges:
+        u, f = J[j] - J[p], J[c] - J[j]
+        u, f = u / np.linalg.norm(u), f / np.linalg.norm(f)
+        h = np.cross(u, f)
+        if np.linalg.norm(h) < np.sin(np.radians(HINGE_MIN_REST_BEND_DEGREES)):
+            continue
+        h = h / np.linalg.norm(h)
+        out.append((f, h, np.cross(h, f)))
+    return np.asarray(out).reshape(-1, 3, 3)
+
+
+def _out_of_hinge(qn: np.ndarray, frames: np.ndarray):
+    """``s`` of :func:`E_hinge` for unit quaternions (k, 4), with its intermediate values."""
+    w, v = qn[:, 0], qn[:, 1:]
+    tau, va, vh = (np.einsum("ki,ki->k", v, frames[:, i]) for i in (0, 2, 1))
+    d = np.sqrt(np.maximum(w * w + tau * tau, 1e-12))
+    return (w * va - tau * vh) / d, (tau, va, vh, d)
+
+
+def out_of_hinge_degrees(q: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    """How far (degrees, k) each rotation (k, 4) swings out of its hinge (:func:`E_hinge`)."""
+    q = np.asarray(q, float)
+    s, _ = _out_of_hinge(q / np.linalg.norm(q, axis=1, keepdims=True), frames)
+    return np.degrees(2 * np.arcsin(np.clip(np.abs(s), 0.0, 1.0)))
+
+
+def E_hinge(q: np.ndarray, frames: np.ndarray, free_degrees: float = HINGE_FREE_DEGREES) -> tuple[float, np.ndarray]:
+    """Ours: a hinge joint's rotation out of its hinge, ``sum_k max(0, |s_k| - sin(free / 2))^2``.
+
+    A bone's local rotation ``q`` (k, 4; ``(w, x, y, z)``, any length: normalised inside) splits into
+    a twist about its rest direction ``f`` and a swing after it, ``q = swing * twist``. A hinge (the
+    elbow: flexion, with the forearm's pronation as its twist) swings only about ``h``; ``s`` is the
+    swing's quaternion component about ``a = h x f``, ``sin`` of half the angle it swings out of the
+    hinge: ``s = (w (v . a) - (v . f)(v . h)) / sqrt(w^2 + (v . f)^2)`` for ``q = (w, v)``. Without it
+    the skeleton fits a bent arm by bending the elbow sideways as well as turning the upper arm (the
+    two are alike to the surface terms), and the skin around the elbow follows the wrong one.
+
+    Returns the energy and its gradient (k, 4) w.r.t. the raw quaternions.
+    """
+    q = np.asarray(q, float)
+    norm = np.linalg.norm(q, axis=1, keepdims=True)
+    qn = q / norm
+    w = qn[:, 0]
+    f, h, a = frames[:, 0], frames[:, 1], frames[:, 2]
+    s, (tau, va, vh, d) = _out_of_hinge(qn, frames)
+    s0 = np.sin(np.radians(free_degrees) / 2)
+    excess = np.maximum(np.abs(s) - s0, 0.0)
+    e = float(np.sum(excess ** 2))
+    # ds / d(w, v) by the quotient rule, then through the normalisation q / |q|
+    dn_dw, dn_dv = va, w[:, None] * a - vh[:, None] * f - tau[:, None] * h
+    dd_dw, dd_dv = w / d, (tau / d)[:, None] * f
+    n = w * va - tau * vh
+    ds = np.concatenate([((dn_dw * d - n * dd_dw) / d ** 2)[:, None],
+                         (dn_dv * d[:, None] - n[:, None] * dd_dv) / (d ** 2)[:, None]], axis=1)
+    g_qn = (2 * excess * np.sign(s))[:, None] * ds
+    g = (g_qn - np.einsum("ki,ki->k", g_qn, qn)[:, None] * qn) / norm
+    return e, g
+
+
 __all__ = ["NORMAL_GATE_DEGREES", "normal_gate", "skinned_points_energy", "E_lnd", "E_nn", "deformed_points",
-           "E_data", "E_landmarks", "E_smooth", "E_consistency", "relax_beta"]
+           "E_data", "E_landmarks", "E_smooth", "E_consistency", "relax_beta",
+           "HINGE_FREE_DEGREES", "HINGE_MIN_REST_BEND_DEGREES", "hinge_frames", "out_of_hinge_degrees",
+           "E_hinge"]

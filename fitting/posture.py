@@ -16,7 +16,11 @@ initial skeleton's. It is needed: 14 landmarks (42 equations) cannot determine 7
 twist of each limb about its own axis, for instance, is free in ``E_lnd``), and the normalisation
 ``q / |q|`` leaves every quaternion's length free; the term fixes both (it is minimal along the
 length direction at ``|q| = 1``), and at the default weight it moves the fit by well under a
-millimetre where the data do determine the posture.
+millimetre where the data do determine the posture. The regulariser also keeps each elbow to its
+hinge (:func:`fitting.energies.E_hinge`, weight :data:`HINGE_WEIGHT`): a bent arm fits the surface
+about as well with the elbow bent sideways and the upper arm turned as with the upper arm turned
+right, and without it the fits bent FAUST's elbows 40-60 degrees out of their hinges in four of its
+ten postures (``benchmarks/RESULTS.md``). The posture-and-shape stage uses the same regulariser.
 """
 from __future__ import annotations
 
@@ -31,11 +35,11 @@ from data_schema.errors import LandmarkError
 from data_schema.landmarks import LANDMARK_INDEX as L
 from data_schema.landmarks import N_LANDMARKS
 from data_schema.scan import vertex_normals
-from data_schema.skeleton import BONE_JOINTS, BONE_PARENTS, JOINT_INDEX as J, N_BONES, N_JOINTS
+from data_schema.skeleton import BONE_JOINTS, BONE_NAMES, BONE_PARENTS, JOINT_INDEX as J, N_BONES, N_JOINTS
 
 from . import skeleton as sk
 from ._nlopt import minimize
-from .energies import E_lnd, normal_gate, skinned_points_energy
+from .energies import E_hinge, E_lnd, hinge_frames, normal_gate, skinned_points_energy
 from .surface import open_edges, scan_arrays
 
 log = logging.getLogger(__name__)
@@ -74,6 +78,14 @@ JOINT_LANDMARKS: dict[str, tuple[str, ...]] = {
     "l_hand": ("l_hand", "l_elbow", "l_shoulder", "crotch"),
 }
 _TORSO_BONES = (0, 1, 3, 7, 11, 14)
+#: The elbows as hinges (:func:`fitting.energies.E_hinge`): each forearm bone with its (shoulder, elbow,
+#: hand) joints, whose rest bend gives the hinge's axis.
+HINGE_BONES = tuple(BONE_NAMES.index(f"{s}_forearm") for s in ("r", "l"))
+HINGE_JOINTS = tuple((J[f"{s}_shoulder"], J[f"{s}_elbow"], J[f"{s}_hand"]) for s in ("r", "l"))
+#: Weight (cm^2) of E_hinge in every posture fit's regulariser: an elbow 60 degrees out of its hinge
+#: costs 0.17 cm^2, as much as 4 mm more mean distance in E_nn. Stronger weights (3, 10, 30) keep the
+#: elbows nearer their hinges but turn the whole arm with them (benchmarks/RESULTS.md).
+HINGE_WEIGHT = 1.0
 _TORSO_JOINTS = tuple(J[n] for n in ("pelvis", "spine", "neck", "r_hip", "l_hip", "r_shoulder", "l_shoulder"))
 
 
@@ -231,11 +243,15 @@ def initial_skeleton(template, landmarks, limits: PostureLimits = DEFAULT_LIMITS
 class _PostureProblem:
     """Energy of a parameter vector against fixed targets, with analytic gradient."""
 
-    def __init__(self, template, x_ref, reg):
+    def __init__(self, template, x_ref, reg, hinge_weight: float = HINGE_WEIGHT):
         self.JT = np.asarray(template.joints, float)
         self.x_ref = x_ref
         self.reg = reg
         self.qidx = sk.QUAT_INDEX[1:].ravel()
+        self.hinge_weight = hinge_weight
+        known = [b for b, hj in zip(HINGE_BONES, HINGE_JOINTS) if len(hinge_frames(self.JT, [hj]))]
+        self.hinge_idx = sk.QUAT_INDEX[known]
+        self.hinge_frames = hinge_frames(self.JT, HINGE_JOINTS)
 
     def regularizer(self, x):
         d = x[self.qidx] - self.x_ref[self.qidx]
@@ -244,7 +260,12 @@ class _PostureProblem:
         g = np.zeros_like(x)
         g[self.qidx] = 2 * self.reg * d
         g[sk.quat_slice(0)] = 4 * self.reg * n0 * q0
-        return self.reg * (float(d @ d) + n0 * n0), g
+        e = self.reg * (float(d @ d) + n0 * n0)
+        if self.hinge_weight > 0 and len(self.hinge_idx):
+            eh, gh = E_hinge(x[self.hinge_idx], self.hinge_frames)
+            e += self.hinge_weight * eh
+            g[self.hinge_idx] += self.hinge_weight * gh
+        return e, g
 
     def energy(self, x, terms):
         """``terms``: list of (points :class:`~fitting.skeleton.SkinnedPoints`, targets (k, 3), weight per
@@ -286,7 +307,8 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = DEFAULT_LIMIT
                 landmark_maxeval: int = 300, nn_rounds: int = 8, nn_maxeval: int = 60,
                 ftol_rel: float = 1e-6, normal_angle: float = 110.0, nn_landmark_weight: float = 0.1,
                 max_points: int = 4000, regularizer: float = 1.0, landmark_weight=1.0, trim: bool = False,
-                without_data: np.ndarray | None = None, progress: bool = False) -> PostureFit:
+                without_data: np.ndarray | None = None, hinge_weight: float = HINGE_WEIGHT,
+                progress: bool = False) -> PostureFit:
     """Fit the template's skeleton posture to a scan.
 
     Parameters
@@ -314,6 +336,7 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = DEFAULT_LIMIT
         hole or cut (the scan has no data there).
     without_data : (n,) bool, the template vertices the scan is known to lack (a limb past its
         stump): left out of ``E_nn``, so that the nearest scan points do not drag them onto other parts.
+    hinge_weight : weight (cm^2) of :func:`fitting.energies.E_hinge` on the elbows (0: ball joints).
     progress : show a tqdm bar over the rounds.
     """
     t_start = time.perf_counter()
@@ -330,7 +353,7 @@ def fit_posture(template, scan, landmarks, limits: PostureLimits = DEFAULT_LIMIT
     TW = np.asarray(template.weights, float)
     TF = np.asarray(template.faces, np.int64)
     lid = np.asarray(template.landmark_ids)
-    prob = _PostureProblem(template, init.params, regularizer)
+    prob = _PostureProblem(template, init.params, regularizer, hinge_weight)
 
     lo, hi, cons = solver_limits(limits)
     lo[sk.SCALE_INDEX], hi[sk.SCALE_INDEX] = scale_bounds(template, limits)
@@ -431,5 +454,5 @@ def skin_template(template, params: np.ndarray) -> np.ndarray:
     return sk.skin(template.vertices, template.weights, G)
 
 
-__all__ = ["PostureLimits", "PostureFit", "InitialSkeleton", "initial_skeleton", "fit_posture",
+__all__ = ["HINGE_WEIGHT", "PostureLimits", "PostureFit", "InitialSkeleton", "initial_skeleton", "fit_posture",
            "joint_regressor", "head_angle", "skin_template", "scale_bounds", "JOINT_LANDMARKS"]

@@ -34,7 +34,7 @@ from . import skeleton as sk
 from ._nlopt import minimize
 from .head import search_head
 from .energies import NORMAL_GATE_DEGREES, normal_gate, skinned_points_energy
-from .posture import (_E_SCALE, DEFAULT_LIMITS, PostureFit, PostureLimits, _as_landmarks, _PostureProblem,
+from .posture import (_E_SCALE, DEFAULT_LIMITS, HINGE_WEIGHT, PostureFit, PostureLimits, _as_landmarks, _PostureProblem,
                       MIN_GATED_POINTS, head_angle,
                       solver_limits)
 from .surface import SurfaceQuery, scan_arrays
@@ -135,7 +135,8 @@ def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | No
                       rounds: int = ROUNDS, maxeval: int = MAXEVAL, max_points: int = MAX_POINTS,
                       normal_angle: float = NORMAL_GATE_DEGREES, regularizer: float = POSTURE_REGULARIZER,
                       algorithm: str = "AUGLAG:LD_LBFGS", trim: bool = False,
-                      without_data: np.ndarray | None = None, head_search: bool = True) -> PostureShapeFit:
+                      without_data: np.ndarray | None = None, head_search: bool = True,
+                      hinge_weight: float = HINGE_WEIGHT) -> PostureShapeFit:
     """Fit skeleton and shape coefficients together (see the module docstring).
 
     Each round re-queries the closest points, then minimises the same energy over the skeleton
@@ -165,6 +166,7 @@ def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | No
         there; :func:`fitting.shape.data_terms`).
     without_data : (n,) bool, template vertices the scan is known to lack (:func:`fitting.fit_posture`):
         they neither pull nor are pulled by scan points.
+    hinge_weight : weight of the elbows' hinge term (as in :func:`fitting.fit_posture`).
     """
     from scipy.optimize import lsq_linear
 
@@ -194,7 +196,7 @@ def fit_posture_shape(template, space, scan, landmarks, posture: PostureFit | No
     h0, _ = model.rest_height(beta)
     x[sk.SCALE_INDEX] *= float(template.height) / h0
 
-    regularizer_ = _PostureProblem(template, x_ref, regularizer).regularizer
+    regularizer_ = _PostureProblem(template, x_ref, regularizer, hinge_weight).regularizer
     lo, hi, cons = solver_limits(limits)
 
     energies, nevals = [], 0

@@ -127,3 +127,52 @@ def test_relax_beta_halves_on_stall_only():
     assert en.relax_beta(10.0, None, 5.0, 0.02) == 10.0
     assert en.relax_beta(10.0, 100.0, 99.0, 0.02) == 5.0
     assert en.relax_beta(10.0, 100.0, 90.0, 0.02) == 10.0
+
+
+def _arm_frames():
+    # shoulder, elbow, hand: the forearm bent 50 degrees forwards out of the upper arm's line
+    b = np.radians(50.0)
+    joints = np.array([[0.0, 0.0, 0.0], [0.0, -0.3, 0.0], [0.0, -0.3 - 0.25 * np.cos(b), 0.25 * np.sin(b)]])
+    return en.hinge_frames(joints, [(0, 1, 2)])
+
+
+def _quat(axis, degrees):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    h = np.radians(degrees) / 2
+    return np.concatenate([[np.cos(h)], np.sin(h) * axis])
+
+
+def _mul(a, b):
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+
+
+def test_E_hinge_frees_flexion_and_pronation_only():
+    F = _arm_frames()
+    f, h, a = F[0]
+    assert np.allclose(h, (1.0, 0.0, 0.0)) or np.allclose(h, (-1.0, 0.0, 0.0))
+    # flexion after any twist of the forearm about its own axis is free ...
+    for flex, twist in ((70.0, 0.0), (-40.0, 0.0), (0.0, 90.0), (70.0, -80.0), (120.0, 60.0)):
+        q = _mul(_quat(h, flex), _quat(f, twist))[None]
+        assert en.E_hinge(q, F)[0] == pytest.approx(0.0, abs=1e-15)
+        assert en.out_of_hinge_degrees(q, F)[0] == pytest.approx(0.0, abs=1e-6)
+    # ... a swing out of the hinge is not: 30 degrees costs (sin 15 - sin 5)^2, under the free 10 nothing
+    q = _quat(a, 30.0)[None]
+    assert en.out_of_hinge_degrees(q, F)[0] == pytest.approx(30.0)
+    assert en.E_hinge(q, F)[0] == pytest.approx((np.sin(np.radians(15)) - np.sin(np.radians(5))) ** 2)
+    assert en.E_hinge(_quat(a, 8.0)[None], F)[0] == 0.0
+    # the same rotation as -q or scaled, the same energy; a straight rest limb has no hinge
+    assert en.E_hinge(-2.5 * q, F)[0] == pytest.approx(en.E_hinge(q, F)[0])
+    straight = np.array([[0.0, 0.0, 0.0], [0.0, -0.3, 0.0], [0.0, -0.55, 0.01]])
+    assert en.hinge_frames(straight, [(0, 1, 2)]).shape == (0, 3, 3)
+
+
+def test_E_hinge_gradient():
+    F = np.concatenate([_arm_frames()] * 3)
+    q = np.stack([_mul(_quat((0.3, 1.0, 0.2), 60.0), _quat(F[0, 0], 40.0)), 1.7 * _quat((0.0, 0.2, 1.0), 75.0),
+                  -_quat((1.0, 1.0, 1.0), 130.0)])
+    e, g = en.E_hinge(q, F)
+    assert e > 0
+    assert np.allclose(g, _fd(lambda z: en.E_hinge(z, F)[0], q), rtol=1e-5, atol=1e-9)

@@ -117,3 +117,25 @@ def test_a_landmark_of_weight_zero_does_not_pull(faust_template, faust_scan, fau
     assert d_ignored < 0.05 and d_trusted > d_ignored + 0.03, (d_ignored, d_trusted)
     with pytest.raises(ValueError):
         fit_posture(faust_template, faust_scan, lm, landmark_weight=np.zeros(len(lm)))
+
+
+def test_the_elbows_bend_on_their_hinges(default_template, shared_data, faust_ids):
+    """FAUST tr_reg_017 (pose 7: arms raised, elbows bent), true landmarks: with ball joints the posture
+    fit bends both elbows far out of their hinges (the surface fits the arm about as well that way;
+    measured 64 and 67 degrees); the hinge term at its default weight takes 20 degrees off each
+    (measured 44 and 47; weight 10: 16 and 17)."""
+    from data_schema.scan import load_scan
+    from data_schema.skeleton import BONE_NAMES
+    from fitting.energies import hinge_frames, out_of_hinge_degrees
+    from fitting.posture import HINGE_JOINTS, HINGE_WEIGHT
+
+    t = default_template
+    scan = load_scan(shared_data / "faust_dev/remeshed_10k/tr_reg_017.ply")
+    lm = scan.vertices[faust_ids]
+    frames = hinge_frames(t.joints, HINGE_JOINTS)
+    assert len(frames) == 2                       # the shipped template's elbows are bent at rest
+    forearms = sk.QUAT_INDEX[[BONE_NAMES.index("r_forearm"), BONE_NAMES.index("l_forearm")]]
+    out = {w: out_of_hinge_degrees(fit_posture(t, scan, lm, hinge_weight=w).params[forearms], frames)
+           for w in (0.0, HINGE_WEIGHT)}
+    assert out[0.0].min() > 50.0, out
+    assert np.all(out[HINGE_WEIGHT] < out[0.0] - 12.0), out
