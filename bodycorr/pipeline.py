@@ -50,7 +50,8 @@ TIP_LANDMARKS = partial.TIPS
 #: arm (FAUST's pose 2) turns the upper body after it; at half the weight the scan's surface places the
 #: shoulders. Landmark-free, 0.5 against 1: FAUST inter- / intra-subject 1.531 / 1.875 against 1.566 /
 #: 1.893 cm (0.3: 1.525 / 1.871, but a FAUST body with a hand cut off then takes a worse option),
-#: SCAPE and TOSCA: benchmarks/RESULTS.md, "Issue 15, session 17".
+#: SCAPE and TOSCA: benchmarks/RESULTS.md, "Issue 15, session 17"; with the elbows' hinge term
+#: (session 19) 1.520 / 1.844 against 1.547 / 1.869.
 SHOULDER_WEIGHT = 0.5
 SHOULDER_LANDMARKS = ("r_shoulder", "l_shoulder")
 

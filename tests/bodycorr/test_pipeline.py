@@ -321,18 +321,19 @@ def test_the_elbows_and_knees_are_read_off_the_fit_at_their_lateral_points(tmp_p
 
 
 def test_the_shoulders_pull_on_the_fit_at_half_the_weight(shared_data, default_template):
-    """FAUST tr_reg_012 and tr_reg_032 (pose 2, the arms held out from the sides, where the network puts
-    the shoulders 6-8 cm down the arms), landmark-free: with the shoulders' landmark weight at
-    ``SHOULDER_WEIGHT`` in the posture stages the two fits' inter-subject correspondence error is at
-    least 2 mm less than with the shoulders pulling as every other landmark (1.73 against 1.23 cm in the
-    evaluation of all 50 scans), and the shoulders' factor is what the posture fit was given."""
+    """FAUST tr_reg_007 and tr_reg_027 (pose 7, the arms raised and bent), landmark-free: with the
+    shoulders' landmark weight at ``SHOULDER_WEIGHT`` in the posture stages the two fits' inter-subject
+    correspondence error is at least 2 mm less than with the shoulders pulling as every other landmark
+    (1.97 against 1.57 cm in the evaluation of all 50 scans), and the shoulders' factor is what the
+    posture fit was given. (Before the elbows' hinge term the pair that gained most was pose 2's
+    tr_reg_012 / 032, 1.73 -> 1.23 cm; with the hinge it is 1.22 cm at either weight.)"""
     from bodycorr.evaluation import ground_truth_vertices, pair_correspondence_error
     from bodycorr.pipeline import SHOULDER_WEIGHT, correspond
     from data_schema.database import shared_database
     from data_schema.landmarks import LANDMARK_INDEX
 
     db = shared_database("faust_dev/remeshed_10k")
-    names = ("tr_reg_012", "tr_reg_032")
+    names = ("tr_reg_007", "tr_reg_027")
     scans = [load_scan(db[n].mesh) for n in names]
     truth = [ground_truth_vertices(db[n].mesh, 6890, 1.0) for n in names]
     error = {}
