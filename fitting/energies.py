@@ -147,8 +147,9 @@ def relax_beta(beta: float, previous_energy: float | None, energy: float, stall:
 
 
 #: :func:`E_hinge`: the elbow's rotation out of its hinge plane is free up to this angle (degrees): the
-#: carrying angle and the template's rest bend only approximate the joint's axis.
-HINGE_FREE_DEGREES = 10.0
+#: carrying angle (10-15 degrees) and the template's rest bend only approximate the joint's axis (FAUST
+#: at 5 / 10 / 15: inter / intra 1.527 / 1.850, 1.520 / 1.844, 1.513 / 1.840 cm, benchmarks/RESULTS.md).
+HINGE_FREE_DEGREES = 15.0
 
 
 #: ... and a hinge is only known from a rest bend of at least this (degrees): a straight rest limb

@@ -158,11 +158,12 @@ def test_E_hinge_frees_flexion_and_pronation_only():
         q = _mul(_quat(h, flex), _quat(f, twist))[None]
         assert en.E_hinge(q, F)[0] == pytest.approx(0.0, abs=1e-15)
         assert en.out_of_hinge_degrees(q, F)[0] == pytest.approx(0.0, abs=1e-6)
-    # ... a swing out of the hinge is not: 30 degrees costs (sin 15 - sin 5)^2, under the free 10 nothing
+    # ... a swing out of the hinge is not: 30 degrees costs (sin 15 - sin(free / 2))^2, under the free angle nothing
     q = _quat(a, 30.0)[None]
     assert en.out_of_hinge_degrees(q, F)[0] == pytest.approx(30.0)
-    assert en.E_hinge(q, F)[0] == pytest.approx((np.sin(np.radians(15)) - np.sin(np.radians(5))) ** 2)
-    assert en.E_hinge(_quat(a, 8.0)[None], F)[0] == 0.0
+    half_free = np.radians(en.HINGE_FREE_DEGREES) / 2
+    assert en.E_hinge(q, F)[0] == pytest.approx((np.sin(np.radians(15)) - np.sin(half_free)) ** 2)
+    assert en.E_hinge(_quat(a, 0.9 * en.HINGE_FREE_DEGREES)[None], F)[0] == 0.0
     # the same rotation as -q or scaled, the same energy; a straight rest limb has no hinge
     assert en.E_hinge(-2.5 * q, F)[0] == pytest.approx(en.E_hinge(q, F)[0])
     straight = np.array([[0.0, 0.0, 0.0], [0.0, -0.3, 0.0], [0.0, -0.55, 0.01]])

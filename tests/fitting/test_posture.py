@@ -122,8 +122,8 @@ def test_a_landmark_of_weight_zero_does_not_pull(faust_template, faust_scan, fau
 def test_the_elbows_bend_on_their_hinges(default_template, shared_data, faust_ids):
     """FAUST tr_reg_017 (pose 7: arms raised, elbows bent), true landmarks: with ball joints the posture
     fit bends both elbows far out of their hinges (the surface fits the arm about as well that way;
-    measured 64 and 67 degrees); the hinge term at its default weight takes 20 degrees off each
-    (measured 44 and 47; weight 10: 16 and 17)."""
+    measured 64 and 67 degrees); the hinge term at its default weight takes 18 degrees off each
+    (measured 46 and 49; weight 10: 21 and 22)."""
     from data_schema.scan import load_scan
     from data_schema.skeleton import BONE_NAMES
     from fitting.energies import hinge_frames, out_of_hinge_degrees
