@@ -19,7 +19,7 @@ length direction at ``|q| = 1``), and at the default weight it moves the fit by 
 millimetre where the data do determine the posture. The regulariser also keeps each elbow to its
 hinge (:func:`fitting.energies.E_hinge`, weight :data:`HINGE_WEIGHT`): a bent arm fits the surface
 about as well with the elbow bent sideways and the upper arm turned as with the upper arm turned
-right, and without it the fits bent FAUST's elbows 40-60 degrees out of their hinges in four of its
+right, and without it the fits bent FAUST's elbows 30-60 degrees out of their hinges in four of its
 ten postures (``benchmarks/RESULTS.md``). The posture-and-shape stage uses the same regulariser.
 """
 from __future__ import annotations
@@ -83,8 +83,9 @@ _TORSO_BONES = (0, 1, 3, 7, 11, 14)
 HINGE_BONES = tuple(BONE_NAMES.index(f"{s}_forearm") for s in ("r", "l"))
 HINGE_JOINTS = tuple((J[f"{s}_shoulder"], J[f"{s}_elbow"], J[f"{s}_hand"]) for s in ("r", "l"))
 #: Weight (cm^2) of E_hinge in every posture fit's regulariser: an elbow 60 degrees out of its hinge
-#: costs 0.17 cm^2, as much as 4 mm more mean distance in E_nn. Stronger weights (3, 10, 30) keep the
-#: elbows nearer their hinges but turn the whole arm with them (benchmarks/RESULTS.md).
+#: costs 0.14 cm^2, what E_nn charges when every template point lies 3.7 mm further off. Stronger
+#: weights (3, 10, 30) keep the elbows nearer their hinges but turn the whole arm with them
+#: (benchmarks/RESULTS.md).
 HINGE_WEIGHT = 1.0
 _TORSO_JOINTS = tuple(J[n] for n in ("pelvis", "spine", "neck", "r_hip", "l_hip", "r_shoulder", "l_shoulder"))
 
