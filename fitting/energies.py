@@ -180,7 +180,8 @@ def _out_of_hinge(qn: np.ndarray, frames: np.ndarray):
     w, v = qn[:, 0], qn[:, 1:]
     tau, va, vh = (np.einsum("ki,ki->k", v, frames[:, i]) for i in (0, 2, 1))
     d = np.sqrt(np.maximum(w * w + tau * tau, 1e-12))
-    return (w * va - tau * vh) / d, (tau, va, vh, d)
+    n = w * va - tau * vh
+    return n / d, (tau, va, vh, d, n)
 
 
 def out_of_hinge_degrees(q: np.ndarray, frames: np.ndarray) -> np.ndarray:
@@ -208,14 +209,13 @@ def E_hinge(q: np.ndarray, frames: np.ndarray, free_degrees: float = HINGE_FREE_
     qn = q / norm
     w = qn[:, 0]
     f, h, a = frames[:, 0], frames[:, 1], frames[:, 2]
-    s, (tau, va, vh, d) = _out_of_hinge(qn, frames)
+    s, (tau, va, vh, d, n) = _out_of_hinge(qn, frames)
     s0 = np.sin(np.radians(free_degrees) / 2)
     excess = np.maximum(np.abs(s) - s0, 0.0)
     e = float(np.sum(excess ** 2))
     # ds / d(w, v) by the quotient rule, then through the normalisation q / |q|
     dn_dw, dn_dv = va, w[:, None] * a - vh[:, None] * f - tau[:, None] * h
     dd_dw, dd_dv = w / d, (tau / d)[:, None] * f
-    n = w * va - tau * vh
     ds = np.concatenate([((dn_dw * d - n * dd_dw) / d ** 2)[:, None],
                          (dn_dv * d[:, None] - n[:, None] * dd_dv) / (d ** 2)[:, None]], axis=1)
     g_qn = (2 * excess * np.sign(s))[:, None] * ds

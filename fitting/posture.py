@@ -250,9 +250,9 @@ class _PostureProblem:
         self.reg = reg
         self.qidx = sk.QUAT_INDEX[1:].ravel()
         self.hinge_weight = hinge_weight
-        known = [b for b, hj in zip(HINGE_BONES, HINGE_JOINTS) if len(hinge_frames(self.JT, [hj]))]
-        self.hinge_idx = sk.QUAT_INDEX[known]
-        self.hinge_frames = hinge_frames(self.JT, HINGE_JOINTS)
+        frames = [hinge_frames(self.JT, [joints]) for joints in HINGE_JOINTS]   # empty where no rest bend
+        self.hinge_idx = sk.QUAT_INDEX[[b for b, f in zip(HINGE_BONES, frames) if len(f)]]
+        self.hinge_frames = np.concatenate(frames)
 
     def regularizer(self, x):
         d = x[self.qidx] - self.x_ref[self.qidx]

@@ -1,6 +1,7 @@
 """Every energy term of the fit against finite differences or a hand-computed case."""
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from fitting import energies as en
 from fitting import skeleton as sk
@@ -137,16 +138,18 @@ def _arm_frames():
 
 
 def _quat(axis, degrees):
-    axis = np.asarray(axis, float) / np.linalg.norm(axis)
-    h = np.radians(degrees) / 2
-    return np.concatenate([[np.cos(h)], np.sin(h) * axis])
+    return _wxyz(Rotation.from_rotvec(np.radians(degrees) * np.asarray(axis, float) / np.linalg.norm(axis)))
+
+
+def _wxyz(r):
+    x, y, z, w = r.as_quat()
+    return np.array([w, x, y, z])
 
 
 def _mul(a, b):
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+    """The rotation ``a`` after ``b`` as a (w, x, y, z) quaternion."""
+    xyzw = lambda q: Rotation.from_quat([q[1], q[2], q[3], q[0]])   # noqa: E731
+    return _wxyz(xyzw(a) * xyzw(b))
 
 
 def test_E_hinge_frees_flexion_and_pronation_only():
